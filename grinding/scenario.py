@@ -1,0 +1,605 @@
+"""The scenario: every number of a grinding run, as a typed dataclass tree.
+
+A scenario file is YAML with one or more named scenarios at its root (the
+default one is ``Paper``, the experiment of Mohy El Dine et al. 2018); YAML
+anchors and merge keys derive variants from it. Loading is strict: a
+misspelled key is an error naming the field, and every value is checked
+(:func:`validate`) before anything is built.
+
+Frames (monogram notation, as in Drake):
+    W  world, at the robot base; Wz up.
+    P  the wall's face ("plane"): origin at the face centre, Pz the outward
+       normal (pointing from the wall toward the robot), Px horizontal, Py up
+       (before tilt). Waypoints are (x, y) coordinates in P.
+    E  the robot flange (end effector).
+    S  the F/T sensor's measuring frame.
+    T  the tool: origin at the centre of the disc's grinding face, Tz along the
+       spindle axis, pointing out of the face (toward the wall in contact).
+    C  the camera (Drake convention: Cz forward, Cx right, Cy down).
+"""
+
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+from grinding.paths import models_dir
+
+DEFAULT_SCENARIO_FILE = models_dir() / "scenarios" / "grinding.scenarios.yaml"
+DEFAULT_SCENARIO_NAME = "Paper"
+
+
+class ScenarioError(ValueError):
+    """A scenario file, field or value is invalid; the message names it."""
+
+
+@dataclass
+class RobotConfig:
+    """The arm: model file, initial pose and the locked redundant joint."""
+
+    # Robot model, relative to models/ (or absolute).
+    model_file: str = "lwr4plus.urdf"
+    # Initial joint positions q(0) of joints 1..7 [deg].
+    initial_q_deg: list[float] = field(
+        default_factory=lambda: [6.49, -23.81, 0.0, 85.11, 19.33, 19.96, -108.24]
+    )
+    # The redundant joint E1 that the paper blocks (joint 3, 1-based).
+    locked_joint: int = 3
+    # "stiff": held by the emulated KUKA driver with a high joint stiffness,
+    # as the real arm holds it; "weld": locked in the plant (SAP only).
+    lock_mode: str = "stiff"
+    # Joint stiffness [N.m/rad] and normalised damping [-] commanded to the
+    # KUKA controller for the locked joint in "stiff" mode.
+    locked_joint_stiffness_Nm_per_rad: float = 2000.0
+    locked_joint_damping: float = 0.7
+    # Viscous friction of the drives [N.m.s/rad], joints 1..7 (the plant's
+    # joint damping; KUKA's controller does not cancel it).
+    joint_friction_Nms_per_rad: list[float] = field(
+        default_factory=lambda: [0.5, 0.5, 0.5, 0.5, 0.1, 0.1, 0.1]
+    )
+
+
+@dataclass
+class DriverConfig:
+    """The emulated KUKA joint-impedance controller (FRI joint impedance mode).
+
+    tau = k_j (q_FRI - q) - D_j qdot + tau_FRI + f_dyn(q), with
+    D_j = 2 zeta_j sqrt(k_j M_jj(q)) (KUKA's normalised damping zeta_j) and
+    f_dyn the gravity of the arm plus, if ``compensate_tool_load``, of the tool
+    load data configured on the controller.
+    """
+
+    # Whether the tool's mass is entered as load data on the KUKA controller,
+    # so its gravity is compensated by the driver (True on a well set-up arm;
+    # False leaves it to the controller's mu, Eq. 3).
+    compensate_tool_load: bool = True
+
+
+@dataclass
+class ToolConfig:
+    """Flange -> F/T sensor -> spindle -> abrasive disc (estimates; see models/)."""
+
+    # F/T sensor with its adapter plates: mass [kg] and the distance from the
+    # flange to its measuring frame S (the tool-side face) along Ez [m].
+    ft_sensor_mass_kg: float = 0.52
+    ft_sensor_length_m: float = 0.045
+    # Spindle motor and housing: mass [kg], COM distance past S along Sz [m].
+    spindle_mass_kg: float = 2.4
+    spindle_com_m: float = 0.075
+    spindle_radius_m: float = 0.04
+    # Distance from S to the disc's grinding face T along Sz [m].
+    tool_length_m: float = 0.17
+    # Abrasive disc: diameter [m] (125 mm), thickness [m], mass [kg].
+    disc_diameter_m: float = 0.125
+    disc_thickness_m: float = 0.010
+    disc_mass_kg: float = 0.18
+    # Compliant hydroelastic disc: modulus [Pa], Hunt-Crossley dissipation
+    # [s/m] (TAMSI/lagged/similar), relaxation time [s] (SAP), mesh
+    # resolution hint [m] and friction with the wall [-].
+    disc_hydroelastic_modulus_Pa: float = 2.0e6
+    disc_dissipation_s_per_m: float = 50.0
+    disc_relaxation_time_s: float = 0.002
+    disc_resolution_hint_m: float = 0.03
+    disc_friction: float = 0.1
+    # Spindle speed [rpm]; the sign gives the sense of rotation about Tz.
+    spindle_rpm: float = 11000.0
+    # Grinding process force: tangential force = coefficient x normal force,
+    # direction from the spindle's rotation at the engagement point (the
+    # contact patch's centroid offset by the engagement lever below).
+    tangential_force_coefficient: float = 0.2
+    # Lever from the disc centre to where the abrasive bites, in T [m, deg]:
+    # a grinder held with a slight tilt bites on one side of its disc.
+    engagement_radius_m: float = 0.04
+    engagement_angle_deg: float = 90.0
+
+
+@dataclass
+class ForceTorqueSensorConfig:
+    """The F/T sensor's sampling and noise."""
+
+    rate_hz: float = 1000.0
+    # Standard deviation of white noise on each force [N] / torque [N.m] axis
+    # (the spindle's vibrations).
+    force_noise_std_N: float = 2.0
+    torque_noise_std_Nm: float = 0.05
+    # Seed of the noise (Drake's RandomSource, state in the Context).
+    seed: int = 7
+
+
+@dataclass
+class CameraSpec:
+    """The tool-mounted camera that sees the ArUco marker."""
+
+    # Frame rate [Hz] and image size [px]; vertical field of view [deg].
+    rate_hz: float = 30.0
+    width: int = 640
+    height: int = 480
+    fov_y_deg: float = 45.0
+    # The paper's d: distance from the camera to the disc face along Tz [m]
+    # (the camera sits behind the face, so D_wall = D_cam - d).
+    d_m: float = 0.12
+    # Lateral offset of the camera from the spindle axis, in T [m].
+    lateral_offset_m: list[float] = field(default_factory=lambda: [0.0, -0.11])
+    # Whether the station renders images at all (off for fast runs).
+    enabled: bool = True
+
+
+@dataclass
+class MarkerConfig:
+    """The ArUco marker textured on the wall."""
+
+    dictionary: str = "DICT_4X4_50"
+    id: int = 7
+    # Side length of the black square [m] (the texture adds a white margin).
+    side_m: float = 0.05
+    # Centre of the marker on the wall face, (x, y) in P [m].
+    position_m: list[float] = field(default_factory=lambda: [-0.06, 0.11])
+    # Texture file relative to models/ (or absolute); white margin included.
+    texture_file: str = "textures/aruco_4x4_50_id7.png"
+    # Fraction of the texture's width that the white margin takes on each side.
+    texture_margin_fraction: float = 0.125
+
+
+@dataclass
+class WallConfig:
+    """The wall: a box whose face pose the scenario sets."""
+
+    # Distance from the robot base axis to the face centre along Wx [m], the
+    # face centre's lateral position (Wy) and height (Wz) [m].
+    distance_m: float = 0.90
+    lateral_m: float = 0.0
+    height_m: float = 0.55
+    # Tilt of the face [deg]: yaw about Wz, then pitch about the face's Px.
+    yaw_deg: float = 0.0
+    pitch_deg: float = 0.0
+    # Box size: width (Px), height (Py), thickness (-Pz) [m].
+    size_m: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.1])
+    # "rigid" or "compliant" hydroelastic; modulus [Pa] if compliant.
+    hydroelastic: str = "rigid"
+    hydroelastic_modulus_Pa: float = 5.0e7
+    dissipation_s_per_m: float = 50.0
+    relaxation_time_s: float = 0.002
+    friction: float = 0.1
+    marker: MarkerConfig = field(default_factory=MarkerConfig)
+
+
+@dataclass
+class TaskConfig:
+    """The grinding task: force target and the path on the wall."""
+
+    # The paper's F^d_final [N], ramp period w [s] and initial value F_0 [N]
+    # (Eq. 13).
+    force_N: float = 80.0
+    ramp_time_s: float = 1.0
+    initial_force_N: float = 0.0
+    # Grinding path: waypoints (x, y) on the wall face, in P [m]; the first is
+    # where the disc touches down.
+    waypoints_m: list[list[float]] = field(
+        default_factory=lambda: [[-0.06, 0.0], [0.06, 0.0], [0.06, 0.04], [-0.06, 0.04]]
+    )
+    # Trapezoidal profile with continuous acceleration (Khalil & Dombre 2004):
+    # maximum speed [m/s], acceleration [m/s^2] and jerk [m/s^3].
+    v_max_m_per_s: float = 0.015
+    a_max_m_per_s2: float = 0.1
+    j_max_m_per_s3: float = 1.0
+    # Approach from the initial pose to the first waypoint: its speed [m/s]
+    # and how far behind the wall face the approach's end point lies [m]
+    # (the transition, not the path, decides where the arm stops).
+    approach_speed_m_per_s: float = 0.015
+    approach_overtravel_m: float = 0.005
+    # Pause between touch-down and the start of the grinding path [s].
+    dwell_s: float = 1.5
+
+
+@dataclass
+class TransitionConfig:
+    """The smooth position-to-force transition (Eq. 9-12)."""
+
+    # S_f at the start of the transition range, 0 < S_f_final < 1.
+    S_f_final: float = 0.01
+    # Transition range in D_wall [m]: S_f = S_f_final at D_initial and 1 at
+    # D_final (the disc counts as touching: about the camera's precision),
+    # 0 <= D_final < D_initial.
+    D_final_m: float = 0.0005
+    D_initial_m: float = 0.05
+    # The raw F/T normal force that also latches t_impact [N] (contact felt
+    # before the distance says so).
+    contact_force_N: float = 5.0
+
+
+@dataclass
+class GainsConfig:
+    """Controller gains (the paper's Table 1) and the added force damping."""
+
+    K_PF: float = 1.2
+    K_Pr: float = 1000.0
+    K_Dr: float = 60.0
+    # Wrist joint impedance (Eq. 14): stiffness [N.m/rad] and KUKA's
+    # normalised damping [-] on joints 5-7.
+    k_i_Nm_per_rad: float = 10.0
+    d_i: float = 1.0
+    # Damping along the force-controlled direction [N.s/m], h_f = S_f
+    # (F_cmd - D_f v_n); 0 gives the paper's law as printed (see ForceLoop).
+    force_damping_Ns_per_m: float = 3000.0
+    # Moving-average filter of the measured normal force [samples].
+    filter_samples: int = 200
+
+
+@dataclass
+class ControlConfig:
+    """Controller rates and noise of the geometric distance."""
+
+    rate_hz: float = 500.0
+    # Noise on the geometric D_wall [m] (std), standing in for the camera.
+    distance_noise_std_m: float = 0.0002
+
+
+@dataclass
+class Scenario:
+    """One grinding run: the cell, the sensors, the task and the controller."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    driver: DriverConfig = field(default_factory=DriverConfig)
+    tool: ToolConfig = field(default_factory=ToolConfig)
+    ft_sensor: ForceTorqueSensorConfig = field(default_factory=ForceTorqueSensorConfig)
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    wall: WallConfig = field(default_factory=WallConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    transition: TransitionConfig = field(default_factory=TransitionConfig)
+    gains: GainsConfig = field(default_factory=GainsConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    # The plant's time step [s] and contact solver (Drake's own config).
+    plant: MultibodyPlantConfig = field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=0.001,
+            discrete_contact_approximation="sap",
+            contact_model="hydroelastic_with_fallback",
+            contact_surface_representation="polygon",
+        )
+    )
+    # Extra simulated time after the path ends [s].
+    settle_time_s: float = 0.5
+
+
+# ---------------------------------------------------------------------------
+# Loading.
+
+
+def _schema_fields(schema) -> dict[str, typing.Any] | None:
+    """The field names and types of a dataclass or a Drake serializable."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    if schema is MultibodyPlantConfig:
+        return {f.name: f.type for f in MultibodyPlantConfig.__fields__}
+    return None
+
+
+def _type_name(hint) -> str:
+    return getattr(hint, "__name__", str(hint))
+
+
+def _check_value(value, hint, dotted: str) -> None:
+    """Raises ScenarioError if ``value`` cannot be a ``hint``, naming the field."""
+    if _schema_fields(hint) is not None:
+        if not isinstance(value, dict):
+            raise ScenarioError(f"scenario field '{dotted}': must be a group of fields")
+        _check_keys(value, hint, dotted)
+        return
+    origin = typing.get_origin(hint)
+    if origin is list:
+        (item,) = typing.get_args(hint)
+        if not isinstance(value, list):
+            raise ScenarioError(f"scenario field '{dotted}': must be a list, got {value!r}")
+        for i, v in enumerate(value):
+            _check_value(v, item, f"{dotted}[{i}]")
+        return
+    ok = {
+        float: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+        int: lambda v: isinstance(v, int) and not isinstance(v, bool),
+        bool: lambda v: isinstance(v, bool),
+        str: lambda v: isinstance(v, str),
+    }.get(hint)
+    if ok is not None and not ok(value):
+        raise ScenarioError(
+            f"scenario field '{dotted}': expected {_type_name(hint)}, got {value!r}"
+        )
+
+
+def _check_keys(data, schema, path: str) -> None:
+    """Raises ScenarioError naming the first unknown or mistyped field."""
+    fields = _schema_fields(schema)
+    if fields is None or not isinstance(data, dict):
+        return
+    for key, value in data.items():
+        dotted = f"{path}.{key}" if path else str(key)
+        if key not in fields:
+            raise ScenarioError(
+                f"unknown scenario field '{dotted}' (known: {', '.join(fields)})"
+            )
+        _check_value(value, fields[key], dotted)
+
+
+def _parse_override(text: str) -> tuple[list[str], typing.Any]:
+    if "=" not in text:
+        raise ScenarioError(f"--set '{text}': expected dotted.path=value")
+    key, value = text.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ScenarioError(f"--set '{text}': empty field name")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"--set {key}: cannot parse value '{value}': {e}") from None
+    return parts, parsed
+
+
+def _apply_override(data: dict, parts: list[str], value) -> None:
+    node = data
+    schema = Scenario
+    for i, part in enumerate(parts):
+        fields = _schema_fields(schema)
+        dotted = ".".join(parts[: i + 1])
+        if fields is None or part not in fields:
+            raise ScenarioError(f"--set: unknown scenario field '{dotted}'")
+        if i == len(parts) - 1:
+            node[part] = value
+        else:
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                raise ScenarioError(f"--set: '{dotted}' is not a group of fields")
+            node, schema = child, fields[part]
+
+
+def load_scenario(
+    filename: str | Path | None = None,
+    name: str = DEFAULT_SCENARIO_NAME,
+    overrides: typing.Sequence[str] = (),
+    text: str | None = None,
+) -> Scenario:
+    """Loads, overrides and validates a scenario.
+
+    Args:
+        filename: A scenario YAML file whose root maps names to scenarios;
+            defaults to the project's ``models/scenarios`` file.
+        name: Which scenario of the file.
+        overrides: ``dotted.path=value`` strings, applied in order.
+        text: YAML text of one scenario (its root is the scenario) used instead
+            of a file; fields it omits keep their defaults.
+
+    Returns:
+        The validated scenario.
+
+    Raises:
+        ScenarioError: With a one-line message naming the file, field or value.
+    """
+    if text is not None:
+        try:
+            data = yaml.safe_load(text) or {}
+        except yaml.YAMLError as e:
+            raise ScenarioError(f"scenario text is not valid YAML: {e}") from None
+        source = "scenario text"
+    else:
+        path = Path(filename) if filename is not None else DEFAULT_SCENARIO_FILE
+        if not path.is_file():
+            raise ScenarioError(f"scenario file not found: {path}")
+        try:
+            document = yaml.safe_load(path.read_text())
+        except (OSError, UnicodeDecodeError) as e:
+            raise ScenarioError(f"scenario file {path} is unreadable: {e}") from None
+        except yaml.YAMLError as e:
+            first = str(e).splitlines()[0]
+            raise ScenarioError(f"scenario file {path} is not valid YAML: {first}") from None
+        if not isinstance(document, dict) or name not in document:
+            known = ", ".join(document) if isinstance(document, dict) else "none"
+            raise ScenarioError(
+                f"scenario '{name}' not found in {path} (scenarios: {known})"
+            )
+        data = document[name] or {}
+        source = f"{path}:{name}"
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: a scenario must be a mapping of fields")
+    for override in overrides:
+        _apply_override(data, *_parse_override(override))
+    _check_keys(data, Scenario, "")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise ScenarioError(f"{source}: {str(e).splitlines()[0]}") from None
+    validate(scenario)
+    return scenario
+
+
+# ---------------------------------------------------------------------------
+# Validation.
+
+
+def _require(ok: bool, field_name: str, message: str) -> None:
+    if not ok:
+        raise ScenarioError(f"scenario field '{field_name}': {message}")
+
+
+def _positive(value: float, field_name: str) -> None:
+    _require(
+        math.isfinite(value) and value > 0, field_name, f"must be > 0, got {value}"
+    )
+
+
+def _non_negative(value: float, field_name: str) -> None:
+    _require(
+        math.isfinite(value) and value >= 0, field_name, f"must be >= 0, got {value}"
+    )
+
+
+def _finite_list(values, n: int | None, field_name: str) -> None:
+    ok = all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+    _require(ok, field_name, f"must hold finite numbers, got {values}")
+    if n is not None:
+        _require(len(values) == n, field_name, f"must hold {n} numbers, got {len(values)}")
+
+
+def validate(s: Scenario) -> None:
+    """Checks every value of a scenario that can be checked without a plant.
+
+    Raises:
+        ScenarioError: For the first invalid value, naming its field.
+    """
+    _finite_list(s.robot.initial_q_deg, 7, "robot.initial_q_deg")
+    _require(1 <= s.robot.locked_joint <= 7, "robot.locked_joint", "must be 1..7")
+    _require(
+        s.robot.lock_mode in ("stiff", "weld"),
+        "robot.lock_mode",
+        f"must be 'stiff' or 'weld', got '{s.robot.lock_mode}'",
+    )
+    _require(
+        s.robot.lock_mode != "weld" or s.plant.discrete_contact_approximation == "sap",
+        "robot.lock_mode",
+        "'weld' locks the joint in the plant, which needs "
+        "plant.discrete_contact_approximation: sap",
+    )
+    _positive(s.robot.locked_joint_stiffness_Nm_per_rad, "robot.locked_joint_stiffness_Nm_per_rad")
+    _non_negative(s.robot.locked_joint_damping, "robot.locked_joint_damping")
+    _finite_list(s.robot.joint_friction_Nms_per_rad, 7, "robot.joint_friction_Nms_per_rad")
+    for i, c in enumerate(s.robot.joint_friction_Nms_per_rad):
+        _non_negative(c, f"robot.joint_friction_Nms_per_rad[{i}]")
+
+    t = s.tool
+    for name in (
+        "ft_sensor_mass_kg", "ft_sensor_length_m", "spindle_mass_kg", "spindle_com_m",
+        "spindle_radius_m", "tool_length_m", "disc_diameter_m", "disc_thickness_m",
+        "disc_mass_kg", "disc_hydroelastic_modulus_Pa", "disc_resolution_hint_m",
+        "disc_relaxation_time_s",
+    ):
+        _positive(getattr(t, name), f"tool.{name}")
+    for name in ("disc_dissipation_s_per_m", "disc_friction", "tangential_force_coefficient",
+                 "engagement_radius_m"):
+        _non_negative(getattr(t, name), f"tool.{name}")
+    _require(math.isfinite(t.spindle_rpm), "tool.spindle_rpm", "must be finite")
+    _require(
+        t.disc_thickness_m < t.tool_length_m, "tool.disc_thickness_m",
+        "must be shorter than tool.tool_length_m",
+    )
+    _require(
+        t.engagement_radius_m <= t.disc_diameter_m / 2, "tool.engagement_radius_m",
+        "must lie on the disc (<= disc_diameter_m / 2)",
+    )
+
+    _positive(s.ft_sensor.rate_hz, "ft_sensor.rate_hz")
+    _non_negative(s.ft_sensor.force_noise_std_N, "ft_sensor.force_noise_std_N")
+    _non_negative(s.ft_sensor.torque_noise_std_Nm, "ft_sensor.torque_noise_std_Nm")
+
+    c = s.camera
+    _positive(c.rate_hz, "camera.rate_hz")
+    _require(c.width >= 16 and c.height >= 16, "camera.width", "image must be >= 16 px")
+    _require(0 < c.fov_y_deg < 170, "camera.fov_y_deg", f"must be in (0, 170), got {c.fov_y_deg}")
+    _positive(c.d_m, "camera.d_m")
+    _finite_list(c.lateral_offset_m, 2, "camera.lateral_offset_m")
+
+    w = s.wall
+    for name in ("distance_m", "hydroelastic_modulus_Pa", "relaxation_time_s"):
+        _positive(getattr(w, name), f"wall.{name}")
+    _non_negative(w.dissipation_s_per_m, "wall.dissipation_s_per_m")
+    _non_negative(w.friction, "wall.friction")
+    _require(abs(w.yaw_deg) < 45, "wall.yaw_deg", f"must be within +-45 deg, got {w.yaw_deg}")
+    _require(abs(w.pitch_deg) < 45, "wall.pitch_deg", f"must be within +-45 deg, got {w.pitch_deg}")
+    _finite_list(w.size_m, 3, "wall.size_m")
+    for i, v in enumerate(w.size_m):
+        _positive(v, f"wall.size_m[{i}]")
+    _require(
+        w.hydroelastic in ("rigid", "compliant"), "wall.hydroelastic",
+        f"must be 'rigid' or 'compliant', got '{w.hydroelastic}'",
+    )
+    m = w.marker
+    _positive(m.side_m, "wall.marker.side_m")
+    _finite_list(m.position_m, 2, "wall.marker.position_m")
+    _require(0 <= m.texture_margin_fraction < 0.5, "wall.marker.texture_margin_fraction",
+             "must be in [0, 0.5)")
+    _require(m.id >= 0, "wall.marker.id", f"must be >= 0, got {m.id}")
+    half = np.array(w.size_m[:2]) / 2
+    _require(
+        bool(np.all(np.abs(m.position_m) + m.side_m / 2 <= half)), "wall.marker.position_m",
+        "the marker must lie on the wall face",
+    )
+
+    k = s.task
+    _positive(k.force_N, "task.force_N")
+    _positive(k.ramp_time_s, "task.ramp_time_s")
+    _require(
+        0 <= k.initial_force_N <= k.force_N, "task.initial_force_N",
+        f"must be in [0, task.force_N], got {k.initial_force_N}",
+    )
+    _require(len(k.waypoints_m) >= 1, "task.waypoints_m", "needs at least one waypoint")
+    for i, p in enumerate(k.waypoints_m):
+        _finite_list(p, 2, f"task.waypoints_m[{i}]")
+        r = t.disc_diameter_m / 2
+        _require(
+            bool(np.all(np.abs(p) + r <= half)), f"task.waypoints_m[{i}]",
+            f"{p} puts the disc off the wall face (half size {half.tolist()} m)",
+        )
+    for name in ("v_max_m_per_s", "a_max_m_per_s2", "j_max_m_per_s3", "approach_speed_m_per_s"):
+        _positive(getattr(k, name), f"task.{name}")
+    _non_negative(k.approach_overtravel_m, "task.approach_overtravel_m")
+    _non_negative(k.dwell_s, "task.dwell_s")
+
+    tr = s.transition
+    _require(
+        0 < tr.S_f_final < 1, "transition.S_f_final", f"must be in (0, 1), got {tr.S_f_final}"
+    )
+    _non_negative(tr.D_final_m, "transition.D_final_m")
+    _require(
+        tr.D_final_m < tr.D_initial_m, "transition.D_final_m",
+        f"must be < transition.D_initial_m ({tr.D_final_m} >= {tr.D_initial_m})",
+    )
+    _positive(tr.contact_force_N, "transition.contact_force_N")
+
+    g = s.gains
+    for name in ("K_Pr", "K_Dr", "k_i_Nm_per_rad"):
+        _positive(getattr(g, name), f"gains.{name}")
+    for name in ("K_PF", "d_i", "force_damping_Ns_per_m"):
+        _non_negative(getattr(g, name), f"gains.{name}")
+    _require(g.filter_samples >= 1, "gains.filter_samples", "must be >= 1")
+
+    _positive(s.control.rate_hz, "control.rate_hz")
+    _non_negative(s.control.distance_noise_std_m, "control.distance_noise_std_m")
+    _positive(s.plant.time_step, "plant.time_step")
+    _require(
+        s.plant.discrete_contact_approximation in ("sap", "lagged", "similar", "tamsi"),
+        "plant.discrete_contact_approximation",
+        f"unknown solver '{s.plant.discrete_contact_approximation}'",
+    )
+    control_period = 1.0 / s.control.rate_hz
+    ratio = control_period / s.plant.time_step
+    _require(
+        abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1, "plant.time_step",
+        f"the control period {control_period} s must be a multiple of it",
+    )
+    _non_negative(s.settle_time_s, "settle_time_s")

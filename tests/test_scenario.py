@@ -1,0 +1,101 @@
+"""Scenario loading: strict keys, typed values, validation, named scenarios."""
+
+import textwrap
+
+import pytest
+
+from grinding.kinematics import CheckPathReachable
+from grinding.scenario import DEFAULT_SCENARIO_FILE, Scenario, ScenarioError, load_scenario
+
+NAMES = ["Paper", "TiltedWall", "NearWall", "Short"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_named_scenarios_load_and_are_reachable(name):
+    s = load_scenario(name=name)
+    assert isinstance(s, Scenario)
+    CheckPathReachable(s)
+
+
+def test_paper_scenario_holds_the_papers_numbers():
+    s = load_scenario()
+    assert s.task.force_N == 80.0
+    assert (s.task.v_max_m_per_s, s.task.a_max_m_per_s2) == (0.015, 0.1)
+    assert (s.ft_sensor.rate_hz, s.control.rate_hz) == (1000.0, 500.0)
+    assert s.gains.filter_samples == 200
+    g = s.gains
+    assert (g.K_PF, g.K_Pr, g.K_Dr, g.k_i_Nm_per_rad, g.d_i) == (1.2, 1000.0, 60.0, 10.0, 1.0)
+    assert s.tool.spindle_rpm == 11000.0 and s.tool.disc_diameter_m == 0.125
+
+
+def test_variants_derive_from_paper():
+    paper, tilted, near = (load_scenario(name=n) for n in NAMES[:3])
+    assert tilted.wall.pitch_deg == 5.0 and paper.wall.pitch_deg == 0.0
+    assert near.wall.distance_m == pytest.approx(paper.wall.distance_m - 0.05)
+    assert tilted.gains == paper.gains and near.task == paper.task
+
+
+def test_override_sets_nested_fields():
+    s = load_scenario(overrides=["gains.K_Pr=500", "wall.marker.id=3", "plant.time_step=0.002"])
+    assert s.gains.K_Pr == 500.0 and s.wall.marker.id == 3 and s.plant.time_step == 0.002
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(text="gains: {K_Pr: 5, KPF: 1}"), "gains.KPF"),
+    (dict(text="tool: {spindle_rmp: 100}"), "tool.spindle_rmp"),
+    (dict(overrides=["wall.markr.id=3"]), "wall.markr"),
+    (dict(overrides=["plant.time_stepp=0.002"]), "plant.time_stepp"),
+])
+def test_misspelled_key_is_an_error_naming_it(kwargs, field):
+    with pytest.raises(ScenarioError, match=f"'{field}'"):
+        load_scenario(**kwargs)
+
+
+@pytest.mark.parametrize("override, field", [
+    ("gains.K_Pr=-1000", "gains.K_Pr"),
+    ("gains.K_Dr=0", "gains.K_Dr"),
+    ("transition.S_f_final=1.0", "transition.S_f_final"),
+    ("transition.S_f_final=0", "transition.S_f_final"),
+    ("transition.D_final_m=0.06", "transition.D_final_m"),
+    ("task.force_N=-80", "task.force_N"),
+    ("task.waypoints_m=[[0.45,0.0]]", "task.waypoints_m[0]"),
+    ("gains.K_Pr=fast", "gains.K_Pr"),
+    ("robot.initial_q_deg=[0,0]", "robot.initial_q_deg"),
+    ("robot.lock_mode=glued", "robot.lock_mode"),
+    ("wall.hydroelastic=soft", "wall.hydroelastic"),
+    ("plant.time_step=0.0015", "plant.time_step"),
+    ("ft_sensor.rate_hz=0", "ft_sensor.rate_hz"),
+])
+def test_invalid_value_is_an_error_naming_the_field(override, field):
+    with pytest.raises(ScenarioError, match=f"'{field.replace('[', '.').replace(']', '.')}"):
+        load_scenario(overrides=[override])
+
+
+def test_unreachable_path_and_impossible_force_are_named():
+    far = load_scenario(overrides=["wall.distance_m=1.5"])
+    with pytest.raises(ScenarioError, match="'task.waypoints_m.0.'.*reach"):
+        CheckPathReachable(far)
+    strong = load_scenario(overrides=["task.force_N=3000"])
+    with pytest.raises(ScenarioError, match="'task.force_N'.*joint"):
+        CheckPathReachable(strong)
+
+
+def test_missing_and_malformed_files(tmp_path):
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario(tmp_path / "none.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("Paper: {gains: [1, 2\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(bad)
+    ok = tmp_path / "ok.yaml"
+    ok.write_text(textwrap.dedent("""
+        Mine:
+          gains: {K_Pr: 800.0}
+    """))
+    with pytest.raises(ScenarioError, match="'Paper' not found.*Mine"):
+        load_scenario(ok)
+    assert load_scenario(ok, name="Mine").gains.K_Pr == 800.0
+
+
+def test_default_file_exists():
+    assert DEFAULT_SCENARIO_FILE.is_file()
