@@ -1,0 +1,1 @@
+"""Builders that compose the grinding systems into Drake diagrams."""

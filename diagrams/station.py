@@ -1,0 +1,259 @@
+"""The simulated grinding cell as one Drake diagram with named ports.
+
+The controller diagram talks to the cell only through these ports, which the
+hardware interface exports too (so it cannot tell them apart):
+
+Inputs (the KUKA joint-impedance interface, FRI 1.x):
+    joint_position_command   q_FRI, 7 [rad]
+    joint_torque_command     tau_FRI, additive torques, 7 [N.m]
+    joint_stiffness          k_j, 7 [N.m/rad]
+    joint_damping            normalised damping zeta_j, 7 [-]
+
+Outputs (what the arm, its sensors and its controller report):
+    joint_position_measured  q, 7 [rad]
+    joint_velocity_estimated qdot, 7 [rad/s]
+    joint_torque_measured    the drives' torques, 7 [N.m]
+    joint_torque_external    KUKA-style external torque, 7 [N.m]
+    ft_wrench_S              F/T sample [tx ty tz fx fy fz] in S [N.m, N]
+    camera_rgb               ImageRgba8U (only if ``camera.enabled``)
+
+Simulation-only ground truth, for metrics and figures, never wired to the
+controller (the hardware interface has none of them):
+    true_contact_force_W, true_contact_centroid_W, true_process_force_W,
+    true_disc_position_W, true_tool_axis_W, plant_state
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    Role,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, MatrixGain, RandomSource
+from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
+
+from grinding.cell_model import (
+    ARM_JOINTS,
+    AddArmAndTool,
+    AddWall,
+    JointLimits,
+    MakeArmModel,
+)
+from grinding.ft_sensor import ForceTorqueSensor
+from grinding.kuka_driver import EmulatedKukaDriver
+from grinding.process_force import GrindingProcess
+from grinding.scenario import Scenario, ScenarioError
+
+RENDERER = "vtk"
+
+
+class ExternalTorqueEstimate(LeafSystem):
+    """KUKA-style external joint torques: contact plus the process force.
+
+    tau_ext = tau_contact + J_v(Bq)^T F_process, with Bq the point where the
+    process force acts (the contact centroid) on the tool body.
+
+    .. pydrake_system::
+
+        name: ExternalTorqueEstimate
+        input_ports:
+        - state
+        - contact_torque
+        - process_force_W
+        - process_point_W
+        output_ports:
+        - joint_torque_external
+    """
+
+    def __init__(self, scenario: Scenario):
+        super().__init__()
+        self._model, handles = MakeArmModel(scenario)
+        self._context = self._model.CreateDefaultContext()
+        self._tool_frame = handles.tool_body.body_frame()
+        self._state = self.DeclareVectorInputPort("state", 14)
+        self._tau_contact = self.DeclareVectorInputPort("contact_torque", 7)
+        self._f = self.DeclareVectorInputPort("process_force_W", 3)
+        self._p = self.DeclareVectorInputPort("process_point_W", 3)
+        self.DeclareVectorOutputPort("joint_torque_external", 7, self._calc)
+
+    def _calc(self, context, output) -> None:
+        model, mc = self._model, self._context
+        model.SetPositions(mc, self._state.Eval(context)[:7])
+        world = model.world_frame()
+        p_BQ = model.CalcRelativeTransform(mc, world, self._tool_frame).inverse().multiply(
+            self._p.Eval(context))
+        J = model.CalcJacobianTranslationalVelocity(
+            mc, _JacobianWrtV(), self._tool_frame, p_BQ, world, world)
+        output.SetFromVector(self._tau_contact.Eval(context) + J.T @ self._f.Eval(context))
+
+
+def _JacobianWrtV():
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    return JacobianWrtVariable.kV
+
+
+def _CameraPose_BC(scenario: Scenario, X_BT: RigidTransform) -> RigidTransform:
+    """The camera's pose in the tool body: d behind the disc face, offset sideways.
+
+    The camera looks along Tz (Drake's camera frame: Cz forward), with Cx = Tx.
+    """
+    c = scenario.camera
+    X_TC = RigidTransform([c.lateral_offset_m[0], c.lateral_offset_m[1], -c.d_m])
+    return X_BT @ X_TC
+
+
+def CameraIntrinsics(scenario: Scenario) -> CameraInfo:
+    """The simulated camera's pinhole intrinsics (square pixels, centred)."""
+    c = scenario.camera
+    return CameraInfo(c.width, c.height, np.radians(c.fov_y_deg))
+
+
+def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
+    """Builds the simulated grinding cell.
+
+    Args:
+        scenario: A validated scenario.
+        meshcat: If given, a MeshcatVisualizer (illustration) and a
+            ContactVisualizer are added.
+
+    Returns:
+        The station diagram, named "grinding_station", with the ports listed in
+        this module's docstring. Its plant is the subsystem "plant".
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+    handles = AddArmAndTool(plant, scenario)
+    arm = handles.arm
+    X_WP = AddWall(plant, scenario)
+    for name, c in zip(ARM_JOINTS, scenario.robot.joint_friction_Nms_per_rad, strict=True):
+        plant.GetJointByName(name, arm).set_default_damping(c)
+    plant.Finalize()
+    q0 = np.radians(scenario.robot.initial_q_deg)
+    limits = JointLimits(plant, arm)
+    outside = np.flatnonzero((q0 < limits["position_lower"]) | (q0 > limits["position_upper"]))
+    if outside.size:
+        i = int(outside[0])
+        raise ScenarioError(
+            f"scenario field 'robot.initial_q_deg[{i}]': {scenario.robot.initial_q_deg[i]} "
+            "deg is outside the joint's limits"
+        )
+    plant.SetDefaultPositions(arm, q0)
+
+    # The KUKA controller's joint-impedance law, with its own dynamic model.
+    model, _ = MakeArmModel(scenario, with_tool=scenario.driver.compensate_tool_load)
+    driver = builder.AddNamedSystem("kuka_driver", EmulatedKukaDriver(model, limits["effort"]))
+    builder.Connect(plant.get_state_output_port(arm), driver.GetInputPort("state"))
+    builder.Connect(driver.GetOutputPort("actuation"), plant.get_actuation_input_port(arm))
+    for port, name in (("position_command", "joint_position_command"),
+                       ("torque_command", "joint_torque_command"),
+                       ("stiffness", "joint_stiffness"),
+                       ("damping", "joint_damping")):
+        builder.ExportInput(driver.GetInputPort(port), name)
+
+    demux = builder.AddNamedSystem("state_demux", Demultiplexer([7, 7]))
+    builder.Connect(plant.get_state_output_port(arm), demux.get_input_port())
+    builder.ExportOutput(demux.get_output_port(0), "joint_position_measured")
+    builder.ExportOutput(demux.get_output_port(1), "joint_velocity_estimated")
+    builder.ExportOutput(driver.GetOutputPort("actuation"), "joint_torque_measured")
+    builder.ExportOutput(plant.get_state_output_port(arm), "plant_state")
+
+    # Grinding process force and contact truth.
+    process = builder.AddNamedSystem("grinding_process", GrindingProcess(
+        plant, handles.tool_body, handles.tool_frame, handles.disc_geometry, X_WP,
+        scenario.tool))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    process.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(), process.GetInputPort("body_poses"))
+    builder.Connect(process.GetOutputPort("applied_spatial_force"),
+                    plant.get_applied_spatial_force_input_port())
+    for name in ("contact_force_W", "contact_centroid_W", "process_force_W",
+                 "disc_position_W", "tool_axis_W"):
+        builder.ExportOutput(process.GetOutputPort(name), "true_" + name)
+
+    external = builder.AddNamedSystem("external_torque", ExternalTorqueEstimate(scenario))
+    builder.Connect(plant.get_state_output_port(arm), external.GetInputPort("state"))
+    builder.Connect(plant.get_generalized_contact_forces_output_port(arm),
+                    external.GetInputPort("contact_torque"))
+    builder.Connect(process.GetOutputPort("process_force_W"),
+                    external.GetInputPort("process_force_W"))
+    builder.Connect(process.GetOutputPort("contact_centroid_W"),
+                    external.GetInputPort("process_point_W"))
+    builder.ExportOutput(external.get_output_port(), "joint_torque_external")
+
+    # The F/T sensor: the reaction at the sensor-tool weld, sampled, with noise.
+    ft = scenario.ft_sensor
+    ft_period = 1.0 / ft.rate_hz
+    noise = builder.AddNamedSystem(
+        "ft_noise", RandomSource(RandomDistribution.kGaussian, 6, ft_period))
+    std = np.array([ft.torque_noise_std_Nm] * 3 + [ft.force_noise_std_N] * 3)
+    noise_gain = builder.AddNamedSystem("ft_noise_gain", MatrixGain(np.diag(std)))
+    builder.Connect(noise.get_output_port(), noise_gain.get_input_port())
+    sensor = builder.AddNamedSystem(
+        "ft_sensor", ForceTorqueSensor(handles.ft_weld.index(), ft.rate_hz))
+    builder.Connect(plant.get_reaction_forces_output_port(),
+                    sensor.GetInputPort("reaction_forces"))
+    builder.Connect(noise_gain.get_output_port(), sensor.GetInputPort("noise"))
+    builder.ExportOutput(sensor.GetOutputPort("wrench_S"), "ft_wrench_S")
+
+    # The tool-mounted camera.
+    if scenario.camera.enabled:
+        scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+        core = RenderCameraCore(RENDERER, CameraIntrinsics(scenario),
+                                ClippingRange(0.01, 5.0), RigidTransform())
+        X_BC = _CameraPose_BC(scenario, handles.tool_frame.GetFixedPoseInBodyFrame())
+        rgbd = RgbdSensor(
+            plant.GetBodyFrameIdOrThrow(handles.tool_body.index()), X_BC,
+            ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(0.02, 4.5)),
+        )
+        camera = builder.AddNamedSystem(
+            "camera", RgbdSensorDiscrete(rgbd, 1.0 / scenario.camera.rate_hz, False))
+        builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+        builder.ExportOutput(camera.color_image_output_port(), "camera_rgb")
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat,
+            MeshcatVisualizerParams(role=Role.kIllustration, prefix="illustration"))
+        ContactVisualizer.AddToBuilder(
+            builder, plant, meshcat,
+            ContactVisualizerParams(newtons_per_meter=400.0, newton_meters_per_meter=20.0))
+
+    diagram = builder.Build()
+    diagram.set_name("grinding_station")
+    return diagram
+
+
+def InitializeStationContext(station: Diagram, context, scenario: Scenario) -> None:
+    """Applies what a default context cannot hold: the F/T noise seed and the weld.
+
+    Args:
+        station: From :func:`MakeGrindingStation`.
+        context: The station's context (e.g. the simulator's, via
+            ``GetMyMutableContextFromRoot``).
+        scenario: The scenario the station was built from.
+    """
+    from pydrake.common import RandomGenerator
+
+    noise = station.GetSubsystemByName("ft_noise")
+    noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
+                           RandomGenerator(scenario.ft_sensor.seed))
+    if scenario.robot.lock_mode == "weld":
+        plant = station.GetSubsystemByName("plant")
+        joint = plant.GetJointByName(ARM_JOINTS[scenario.robot.locked_joint - 1])
+        joint.Lock(plant.GetMyMutableContextFromRoot(context))

@@ -1,0 +1,323 @@
+"""The grinding cell's multibody model: the LWR 4+, its tool and the wall.
+
+One function adds each part to a ``MultibodyPlant`` from the scenario, so that
+the simulated cell, the emulated KUKA driver's dynamic model and the
+controller's model are built from the same numbers.
+
+The tool chain (see ``models/README.md``)::
+
+    flange E --weld--> ft_sensor body --weld "ft_sensor_weld" (at S)--> tool body
+                                                    (spindle + abrasive disc, face T)
+
+The F/T sensor measures the reaction at ``ft_sensor_weld``. The disc is the
+only collision geometry of the robot side: contact in the cell is disc-wall.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Box,
+    Cylinder,
+    GeometryInstance,
+    IllustrationProperties,
+    PerceptionProperties,
+    ProximityProperties,
+    RenderLabel,
+    Rgba,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    ModelInstanceIndex,
+    SpatialInertia,
+    WeldJoint,
+)
+
+from grinding.paths import resolve_model_path
+from grinding.scenario import Scenario, ScenarioError, ToolConfig, WallConfig
+
+ARM_JOINTS = [f"lwr_joint_{i}" for i in range(1, 8)]
+BASE_LINK = "lwr_base_link"
+FLANGE = "lwr_flange"
+FT_WELD = "ft_sensor_weld"
+
+
+@dataclass
+class CellHandles:
+    """What the builders need to find in a plant built by :func:`AddArmAndTool`."""
+
+    arm: ModelInstanceIndex
+    tool_instance: ModelInstanceIndex
+    flange_frame: object
+    sensor_frame: object  # S
+    tool_frame: object  # T (disc face centre)
+    wrist_frame: object  # the wrist centre (joint 6 axis), Eq. 1's point
+    tool_body: object
+    sensor_body: object
+    ft_weld: object
+    disc_geometry: object | None
+
+
+def AddArm(plant: MultibodyPlant, scenario: Scenario) -> ModelInstanceIndex:
+    """Adds the LWR 4+ from its URDF and welds its base to the world."""
+    path = resolve_model_path(scenario.robot.model_file)
+    if not path.is_file():
+        raise ScenarioError(f"scenario field 'robot.model_file': file not found: {path}")
+    try:
+        (arm,) = Parser(plant, "arm").AddModels(str(path))
+    except Exception as e:  # Drake's parser errors are long; keep the first line.
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ScenarioError(
+            f"scenario field 'robot.model_file': cannot load {path}: {first}"
+        ) from None
+    for name in ARM_JOINTS:
+        if not plant.HasJointNamed(name, arm):
+            raise ScenarioError(
+                f"scenario field 'robot.model_file': {path} has no joint '{name}'"
+            )
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_LINK, arm))
+    return arm
+
+
+def _tool_spatial_inertia(tool: ToolConfig) -> SpatialInertia:
+    """Spindle and disc as one body, about the body origin (S), in S."""
+    axis = np.array([0.0, 0.0, 1.0])
+    spindle_len = tool.tool_length_m - tool.disc_thickness_m
+    spindle = SpatialInertia.SolidCylinderWithMass(
+        tool.spindle_mass_kg, tool.spindle_radius_m, spindle_len, axis
+    )
+    spindle = spindle.Shift([0.0, 0.0, -tool.spindle_com_m])
+    disc = SpatialInertia.SolidCylinderWithMass(
+        tool.disc_mass_kg, tool.disc_diameter_m / 2, tool.disc_thickness_m, axis
+    )
+    disc = disc.Shift([0.0, 0.0, -(tool.tool_length_m - tool.disc_thickness_m / 2)])
+    total = spindle
+    total += disc
+    return total
+
+
+def ToolMassAndCom(tool: ToolConfig) -> tuple[float, np.ndarray]:
+    """The whole tool's mass [kg] and COM past the flange along Ez [m].
+
+    The F/T sensor is included; this is the load data of the KUKA controller.
+    """
+    m_s = tool.ft_sensor_mass_kg
+    m_t = tool.spindle_mass_kg + tool.disc_mass_kg
+    com_t = _tool_spatial_inertia(tool).get_com()[2] + tool.ft_sensor_length_m
+    com = (m_s * tool.ft_sensor_length_m / 2 + m_t * com_t) / (m_s + m_t)
+    return m_s + m_t, np.array([0.0, 0.0, com])
+
+
+def AddTool(
+    plant: MultibodyPlant,
+    scenario: Scenario,
+    arm: ModelInstanceIndex,
+    with_geometry: bool = True,
+) -> CellHandles:
+    """Adds F/T sensor, spindle and disc on the flange of ``arm``.
+
+    Args:
+        plant: The plant, not yet finalized.
+        scenario: Tool masses, offsets and contact parameters.
+        arm: The arm's model instance (from :func:`AddArm`).
+        with_geometry: Register visual and collision geometry (off for the
+            controllers' internal models).
+    """
+    tool = scenario.tool
+    instance = plant.AddModelInstance("tool")
+    flange = plant.GetFrameByName(FLANGE, arm)
+    L_s = tool.ft_sensor_length_m
+
+    sensor_body = plant.AddRigidBody(
+        "ft_sensor",
+        instance,
+        SpatialInertia.SolidCylinderWithMass(
+            tool.ft_sensor_mass_kg, 0.0375, L_s, [0.0, 0.0, 1.0]
+        ).Shift([0.0, 0.0, -L_s / 2]),
+    )
+    plant.WeldFrames(flange, sensor_body.body_frame(), RigidTransform())
+    sensor_frame = plant.AddFrame(
+        FixedOffsetFrame("ft_sensor_frame", sensor_body.body_frame(),
+                         RigidTransform([0.0, 0.0, L_s]))
+    )
+    tool_body = plant.AddRigidBody("tool", instance, _tool_spatial_inertia(tool))
+    ft_weld = plant.AddJoint(
+        WeldJoint(FT_WELD, sensor_frame, tool_body.body_frame(), RigidTransform())
+    )
+    tool_frame = plant.AddFrame(
+        FixedOffsetFrame("tool_frame", tool_body.body_frame(),
+                         RigidTransform([0.0, 0.0, tool.tool_length_m]))
+    )
+    # The wrist centre: the joint-6 axis point, 0.078 m behind the flange.
+    link7 = plant.GetBodyByName("lwr_link_7", arm)
+    X_L7E = plant.GetFrameByName(FLANGE, arm).GetFixedPoseInBodyFrame()
+    wrist_frame = plant.AddFrame(
+        FixedOffsetFrame(
+            "wrist_centre", link7.body_frame(),
+            X_L7E @ RigidTransform([0.0, 0.0, -WRIST_TO_FLANGE_M]),
+        )
+    )
+
+    disc_geometry = None
+    if with_geometry:
+        grey = np.array([0.3, 0.3, 0.32, 1.0])
+        plant.RegisterVisualGeometry(
+            sensor_body, RigidTransform([0, 0, L_s / 2]), Cylinder(0.0375, L_s),
+            "ft_sensor_visual", np.array([0.75, 0.75, 0.78, 1.0]),
+        )
+        spindle_len = tool.tool_length_m - tool.disc_thickness_m
+        plant.RegisterVisualGeometry(
+            tool_body, RigidTransform([0, 0, spindle_len / 2]),
+            Cylinder(tool.spindle_radius_m, spindle_len), "spindle_visual", grey,
+        )
+        X_BD = RigidTransform([0, 0, tool.tool_length_m - tool.disc_thickness_m / 2])
+        disc_shape = Cylinder(tool.disc_diameter_m / 2, tool.disc_thickness_m)
+        plant.RegisterVisualGeometry(
+            tool_body, X_BD, disc_shape, "disc_visual", np.array([0.55, 0.35, 0.2, 1.0])
+        )
+        props = ProximityProperties()
+        AddContactMaterial(
+            dissipation=tool.disc_dissipation_s_per_m,
+            point_stiffness=None,
+            friction=CoulombFriction(tool.disc_friction, tool.disc_friction),
+            properties=props,
+        )
+        props.AddProperty("material", "relaxation_time", tool.disc_relaxation_time_s)
+        AddCompliantHydroelasticProperties(
+            tool.disc_resolution_hint_m, tool.disc_hydroelastic_modulus_Pa, props
+        )
+        disc_geometry = plant.RegisterCollisionGeometry(
+            tool_body, X_BD, disc_shape, "disc_collision", props
+        )
+
+    return CellHandles(
+        arm=arm, tool_instance=instance, flange_frame=flange,
+        sensor_frame=sensor_frame, tool_frame=tool_frame, wrist_frame=wrist_frame,
+        tool_body=tool_body, sensor_body=sensor_body, ft_weld=ft_weld,
+        disc_geometry=disc_geometry,
+    )
+
+
+WRIST_TO_FLANGE_M = 0.078
+
+# The wall face's axes before tilt: Pz = -Wx (toward the robot), Py = Wz (up),
+# Px = Py x Pz = -Wy.
+R_WP_UNTILTED = RotationMatrix(np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+
+
+def WallFacePose(wall: WallConfig) -> RigidTransform:
+    """X_WP: the wall face frame P in the world (yaw about Wz, pitch about Px)."""
+    R = (
+        RotationMatrix.MakeZRotation(np.radians(wall.yaw_deg))
+        @ R_WP_UNTILTED
+        @ RotationMatrix.MakeXRotation(np.radians(wall.pitch_deg))
+    )
+    return RigidTransform(R, [wall.distance_m, wall.lateral_m, wall.height_m])
+
+
+def AddWall(plant: MultibodyPlant, scenario: Scenario, with_marker: bool = True):
+    """Adds the wall (welded to the world) and its ArUco marker; returns X_WP."""
+    wall = scenario.wall
+    X_WP = WallFacePose(wall)
+    w, h, thick = wall.size_m
+    X_WB = X_WP @ RigidTransform([0.0, 0.0, -thick / 2])
+    box = Box(w, h, thick)
+    props = ProximityProperties()
+    AddContactMaterial(
+        dissipation=wall.dissipation_s_per_m, point_stiffness=None,
+        friction=CoulombFriction(wall.friction, wall.friction), properties=props,
+    )
+    props.AddProperty("material", "relaxation_time", wall.relaxation_time_s)
+    if wall.hydroelastic == "rigid":
+        AddRigidHydroelasticProperties(props)
+    else:
+        AddCompliantHydroelasticProperties(thick, wall.hydroelastic_modulus_Pa, props)
+    world = plant.world_body()
+    plant.RegisterCollisionGeometry(world, X_WB, box, "wall_collision", props)
+    plant.RegisterVisualGeometry(world, X_WB, box, "wall_visual",
+                                 np.array([0.78, 0.76, 0.72, 1.0]))
+    if with_marker:
+        AddMarkerVisual(plant, scenario, X_WP)
+    return X_WP
+
+
+def AddMarkerVisual(plant: MultibodyPlant, scenario: Scenario, X_WP: RigidTransform):
+    """Registers the textured ArUco marker as a thin box on the wall face."""
+    from grinding.aruco_marker import EnsureMarkerTexture
+
+    marker = scenario.wall.marker
+    texture = EnsureMarkerTexture(marker)
+    outer = marker.side_m / (1.0 - 2.0 * marker.texture_margin_fraction)
+    thickness = 0.001
+    # The texture's image x runs along Px and its rows run down (-Py).
+    X_PM = RigidTransform([marker.position_m[0], marker.position_m[1], thickness / 2])
+    instance = GeometryInstance(X_WP @ X_PM, Box(outer, outer, thickness), "aruco_marker")
+    white = Rgba(1, 1, 1, 1)
+    perception = PerceptionProperties()
+    perception.AddProperty("phong", "diffuse", white)
+    perception.AddProperty("phong", "diffuse_map", str(texture))
+    perception.AddProperty("label", "id", RenderLabel(int(plant.world_body().index())))
+    illustration = IllustrationProperties()
+    illustration.AddProperty("phong", "diffuse", white)
+    instance.set_perception_properties(perception)
+    instance.set_illustration_properties(illustration)
+    plant.RegisterVisualGeometry(plant.world_body(), instance)
+
+
+def AddArmAndTool(plant: MultibodyPlant, scenario: Scenario, with_geometry: bool = True):
+    """Adds the arm and its tool; returns :class:`CellHandles`."""
+    arm = AddArm(plant, scenario)
+    return AddTool(plant, scenario, arm, with_geometry=with_geometry)
+
+
+def MakeArmModel(scenario: Scenario, with_tool: bool = True):
+    """A finalized continuous plant of the arm (and tool) for model-based blocks.
+
+    This is the dynamic model that the emulated KUKA controller and our own
+    controller evaluate: no wall, no geometry.
+
+    Returns:
+        (plant, handles) where handles is a :class:`CellHandles` (its tool
+        fields are None when ``with_tool`` is False).
+    """
+    plant = MultibodyPlant(0.0)
+    arm = AddArm(plant, scenario)
+    if with_tool:
+        handles = AddTool(plant, scenario, arm, with_geometry=False)
+    else:
+        handles = CellHandles(
+            arm=arm, tool_instance=None, flange_frame=plant.GetFrameByName(FLANGE, arm),
+            sensor_frame=None, tool_frame=None, wrist_frame=None, tool_body=None,
+            sensor_body=None, ft_weld=None, disc_geometry=None,
+        )
+    plant.Finalize()
+    return plant, handles
+
+
+def JointLimits(plant: MultibodyPlant, arm: ModelInstanceIndex) -> dict[str, np.ndarray]:
+    """Position [rad], velocity [rad/s] and effort [N.m] limits of the 7 joints."""
+    joints = [plant.GetJointByName(n, arm) for n in ARM_JOINTS]
+    actuators = [plant.GetJointActuatorByName(n, arm) if plant.HasJointActuatorNamed(n, arm)
+                 else None for n in ARM_JOINTS]
+    effort = []
+    for joint, act in zip(joints, actuators, strict=True):
+        if act is None:
+            act = next(a for a in (plant.get_joint_actuator(i)
+                                   for i in plant.GetJointActuatorIndices(arm))
+                       if a.joint().index() == joint.index())
+        effort.append(act.effort_limit())
+    return {
+        "position_lower": np.array([j.position_lower_limits()[0] for j in joints]),
+        "position_upper": np.array([j.position_upper_limits()[0] for j in joints]),
+        "velocity": np.array([j.velocity_upper_limits()[0] for j in joints]),
+        "effort": np.array(effort),
+    }
+

@@ -1,0 +1,185 @@
+"""The grinding process's tangential force on the disc, and the contact truth.
+
+Model (documented choice; the disc does not spin in the plant). A spinning
+abrasive disc pressed on a wall with normal force N is dragged by the wall,
+against its own rim velocity, where the abrasive bites:
+
+    F_t = -c N (w x r) / |w x r|,   projected on the wall plane,
+
+with c the scenario's ``tool.tangential_force_coefficient``, w the spin axis
+(Tz, its sign from ``tool.spindle_rpm``), and r the lever from the disc
+centre to the engagement point: the contact patch's centroid offset by the
+scenario's engagement lever (``engagement_radius_m`` at
+``engagement_angle_deg`` in T), which stands for the slight tilt with which a
+grinder bites on one side of its disc. F_t is applied at the patch centroid.
+This is the lateral force of the paper's Figure 6. The Drake contact itself
+keeps a small friction coefficient: the spin makes the disc slide in every
+direction, so the wall's friction barely resists the tool's feed motion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+
+def TangentialProcessForce(
+    normal_force_N: float,
+    p_WC: np.ndarray,
+    p_WT: np.ndarray,
+    spin_axis_W: np.ndarray,
+    n_W: np.ndarray,
+    lever_W: np.ndarray,
+    coefficient: float,
+) -> np.ndarray:
+    """The grinding process's tangential force on the disc [N], in W.
+
+    Args:
+        normal_force_N: N, the wall's push on the disc along n_W (<= 0: none).
+        p_WC: the contact patch's centroid [m].
+        p_WT: the disc face's centre [m].
+        spin_axis_W: unit spin axis (right-hand rule with the rotation).
+        n_W: unit outward normal of the wall.
+        lever_W: engagement lever added to the centroid's offset [m].
+        coefficient: c, tangential over normal force.
+    """
+    if normal_force_N <= 0.0 or coefficient == 0.0:
+        return np.zeros(3)
+    r = np.asarray(p_WC) - np.asarray(p_WT) + np.asarray(lever_W)
+    r = r - n_W * float(r @ n_W)
+    t = np.cross(spin_axis_W, r)
+    t = t - n_W * float(t @ n_W)
+    norm = float(np.linalg.norm(t))
+    if norm < 1e-9:
+        return np.zeros(3)
+    return -coefficient * normal_force_N * t / norm
+
+
+class GrindingProcess(LeafSystem):
+    """Applies the process force to the tool and reports the contact's truth.
+
+    The contact results come from the plant's sampled output ports (the last
+    step's), so this block adds no algebraic loop.
+
+    .. pydrake_system::
+
+        name: GrindingProcess
+        input_ports:
+        - contact_results
+        - body_poses
+        output_ports:
+        - applied_spatial_force
+        - contact_force_W
+        - contact_centroid_W
+        - process_force_W
+        - disc_position_W
+        - tool_axis_W
+
+    ``contact_force_W`` is the wall's total force on the disc (contact only,
+    the process force excluded), ``contact_centroid_W`` the force-weighted
+    centroid of the contact (the disc centre when there is no contact).
+    ``disc_position_W`` is the disc face's centre (To) and ``tool_axis_W`` is
+    Tz. All are simulation ground truth for metrics, never controller inputs.
+    """
+
+    def __init__(self, plant, tool_body, tool_frame, disc_geometry, X_WP: RigidTransform,
+                 scenario_tool):
+        super().__init__()
+        self._disc = disc_geometry
+        self._tool_index = tool_body.index()
+        self._X_BT = tool_frame.GetFixedPoseInBodyFrame()
+        self._n_W = X_WP.rotation().matrix()[:, 2]
+        self._c = scenario_tool.tangential_force_coefficient
+        self._spin_sign = 1.0 if scenario_tool.spindle_rpm >= 0 else -1.0
+        if scenario_tool.spindle_rpm == 0:
+            self._c = 0.0
+        theta = np.radians(scenario_tool.engagement_angle_deg)
+        self._lever_T = scenario_tool.engagement_radius_m * np.array(
+            [np.cos(theta), np.sin(theta), 0.0]
+        )
+        self._contact = self.DeclareAbstractInputPort(
+            "contact_results", Value(ContactResults())
+        )
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", Value([RigidTransform()] * plant.num_bodies())
+        )
+        cache = self.DeclareCacheEntry(
+            "process",
+            ValueProducer(allocate=Value(np.zeros(15)).Clone, calc=self._calc_process),
+            prerequisites_of_calc={self.all_input_ports_ticket()},
+        )
+        self._cache = cache
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force", lambda: Value([ExternallyAppliedSpatialForce()]),
+            self._calc_applied, prerequisites_of_calc={cache.ticket()},
+        )
+        for i, name in enumerate(("contact_force_W", "contact_centroid_W",
+                                  "process_force_W", "disc_position_W", "tool_axis_W")):
+            self.DeclareVectorOutputPort(
+                name, 3, lambda context, out, i=i: out.SetFromVector(
+                    self._cache.Eval(context)[3 * i:3 * i + 3]),
+                prerequisites_of_calc={cache.ticket()},
+            )
+
+    def _disc_contact(self, results: ContactResults):
+        """Total force of the wall on the disc and its force-weighted centroid."""
+        F = np.zeros(3)
+        weighted = np.zeros(3)
+        weight = 0.0
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            if self._disc == surface.id_M():
+                f = np.asarray(info.F_Ac_W().translational())
+            elif self._disc == surface.id_N():
+                f = -np.asarray(info.F_Ac_W().translational())
+            else:
+                continue
+            F += f
+            w = abs(float(f @ self._n_W))
+            weighted += w * np.asarray(surface.centroid())
+            weight += w
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            pair = info.point_pair()
+            if self._disc == pair.id_A:
+                f = -np.asarray(info.contact_force())
+            elif self._disc == pair.id_B:
+                f = np.asarray(info.contact_force())
+            else:
+                continue
+            F += f
+            w = abs(float(f @ self._n_W))
+            weighted += w * np.asarray(info.contact_point())
+            weight += w
+        return F, (weighted / weight if weight > 0 else None)
+
+    def _calc_process(self, context, value) -> None:
+        results = self._contact.Eval(context)
+        X_WB = self._poses.Eval(context)[self._tool_index]
+        X_WT = X_WB @ self._X_BT
+        p_WT = X_WT.translation()
+        F_contact, centroid = self._disc_contact(results)
+        if centroid is None:
+            centroid = p_WT
+        N = float(F_contact @ self._n_W)
+        R_WT = X_WT.rotation().matrix()
+        z_W = R_WT[:, 2]
+        f = TangentialProcessForce(
+            N, centroid, p_WT, self._spin_sign * z_W, self._n_W, R_WT @ self._lever_T,
+            self._c,
+        )
+        value.set_value(np.concatenate([F_contact, centroid, f, p_WT, z_W]))
+
+    def _calc_applied(self, context, output) -> None:
+        data = self._cache.Eval(context)
+        X_WB = self._poses.Eval(context)[self._tool_index]
+        force = ExternallyAppliedSpatialForce()
+        force.body_index = self._tool_index
+        force.p_BoBq_B = X_WB.inverse().multiply(data[3:6])
+        force.F_Bq_W = SpatialForce(np.zeros(3), data[6:9])
+        output.set_value([force])

@@ -1,0 +1,264 @@
+"""The simulated grinding cell: ports, the emulated KUKA driver, F/T, contact, camera."""
+
+import numpy as np
+import pytest
+from conftest import contact_pose, quiet_scenario
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+from pydrake.systems.analysis import Simulator
+
+from diagrams.station import InitializeStationContext, MakeGrindingStation
+from grinding.aruco_marker import DetectMarkerIds
+from grinding.cell_model import ARM_JOINTS, MakeArmModel, WallFacePose
+from grinding.ft_sensor import WrenchOnSensor
+from grinding.kuka_driver import EmulatedKukaDriver, JointImpedanceTorque
+
+G = np.array([0.0, 0.0, -9.81])
+INPUTS = ["joint_position_command", "joint_torque_command", "joint_stiffness",
+          "joint_damping"]
+OUTPUTS = ["joint_position_measured", "joint_velocity_estimated", "joint_torque_measured",
+           "joint_torque_external", "ft_wrench_S"]
+
+
+def _start(scenario, q_cmd, tau=None, k=None, zeta=None):
+    station = MakeGrindingStation(scenario)
+    context = station.CreateDefaultContext()
+    InitializeStationContext(station, context, scenario)
+    fixed = dict(zip(INPUTS, (q_cmd, np.zeros(7) if tau is None else tau,
+                              np.zeros(7) if k is None else k,
+                              np.zeros(7) if zeta is None else zeta), strict=True))
+    for name, value in fixed.items():
+        station.GetInputPort(name).FixValue(context, value)
+    return station, context, Simulator(station, context)
+
+
+def _tool_mass(scenario):
+    return scenario.tool.spindle_mass_kg + scenario.tool.disc_mass_kg
+
+
+def test_ports_are_named_as_the_hardware_interface():
+    s = quiet_scenario("camera.enabled=true")
+    station = MakeGrindingStation(s)
+    for name in INPUTS:
+        assert station.GetInputPort(name).size() == 7
+    for name in OUTPUTS:
+        assert station.HasOutputPort(name)
+    assert station.GetOutputPort("ft_wrench_S").size() == 6
+    assert station.HasOutputPort("camera_rgb")
+    assert not MakeGrindingStation(quiet_scenario()).HasOutputPort("camera_rgb")
+
+
+def test_joint_impedance_law_by_hand():
+    q, v = np.full(7, 0.1), np.full(7, -0.2)
+    q_cmd, tau_ff = np.full(7, 0.3), np.arange(7.0)
+    k, zeta, M = np.full(7, 50.0), np.full(7, 0.5), np.full(7, 2.0)
+    g = np.linspace(-1, 1, 7)
+    expected = 50 * 0.2 - 2 * 0.5 * np.sqrt(50 * 2.0) * (-0.2) + tau_ff + g
+    got = JointImpedanceTorque(q, v, q_cmd, tau_ff, k, zeta, M, g)
+    assert np.allclose(got, expected)
+
+
+def test_driver_compensates_gravity_of_its_model():
+    s = quiet_scenario()
+    model, _ = MakeArmModel(s)
+    effort = np.full(7, 1e4)
+    dut = EmulatedKukaDriver(model, effort)
+    context = dut.CreateDefaultContext()
+    q = np.radians(s.robot.initial_q_deg)
+    v = np.linspace(-0.1, 0.1, 7)
+    dut.GetInputPort("state").FixValue(context, np.concatenate([q, v]))
+    dut.GetInputPort("position_command").FixValue(context, q + 0.01)
+    dut.GetInputPort("torque_command").FixValue(context, np.full(7, 0.5))
+    k, zeta = np.full(7, 100.0), np.full(7, 0.7)
+    dut.GetInputPort("stiffness").FixValue(context, k)
+    dut.GetInputPort("damping").FixValue(context, zeta)
+    tau = dut.GetOutputPort("actuation").Eval(context)
+    # Independent: gravity compensation from inverse dynamics at zero
+    # velocity and acceleration (tau_id = -tau_g), damping from M's diagonal.
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, q)
+    forces = MultibodyForces(model)
+    model.CalcForceElementsContribution(mc, forces)  # gravity
+    g_comp = model.CalcInverseDynamics(mc, np.zeros(7), forces)
+    M = model.CalcMassMatrixViaInverseDynamics(mc)
+    expected = k * 0.01 - 2 * zeta * np.sqrt(k * np.diag(M)) * v + 0.5 + g_comp
+    assert np.allclose(tau, expected)
+    # Saturation at the torque limits.
+    dut_limited = EmulatedKukaDriver(model, np.full(7, 1.0))
+    c2 = dut_limited.CreateDefaultContext()
+    for port in ("state", "position_command", "torque_command", "stiffness", "damping"):
+        dut_limited.GetInputPort(port).FixValue(c2, dut.GetInputPort(port).Eval(context))
+    assert np.all(np.abs(dut_limited.GetOutputPort("actuation").Eval(c2)) <= 1.0)
+
+
+def test_arm_holds_its_pose_with_gravity_compensated_by_the_driver():
+    """Zero joint stiffness: only the driver's f_dyn holds the arm up."""
+    s = quiet_scenario()
+    q0 = np.radians(s.robot.initial_q_deg)
+    station, context, sim = _start(s, q0)
+    p0 = station.GetOutputPort("true_disc_position_W").Eval(context).copy()
+    sim.AdvanceTo(2.0)
+    p1 = station.GetOutputPort("true_disc_position_W").Eval(context)
+    assert np.linalg.norm(p1 - p0) < 1e-3
+    # The same without the driver's compensation falls: the test can fail.
+    station, context, sim = _start(quiet_scenario(), q0)
+    station.GetInputPort("joint_torque_command").FixValue(
+        context, -_GravityCompensation(s, q0))
+    sim.AdvanceTo(0.3)
+    p2 = station.GetOutputPort("true_disc_position_W").Eval(context)
+    assert np.linalg.norm(p2 - p0) > 0.01
+
+
+def _GravityCompensation(s, q):
+    model, _ = MakeArmModel(s)
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, q)
+    return -model.CalcGravityGeneralizedForces(mc)
+
+
+def test_uncompensated_tool_sags_by_its_gravity_over_the_stiffness():
+    s = quiet_scenario("driver.compensate_tool_load=false")
+    q0 = np.radians(s.robot.initial_q_deg)
+    # Stiff positioning joints, softer wrist: the driver's law is explicit in
+    # the plant's step, so k / M_jj must stay well below (2 / time_step)^2.
+    k = np.array([3000.0, 3000.0, 3000.0, 3000.0, 300.0, 300.0, 30.0])
+    station, context, sim = _start(s, q0, k=k, zeta=np.full(7, 1.0))
+    sim.AdvanceTo(2.0)
+    q = station.GetOutputPort("joint_position_measured").Eval(context)
+    # Independent: the tool's gravity torque at q0 is the spring's k (q0 - q).
+    arm, _ = MakeArmModel(s, with_tool=False)
+    full, _ = MakeArmModel(s)
+    ca, cf = arm.CreateDefaultContext(), full.CreateDefaultContext()
+    arm.SetPositions(ca, q)
+    full.SetPositions(cf, q)
+    tau_tool = full.CalcGravityGeneralizedForces(cf) - arm.CalcGravityGeneralizedForces(ca)
+    assert np.abs(tau_tool).max() > 1.0
+    assert np.allclose(k * (q0 - q), -tau_tool, atol=0.02)
+
+
+def test_ft_sensor_reads_the_tool_weight_at_rest():
+    s = quiet_scenario()
+    q0 = np.radians(s.robot.initial_q_deg)
+    station, context, sim = _start(s, q0, k=np.full(7, 500.0), zeta=np.full(7, 1.0))
+    sim.AdvanceTo(0.5)
+    w = station.GetOutputPort("ft_wrench_S").Eval(context)
+    model, h = MakeArmModel(s)
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, station.GetOutputPort("joint_position_measured").Eval(context))
+    X_WS = model.CalcRelativeTransform(mc, model.world_frame(), h.sensor_frame)
+    # Independent: the tool (spindle + disc) hangs on S: its weight, and the
+    # moment of its weight about So.
+    m = _tool_mass(s)
+    f_W = X_WS.rotation() @ w[3:]
+    assert np.allclose(f_W, m * G, atol=0.05)
+    p_SoTcm_W = X_WS.rotation() @ np.array([0, 0, _tool_com_past_S(s)])
+    assert np.allclose(X_WS.rotation() @ w[:3], np.cross(p_SoTcm_W, m * G), atol=0.01)
+    assert np.allclose(WrenchOnSensor(np.ones(6)), -np.ones(6))
+
+
+def _tool_com_past_S(s):
+    t = s.tool
+    m_sp, m_d = t.spindle_mass_kg, t.disc_mass_kg
+    return (m_sp * t.spindle_com_m + m_d * (t.tool_length_m - t.disc_thickness_m / 2)) / (
+        m_sp + m_d)
+
+
+def test_ft_noise_has_the_scenario_std():
+    s = quiet_scenario("ft_sensor.force_noise_std_N=2.0", "ft_sensor.torque_noise_std_Nm=0")
+    q0 = np.radians(s.robot.initial_q_deg)
+    station, context, sim = _start(s, q0, k=np.full(7, 500.0), zeta=np.full(7, 1.0))
+    samples = []
+    for i in range(1, 401):
+        sim.AdvanceTo(0.2 + i * 1e-3)
+        samples.append(station.GetOutputPort("ft_wrench_S").Eval(context)[3:].copy())
+    samples = np.array(samples)
+    std = samples.std(axis=0)
+    assert np.all((std > 1.6) & (std < 2.4))
+
+
+@pytest.mark.parametrize("solver", ["sap", "lagged"])
+def test_pressing_flat_on_the_wall_gives_the_force(solver):
+    """A feed-forward push of F along -n through the driver; no process force."""
+    F = 80.0
+    s = quiet_scenario("tool.tangential_force_coefficient=0",
+                       f"plant.discrete_contact_approximation={solver}")
+    q_c = contact_pose(s)
+    s.robot.initial_q_deg = list(np.degrees(q_c))
+    model, h = MakeArmModel(s)
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, q_c)
+    W = model.world_frame()
+    J = model.CalcJacobianTranslationalVelocity(mc, JacobianWrtVariable.kV, h.tool_frame,
+                                                np.zeros(3), W, W)
+    n = WallFacePose(s.wall).rotation().matrix()[:, 2]
+    k = np.array([300, 300, 2000, 300, 10, 10, 10.0])
+    station, context, sim = _start(s, q_c, tau=J.T @ (-F * n), k=k, zeta=np.full(7, 0.7))
+    m = _tool_mass(s)
+    N_contact, N_ft = [], []
+    for t in np.arange(0.005, 1.5001, 0.005):
+        sim.AdvanceTo(t)
+        N_contact.append(station.GetOutputPort("true_contact_force_W").Eval(context) @ n)
+        w = station.GetOutputPort("ft_wrench_S").Eval(context)
+        model.SetPositions(mc, station.GetOutputPort("joint_position_measured").Eval(context))
+        R_WS = model.CalcRelativeTransform(mc, W, h.sensor_frame).rotation()
+        # The sensor carries the wall's push plus the tool's weight.
+        N_ft.append((R_WS @ w[3:] - m * G) @ n)
+    N_contact, N_ft = np.array(N_contact), np.array(N_ft)
+    settled = slice(100, None)  # after 0.5 s
+    assert np.all(np.abs(N_contact[settled] - F) < 0.02 * F)
+    assert np.all(np.abs(N_ft[settled] - F) < 0.02 * F)
+    # Never a loss of contact, no bounce: the force stays well above zero.
+    assert N_contact.min() > 0.5 * F
+    assert np.ptp(N_contact[settled]) < 0.01 * F
+
+
+def test_process_force_is_tangential_with_the_scenario_coefficient():
+    s = quiet_scenario()
+    q_c = contact_pose(s)
+    s.robot.initial_q_deg = list(np.degrees(q_c))
+    model, h = MakeArmModel(s)
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, q_c)
+    W = model.world_frame()
+    J = model.CalcJacobianTranslationalVelocity(mc, JacobianWrtVariable.kV, h.tool_frame,
+                                                np.zeros(3), W, W)
+    n = WallFacePose(s.wall).rotation().matrix()[:, 2]
+    k = np.array([2000, 2000, 2000, 2000, 10, 10, 10.0])
+    station, context, sim = _start(s, q_c, tau=J.T @ (-80.0 * n), k=k, zeta=np.full(7, 0.7))
+    sim.AdvanceTo(0.5)
+    N = station.GetOutputPort("true_contact_force_W").Eval(context) @ n
+    f = station.GetOutputPort("true_process_force_W").Eval(context)
+    assert N > 40
+    assert abs(f @ n) < 1e-9
+    assert np.linalg.norm(f) == pytest.approx(s.tool.tangential_force_coefficient * N, rel=0.02)
+    # Direction: opposite to the rim velocity at the engagement point.
+    axis = station.GetOutputPort("true_tool_axis_W").Eval(context)
+    R_WT = model.CalcRelativeTransform(mc, W, h.tool_frame).rotation()
+    th = np.radians(s.tool.engagement_angle_deg)
+    lever = R_WT @ (s.tool.engagement_radius_m * np.array([np.cos(th), np.sin(th), 0]))
+    assert f @ np.cross(axis, lever) < 0
+
+
+def test_weld_mode_locks_the_redundant_joint():
+    s = quiet_scenario("robot.lock_mode=weld")
+    q0 = np.radians(s.robot.initial_q_deg)
+    push = np.zeros(7)
+    push[2] = 20.0  # would spin E1 if it were free
+    station, context, sim = _start(s, q0, tau=push)
+    sim.AdvanceTo(0.5)
+    q = station.GetOutputPort("joint_position_measured").Eval(context)
+    assert q[2] == pytest.approx(q0[2], abs=1e-9)
+    assert ARM_JOINTS[2] == "lwr_joint_3"
+
+
+def test_camera_sees_the_marker():
+    s = quiet_scenario("camera.enabled=true")
+    q0 = np.radians(s.robot.initial_q_deg)
+    station, context, sim = _start(s, q0)
+    sim.AdvanceTo(0.05)
+    image = station.GetOutputPort("camera_rgb").Eval(context)
+    rgb = np.asarray(image.data)[..., :3]
+    assert rgb.shape == (s.camera.height, s.camera.width, 3)
+    assert DetectMarkerIds(rgb, s.wall.marker.dictionary) == [s.wall.marker.id]
+    # The detector is not fooled by a wall without the marker.
+    blank = np.full_like(rgb, 200)
+    assert DetectMarkerIds(blank, s.wall.marker.dictionary) == []
