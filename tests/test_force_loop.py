@@ -1,0 +1,324 @@
+"""Tests of the force loop (Eq. 7, 13) and the moving-average filter."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+
+from grinding.force_loop import (
+    ForceCommand,
+    ForceLoop,
+    ForceReference,
+    MovingAverageFilter,
+    MovingAverageStep,
+)
+
+# Paper's values: 80 N final force, 500 Hz loop, 1000 Hz sensor, n = 200.
+F_FINAL_N, W_S, F_0_N = 80.0, 1.0, 10.0
+K_PF, D_F = 1.2, 3000.0  # [-], [N.s/m]
+LOOP_HZ, SENSOR_HZ, N_SAMPLES = 500.0, 1000.0, 200
+
+
+# --- ForceReference (Eq. 13) -------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "t, expected",
+    [
+        (0.0, 0.0),
+        (2.0, 0.0),  # t <= t_impact.
+        (2.25, 10.0 + 70.0 * 0.25),
+        (2.5, 45.0),
+        (3.0, 80.0),  # t = t_impact + w: end of the ramp.
+        (3.5, 80.0),
+        (100.0, 80.0),
+    ],
+)
+def test_reference_piecewise(t, expected):
+    assert ForceReference(t, 2.0, F_FINAL_N, W_S, F_0_N) == pytest.approx(expected)
+
+
+def test_reference_zero_before_impact():
+    for t in [0.0, 1.0, 1e6]:
+        assert ForceReference(t, math.inf, F_FINAL_N, W_S, F_0_N) == 0.0
+
+
+def test_reference_ramp_slope():
+    t_impact = 0.7
+    t1, t2 = t_impact + 0.2 * W_S, t_impact + 0.9 * W_S
+    F1 = ForceReference(t1, t_impact, F_FINAL_N, W_S, F_0_N)
+    F2 = ForceReference(t2, t_impact, F_FINAL_N, W_S, F_0_N)
+    assert (F2 - F1) / (t2 - t1) == pytest.approx((F_FINAL_N - F_0_N) / W_S)
+    # Just after the impact the ramp starts at F_0 (Eq. 13).
+    assert ForceReference(t_impact + 1e-12, t_impact, F_FINAL_N, W_S, F_0_N) == (
+        pytest.approx(F_0_N)
+    )
+
+
+def test_reference_continuous_at_ramp_end():
+    t_impact = 0.7
+    t_end = t_impact + W_S
+    for h in [1e-6, 1e-9]:
+        left = ForceReference(t_end - h, t_impact, F_FINAL_N, W_S, F_0_N)
+        right = ForceReference(t_end + h, t_impact, F_FINAL_N, W_S, F_0_N)
+        assert left == pytest.approx(F_FINAL_N, abs=100 * h)
+        assert right == F_FINAL_N
+
+
+def test_reference_equals_paper_when_F0_is_zero():
+    t_impact, r_f = 0.5, F_FINAL_N / W_S  # The paper's r_f.
+    for t in np.linspace(t_impact, t_impact + W_S, 11)[1:]:
+        paper = r_f * (t - t_impact) + 0.0
+        assert ForceReference(t, t_impact, F_FINAL_N, W_S, 0.0) == pytest.approx(paper)
+
+
+def test_reference_invalid():
+    with pytest.raises(ValueError, match="^w must"):
+        ForceReference(1.0, 0.0, F_FINAL_N, -1.0, F_0_N)
+    with pytest.raises(ValueError, match="t_impact"):
+        ForceReference(1.0, math.nan, F_FINAL_N, W_S, F_0_N)
+
+
+# --- ForceCommand (Eq. 7) ----------------------------------------------------
+
+
+def test_command_by_hand():
+    # F_cmd = F_d + K_PF (F_d - F_res): 80 + 1.2 * (80 - 70) = 92 N.
+    assert ForceCommand(80.0, 70.0, 1.2) == pytest.approx(92.0)
+    # Pressing harder than desired lowers the command: 80 + 1.2 * (80 - 90) = 68.
+    assert ForceCommand(80.0, 90.0, 1.2) == pytest.approx(68.0)
+    # Before impact: F_d = 0 gives -K_PF F_res.
+    assert ForceCommand(0.0, 5.0, 1.2) == pytest.approx(-6.0)
+
+
+def test_command_damping_sign():
+    undamped = ForceCommand(80.0, 70.0, 1.2)
+    # Moving toward the wall (v_n > 0) lowers the command by D_f v_n.
+    toward = ForceCommand(80.0, 70.0, 1.2, D_f=3000.0, v_n=0.01)
+    away = ForceCommand(80.0, 70.0, 1.2, D_f=3000.0, v_n=-0.01)
+    assert toward == pytest.approx(undamped - 30.0)
+    assert away == pytest.approx(undamped + 30.0)
+    # D_f = 0: the paper's law, whatever v_n.
+    assert ForceCommand(80.0, 70.0, 1.2, D_f=0.0, v_n=0.3) == undamped
+
+
+def test_command_invalid():
+    with pytest.raises(ValueError, match="K_PF"):
+        ForceCommand(80.0, 70.0, -1.0)
+    with pytest.raises(ValueError, match="D_f"):
+        ForceCommand(80.0, 70.0, 1.2, D_f=-1.0)
+
+
+# --- MovingAverageStep -------------------------------------------------------
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    n=st.integers(1, 12),
+    samples=st.lists(
+        st.one_of(st.floats(-1e3, 1e3), st.just(math.nan)), min_size=1, max_size=40
+    ),
+)
+def test_step_equals_mean_of_last_n_finite_samples(n, samples):
+    buffer, index, count = np.zeros(n), 0, 0
+    kept = []
+    for s in samples:
+        buffer, index, count, mean = MovingAverageStep(buffer, index, count, s)
+        if not math.isnan(s):
+            kept.append(s)
+        expected = sum(kept[-n:]) / len(kept[-n:]) if kept else 0.0
+        assert mean == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        assert count == min(len(kept), n)
+
+
+# --- MovingAverageFilter -----------------------------------------------------
+
+
+def _MakeFilter(n=N_SAMPLES, value=0.0):
+    dut = MovingAverageFilter(n, SENSOR_HZ)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    dut.GetInputPort("F_measured").FixValue(context, [value])
+    simulator.Initialize()
+    return dut, simulator, context
+
+
+def _AdvanceSamples(simulator, k):
+    """Advances to just before the sample with index k (samples at k / rate)."""
+    simulator.AdvanceTo((k - 0.5) / SENSOR_HZ)
+
+
+def _Filtered(dut, context):
+    return float(dut.GetOutputPort("F_filtered").Eval(context)[0])
+
+
+def test_filter_step_response():
+    A = 80.0
+    dut, simulator, context = _MakeFilter(value=0.0)
+    _AdvanceSamples(simulator, N_SAMPLES)  # A full buffer of zeros.
+    assert _Filtered(dut, context) == 0.0
+    dut.GetInputPort("F_measured").FixValue(context, [A])
+    for j in [1, 50, 100, N_SAMPLES - 1]:
+        _AdvanceSamples(simulator, N_SAMPLES + j)
+        assert _Filtered(dut, context) == pytest.approx(A * j / N_SAMPLES, rel=1e-12)
+        assert _Filtered(dut, context) < A
+    _AdvanceSamples(simulator, 2 * N_SAMPLES)
+    assert _Filtered(dut, context) == A  # Exactly, after n samples.
+    _AdvanceSamples(simulator, 3 * N_SAMPLES)
+    assert _Filtered(dut, context) == A
+
+
+def test_filter_first_samples_not_diluted():
+    A = 80.0
+    dut, simulator, context = _MakeFilter(value=A)
+    assert _Filtered(dut, context) == 0.0  # No sample yet.
+    for k in [1, 2, 10, N_SAMPLES // 2]:
+        _AdvanceSamples(simulator, k)
+        assert _Filtered(dut, context) == A
+    # The mean of the first k samples of 1, 2, ...
+    dut, simulator, context = _MakeFilter(n=10)
+    for k in range(1, 6):
+        dut.GetInputPort("F_measured").FixValue(context, [float(k)])
+        _AdvanceSamples(simulator, k)
+        assert _Filtered(dut, context) == pytest.approx((k + 1) / 2.0)
+
+
+def test_filter_ramp_lags_by_half_window():
+    # For x_k = k the mean of the last n samples is k - (n - 1) / 2.
+    n = 20
+    dut, simulator, context = _MakeFilter(n=n)
+    for k in range(3 * n):
+        dut.GetInputPort("F_measured").FixValue(context, [float(k)])
+        _AdvanceSamples(simulator, k + 1)
+        if k >= n - 1:
+            assert _Filtered(dut, context) == pytest.approx(k - (n - 1) / 2.0)
+
+
+def test_filter_skips_nan():
+    dut, simulator, context = _MakeFilter(n=4)
+    k = 0
+    for x in [1.0, 2.0, math.nan, math.nan, 3.0, 4.0, 5.0]:
+        dut.GetInputPort("F_measured").FixValue(context, [x])
+        k += 1
+        _AdvanceSamples(simulator, k)
+        y = _Filtered(dut, context)
+        if k == 2:
+            assert y == pytest.approx(1.5)
+        if k in (3, 4):
+            assert y == pytest.approx(1.5)  # NaN skipped: the mean holds.
+    # The NaNs took no slot: the last 4 finite samples are 2, 3, 4, 5.
+    assert y == pytest.approx(3.5)
+
+
+def test_filter_invalid():
+    with pytest.raises(ValueError, match="^n must"):
+        MovingAverageFilter(0, SENSOR_HZ)
+    with pytest.raises(ValueError, match="rate_hz"):
+        MovingAverageFilter(10, -1.0)
+
+
+# --- ForceLoop ---------------------------------------------------------------
+
+
+def _MakeLoop():
+    dut = ForceLoop(F_FINAL_N, W_S, F_0_N, K_PF, D_F, LOOP_HZ)
+    context = dut.CreateDefaultContext()
+    return dut, context
+
+
+def _Fix(dut, context, t_impact, F_filtered, v_normal):
+    dut.GetInputPort("t_impact").FixValue(context, [t_impact])
+    dut.GetInputPort("F_filtered").FixValue(context, [F_filtered])
+    dut.GetInputPort("v_normal").FixValue(context, [v_normal])
+
+
+def test_loop_ports():
+    dut, _ = _MakeLoop()
+    assert [dut.get_input_port(i).get_name() for i in range(3)] == [
+        "t_impact",
+        "F_filtered",
+        "v_normal",
+    ]
+    assert [dut.get_output_port(i).get_name() for i in range(2)] == ["F_d", "F_cmd"]
+
+
+@pytest.mark.parametrize(
+    "t_tick, t_impact, F_res, v_n",
+    [
+        (0.0, math.inf, 0.0, 0.01),
+        (0.4, math.inf, 3.0, 0.005),  # Before impact: F_cmd = -K_PF F_res - D_f v_n.
+        (1.0, 1.0, 4.0, 0.002),  # At t_impact: F_d = 0.
+        (1.25, 1.0, 20.0, 0.0),  # On the ramp.
+        (1.9, 1.0, 60.0, -0.001),
+        (2.5, 1.0, 78.0, 0.0001),  # After the ramp.
+    ],
+)
+def test_loop_matches_pure_functions(t_tick, t_impact, F_res, v_n):
+    dut, context = _MakeLoop()
+    _Fix(dut, context, t_impact, F_res, v_n)
+    context.SetTime(t_tick)
+    x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    F_d = ForceReference(t_tick, t_impact, F_FINAL_N, W_S, F_0_N)
+    F_cmd = ForceCommand(F_d, F_res, K_PF, D_F, v_n)
+    np.testing.assert_allclose(x, [F_d, F_cmd], rtol=1e-12, atol=1e-12)
+    # By hand, independently of the pure functions.
+    if t_tick <= t_impact:
+        assert F_cmd == pytest.approx(-K_PF * F_res - D_F * v_n)
+    context.SetDiscreteState(x)
+    assert dut.GetOutputPort("F_d").Eval(context)[0] == pytest.approx(F_d)
+    assert dut.GetOutputPort("F_cmd").Eval(context)[0] == pytest.approx(F_cmd)
+
+
+def test_loop_in_simulator_holds_last_tick():
+    dut, _ = _MakeLoop()
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    t_impact, F_res, v_n = 0.1, 30.0, 0.004
+    _Fix(dut, context, math.inf, F_res, v_n)
+    simulator.Initialize()
+    assert dut.GetOutputPort("F_cmd").Eval(context)[0] == pytest.approx(
+        -K_PF * F_res - D_F * v_n
+    )
+    _Fix(dut, context, t_impact, F_res, v_n)
+    for t in [0.0501, 0.3333, 0.7777, 1.2001]:
+        simulator.AdvanceTo(t)
+        t_tick = math.floor(t * LOOP_HZ) / LOOP_HZ  # The last tick at or before t.
+        F_d = ForceReference(t_tick, t_impact, F_FINAL_N, W_S, F_0_N)
+        assert dut.GetOutputPort("F_d").Eval(context)[0] == pytest.approx(F_d)
+        assert dut.GetOutputPort("F_cmd").Eval(context)[0] == pytest.approx(
+            ForceCommand(F_d, F_res, K_PF, D_F, v_n)
+        )
+
+
+def test_loop_holds_on_nan_input():
+    dut, context = _MakeLoop()
+    _Fix(dut, context, 0.0, 50.0, 0.0)
+    context.SetTime(0.5)
+    x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    context.SetDiscreteState(x)
+    _Fix(dut, context, 0.0, math.nan, 0.0)
+    context.SetTime(0.6)
+    held = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    np.testing.assert_array_equal(held, x)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(w=-1.0), "^w must"),
+        (dict(K_PF=-0.1), "K_PF"),
+        (dict(D_f=-1.0), "D_f"),
+        (dict(F_final=math.nan), "F_final"),
+        (dict(rate_hz=0.0), "rate_hz"),
+    ],
+)
+def test_loop_invalid(kwargs, name):
+    args = dict(
+        F_final=F_FINAL_N, w=W_S, F_0=F_0_N, K_PF=K_PF, D_f=D_F, rate_hz=LOOP_HZ
+    )
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=name):
+        ForceLoop(**args)
