@@ -239,15 +239,16 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None) -> D
     return diagram
 
 
-def InitializeStationContext(station: Diagram, context, scenario: Scenario) -> None:
+def InitializeStationContext(station: Diagram, root_context, scenario: Scenario) -> None:
     """Applies what a default context cannot hold: the F/T noise seed and the weld.
 
     Args:
         station: From :func:`MakeGrindingStation`.
-        context: The station's context (e.g. the simulator's, via
-            ``GetMyMutableContextFromRoot``).
+        root_context: The root context of the diagram holding the station (the
+            station's own context when it is the root).
         scenario: The scenario the station was built from.
     """
+    context = root_context
     from pydrake.common import RandomGenerator
 
     noise = station.GetSubsystemByName("ft_noise")

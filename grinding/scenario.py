@@ -231,7 +231,7 @@ class TransitionConfig:
     D_initial_m: float = 0.05
     # The raw F/T normal force that also latches t_impact [N] (contact felt
     # before the distance says so).
-    contact_force_N: float = 5.0
+    contact_force_N: float = 12.0
 
 
 @dataclass

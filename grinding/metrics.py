@@ -1,0 +1,84 @@
+"""The run's metrics, computed from its time-series log (see ``grinding.figures``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+CONTACT_THRESHOLD_N = 0.5  # raw contact force that counts as touching
+
+
+def _nan_max(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.nanmax(x)) if x.size and np.isfinite(x).any() else math.nan
+
+
+def _rms(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+
+def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
+                   grinding_start_s: float, grinding_end_s: float,
+                   transition_start_m: float) -> dict:
+    """The metrics of ``metrics.json`` (keys documented in the README).
+
+    Args:
+        log: The run's log (``t``, ``r_d``, ``p``, ``F_d``, ``F_filtered``,
+            ``F_contact``, ``R_WP``, ``zmp_T``, ``disc_radius``,
+            ``tau_wrist_external``, ``t_impact``, ``D_wall``).
+        ramp_time_s: w of Eq. 13.
+        grinding_start_s, grinding_end_s: when the path on the wall starts and
+            ends.
+        transition_start_m: D_initial; free space is where D_wall exceeds it.
+    """
+    t = log["t"]
+    F_contact = log["F_contact"]
+    F_d = log["F_d"]
+    touching = np.flatnonzero(F_contact > CONTACT_THRESHOLD_N)
+    first_contact = float(t[touching[0]]) if touching.size else math.nan
+    t_impact = float(log["t_impact"][-1]) if np.isfinite(log["t_impact"][-1]) else math.nan
+    n_W = log["R_WP"][:, 2]
+    error = log["r_d"] - log["p"]
+    in_plane = error - np.outer(error @ n_W, n_W)
+
+    m: dict = {"first_contact_time_s": first_contact, "impact_time_s": t_impact,
+               "grinding_start_s": grinding_start_s, "grinding_end_s": grinding_end_s}
+    # Free space: before the transition range starts (the transition hands
+    # the normal direction from position to force control on purpose).
+    free = log["D_wall"] > transition_start_m
+    if touching.size:
+        free &= t < first_contact
+        window = (t >= first_contact) & (t <= first_contact + 0.5)
+        m["impact_overshoot_N"] = _nan_max(F_contact[window] - F_d[window])
+    else:
+        m["impact_overshoot_N"] = math.nan
+    m["free_space_error_max_mm"] = 1000 * _nan_max(np.linalg.norm(error[free], axis=1))
+    m["contact_force_max_N"] = _nan_max(F_contact)
+
+    start = (t_impact + ramp_time_s + 0.5) if math.isfinite(t_impact) else math.inf
+    grinding = (t >= start) & (t <= grinding_end_s)
+    m["grinding_samples"] = int(grinding.sum())
+    if grinding.any():
+        e_F = log["F_filtered"][grinding] - F_d[grinding]
+        e_p = np.linalg.norm(in_plane[grinding], axis=1)
+        zmp = log["zmp_T"][grinding]
+        inside = np.linalg.norm(zmp, axis=1) <= float(log["disc_radius"])
+        m.update({
+            "force_error_rms_N": _rms(e_F), "force_error_max_N": _nan_max(np.abs(e_F)),
+            "path_error_rms_mm": 1000 * _rms(e_p), "path_error_max_mm": 1000 * _nan_max(e_p),
+            "wrist_torque_max_Nm": _nan_max(np.abs(log["tau_wrist_external"][grinding])),
+            "zmp_inside_fraction": float(np.mean(inside)),
+            "contact_force_min_grinding_N": float(np.min(F_contact[grinding])),
+        })
+        m["contact_lost_in_grinding"] = bool(m["contact_force_min_grinding_N"]
+                                             <= CONTACT_THRESHOLD_N)
+    else:
+        for key in ("force_error_rms_N", "force_error_max_N", "path_error_rms_mm",
+                    "path_error_max_mm", "wrist_torque_max_Nm", "zmp_inside_fraction",
+                    "contact_force_min_grinding_N"):
+            m[key] = math.nan
+        m["contact_lost_in_grinding"] = True
+    return m

@@ -1,0 +1,246 @@
+"""Hybrid control in operational space (Eq. 1-6) and the position loop (Eq. 8).
+
+The operational point is the wrist centre (the joint-6 axis point), placed by
+the three positioning joints A1, A2, A3 (our joints 1, 2, 4; E1 is locked and
+the spherical wrist, joints 5-7, is under joint impedance, Eq. 14).
+
+Eq. 4 as printed, Gamma = J^-T c J^-1 - Lambda J J^-1, is read as the standard
+operational-space Coriolis term (Khatib; Siciliano & Khatib 2016, ch. 7):
+Gamma qdot = J^-T c(q, qdot) - Lambda Jdot qdot, where c is the joint-space
+Coriolis/centrifugal vector of the positioning joints. Eq. 5's gravity only
+covers what the KUKA controller does not already compensate (its f_dyn holds
+the arm, and the tool when its load data is set).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem
+
+from grinding.cell_model import JointLimits, MakeArmModel, WallFacePose
+from grinding.scenario import Scenario
+
+POSITIONING_JOINTS = (0, 1, 3)  # A1, A2, A3 = joints 1, 2, 4 (0-based)
+WRIST_JOINTS = (4, 5, 6)
+
+
+def TaskSpaceInertia(J: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """Lambda = (J H^-1 J^T)^-1 (Eq. 2)."""
+    return np.linalg.inv(J @ np.linalg.solve(H, J.T))
+
+
+def OperationalBias(
+    J: np.ndarray, Lambda: np.ndarray, c: np.ndarray, Jdot_qdot: np.ndarray, g: np.ndarray
+) -> np.ndarray:
+    """mu = Gamma qdot + eta (Eq. 3-5): J^-T c - Lambda Jdot qdot + J^-T g.
+
+    Args:
+        J: 3x3 Jacobian of the operational point w.r.t. the positioning joints.
+        Lambda: task-space inertia (Eq. 2).
+        c: Coriolis/centrifugal torques of the positioning joints (Drake's
+            bias term, on the left-hand side of M vdot + c = tau).
+        Jdot_qdot: the operational point's bias acceleration [m/s^2].
+        g: gravity torque still to be held by the controller (zero when the
+            KUKA controller compensates it all).
+    """
+    return np.linalg.solve(J.T, c + g) - Lambda @ Jdot_qdot
+
+
+def HybridForce(
+    Lambda: np.ndarray, S_v: np.ndarray, alpha_v: np.ndarray, S_f: np.ndarray,
+    F_cmd: np.ndarray, mu: np.ndarray,
+) -> np.ndarray:
+    """h_c = Lambda S_v alpha_v + S_f F_cmd + mu (Eq. 1)."""
+    return Lambda @ (S_v @ alpha_v) + S_f @ F_cmd + mu
+
+
+def SelectionMatrices(S_f_normal: float, n_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """S_f and S_v (Eq. 9-10) in the world frame, diagonal in the wall frame.
+
+    Only the wall normal is force controlled: S_f = s_f n n^T, S_v = I - S_f.
+    """
+    S_f = S_f_normal * np.outer(n_W, n_W)
+    return S_f, np.eye(3) - S_f
+
+
+def PositionLoop(
+    r_d: np.ndarray, r_d_dot: np.ndarray, r_d_ddot: np.ndarray,
+    P_res: np.ndarray, V_res: np.ndarray, K_Pr: float, K_Dr: float,
+) -> np.ndarray:
+    """alpha_v = r_d_ddot + K_Dr (r_d_dot - V_res) + K_Pr (r_d - P_res) (Eq. 8)."""
+    return r_d_ddot + K_Dr * (r_d_dot - V_res) + K_Pr * (r_d - P_res)
+
+
+def SaturateTorque(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """tau clipped to +-limits, each joint on its own."""
+    return np.clip(tau, -limits, limits)
+
+
+class ArmKinematics(LeafSystem):
+    """Direct kinematics of the measured arm, for the controller's blocks.
+
+    Outputs (world frame): the wrist centre's position and velocity (P_res,
+    V_res of Eq. 8), the disc face centre's position and velocity, the tool
+    axis Tz, and the F/T sensor's orientation R_WS (row-major, 9).
+
+    .. pydrake_system::
+
+        name: ArmKinematics
+        input_ports:
+        - q
+        - v
+        output_ports:
+        - p_wrist_W
+        - v_wrist_W
+        - p_disc_W
+        - v_disc_W
+        - tool_axis_W
+        - R_WS
+    """
+
+    def __init__(self, scenario: Scenario):
+        super().__init__()
+        self._plant, h = MakeArmModel(scenario)
+        self._context = self._plant.CreateDefaultContext()
+        self._frames = (h.wrist_frame, h.tool_frame, h.sensor_frame)
+        self._q = self.DeclareVectorInputPort("q", 7)
+        self._v = self.DeclareVectorInputPort("v", 7)
+        cache = self.DeclareCacheEntry(
+            "kinematics", _ValueProducer(np.zeros(24), self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket()},
+        )
+        self._cache = cache
+        sizes = (("p_wrist_W", 3), ("v_wrist_W", 3), ("p_disc_W", 3), ("v_disc_W", 3),
+                 ("tool_axis_W", 3), ("R_WS", 9))
+        start = 0
+        for name, size in sizes:
+            self.DeclareVectorOutputPort(
+                name, size,
+                lambda context, out, a=start, b=start + size: out.SetFromVector(
+                    self._cache.Eval(context)[a:b]),
+                prerequisites_of_calc={cache.ticket()},
+            )
+            start += size
+
+    def _calc(self, context, value) -> None:
+        plant, pc = self._plant, self._context
+        plant.SetPositions(pc, self._q.Eval(context))
+        plant.SetVelocities(pc, self._v.Eval(context))
+        world = plant.world_frame()
+        wrist, tool, sensor = self._frames
+        X_WE = plant.CalcRelativeTransform(pc, world, wrist)
+        X_WT = plant.CalcRelativeTransform(pc, world, tool)
+        V_WE = wrist.CalcSpatialVelocityInWorld(pc).translational()
+        V_WT = tool.CalcSpatialVelocityInWorld(pc).translational()
+        R_WS = plant.CalcRelativeTransform(pc, world, sensor).rotation().matrix()
+        value.set_value(np.concatenate([
+            X_WE.translation(), V_WE, X_WT.translation(), V_WT,
+            X_WT.rotation().matrix()[:, 2], R_WS.ravel(),
+        ]))
+
+
+def _ValueProducer(example, calc):
+    from pydrake.common.value import Value
+    from pydrake.systems.framework import ValueProducer
+
+    return ValueProducer(allocate=Value(example).Clone, calc=calc)
+
+
+class PositionLoopSystem(LeafSystem):
+    """The position loop (Eq. 8) on the wrist centre.
+
+    .. pydrake_system::
+
+        name: PositionLoopSystem
+        input_ports:
+        - r_d
+        - r_d_dot
+        - r_d_ddot
+        - P_res
+        - V_res
+        output_ports:
+        - alpha_v
+    """
+
+    def __init__(self, K_Pr: float, K_Dr: float):
+        super().__init__()
+        self._K_Pr, self._K_Dr = float(K_Pr), float(K_Dr)
+        self._ports = [self.DeclareVectorInputPort(n, 3)
+                       for n in ("r_d", "r_d_dot", "r_d_ddot", "P_res", "V_res")]
+        self.DeclareVectorOutputPort("alpha_v", 3, self._calc)
+
+    def _calc(self, context, out) -> None:
+        r, rd, rdd, p, v = (port.Eval(context) for port in self._ports)
+        out.SetFromVector(PositionLoop(r, rd, rdd, p, v, self._K_Pr, self._K_Dr))
+
+
+class OperationalSpaceCombiner(LeafSystem):
+    """h_c of Eq. 1 mapped to the positioning joints' torques (Eq. 6).
+
+    S_f acts along the wall normal n (from the scenario's wall pose); F_cmd is
+    the force command along the pressing direction -n (positive presses).
+    The output is the additive torque tau_FRI for all 7 joints (zero on E1 and
+    the wrist), saturated at the joint torque limits (the emulated or real
+    KUKA controller saturates the total again). The block has its own plant
+    context, made once.
+
+    .. pydrake_system::
+
+        name: OperationalSpaceCombiner
+        input_ports:
+        - q
+        - v
+        - alpha_v
+        - S_f
+        - F_cmd
+        output_ports:
+        - tau
+    """
+
+    def __init__(self, scenario: Scenario):
+        super().__init__()
+        plant, h = MakeArmModel(scenario)
+        self._plant, self._context = plant, plant.CreateDefaultContext()
+        self._wrist = h.wrist_frame
+        self._n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
+        self._compensate_tool = scenario.driver.compensate_tool_load
+        if not self._compensate_tool:
+            self._arm, _ = MakeArmModel(scenario, with_tool=False)
+            self._arm_context = self._arm.CreateDefaultContext()
+        self._limits = JointLimits(plant, h.arm)["effort"]
+        self._idx = np.array(POSITIONING_JOINTS)
+        self._q = self.DeclareVectorInputPort("q", 7)
+        self._v = self.DeclareVectorInputPort("v", 7)
+        self._alpha = self.DeclareVectorInputPort("alpha_v", 3)
+        self._S_f = self.DeclareVectorInputPort("S_f", 1)
+        self._F = self.DeclareVectorInputPort("F_cmd", 1)
+        self.DeclareVectorOutputPort("tau", 7, self._calc)
+
+    def _calc(self, context, out) -> None:
+        plant, pc, idx = self._plant, self._context, self._idx
+        q, v = self._q.Eval(context), self._v.Eval(context)
+        plant.SetPositions(pc, q)
+        plant.SetVelocities(pc, v)
+        world = plant.world_frame()
+        J_full = plant.CalcJacobianTranslationalVelocity(
+            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)
+        J = J_full[:, idx]
+        H = plant.CalcMassMatrix(pc)[np.ix_(idx, idx)]
+        Lambda = TaskSpaceInertia(J, H)
+        c = plant.CalcBiasTerm(pc)[idx]
+        Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
+            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)[:, 0]
+        g = np.zeros(3)
+        if not self._compensate_tool:
+            self._arm.SetPositions(self._arm_context, q)
+            g_tool = (plant.CalcGravityGeneralizedForces(pc)
+                      - self._arm.CalcGravityGeneralizedForces(self._arm_context))
+            g = -g_tool[idx]
+        mu = OperationalBias(J, Lambda, c, Jdot_qdot, g)
+        S_f, S_v = SelectionMatrices(float(self._S_f.Eval(context)[0]), self._n_W)
+        F_vec = -self._n_W * float(self._F.Eval(context)[0])
+        h_c = HybridForce(Lambda, S_v, self._alpha.Eval(context), S_f, F_vec, mu)
+        tau = np.zeros(7)
+        tau[idx] = J.T @ h_c
+        out.SetFromVector(SaturateTorque(tau, self._limits))
