@@ -80,7 +80,7 @@ def BuildClosedLoop(scenario: Scenario, meshcat: Meshcat | None = None) -> Close
 
 def _Unpack(data: np.ndarray) -> dict[str, np.ndarray]:
     out, row = {}, 0
-    for system, port, size in LOGGED:
+    for _, port, size in LOGGED:
         out[port] = data[row:row + size].T if size > 1 else data[row]
         row += size
     return out
