@@ -64,8 +64,6 @@ def MakePath(scenario: Scenario) -> PathTrajectory:
     points = np.array([p0] + targets)
     v_max = [task.approach_speed_m_per_s] + [task.v_max_m_per_s] * (len(targets) - 1)
     dwell = [0.1, task.dwell_s] + [0.0] * (len(targets) - 1)
-    if len(points) == 2:
-        v_max = [task.approach_speed_m_per_s]
     return PathTrajectory(points, v_max, task.a_max_m_per_s2, task.j_max_m_per_s3, dwell)
 
 

@@ -196,7 +196,10 @@ def RunScenario(
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out_dir / "log.npz", **log)
-        (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True))
+        # Strict JSON: what did not happen (NaN) is null.
+        strict = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                  for k, v in metrics.items()}
+        (out_dir / "metrics.json").write_text(json.dumps(strict, indent=2, allow_nan=False))
         if figures:
             from grinding.figures import MakeFigures
 

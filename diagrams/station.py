@@ -43,6 +43,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain, RandomSource
 from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
@@ -98,14 +99,8 @@ class ExternalTorqueEstimate(LeafSystem):
         p_BQ = model.CalcRelativeTransform(mc, world, self._tool_frame).inverse().multiply(
             self._p.Eval(context))
         J = model.CalcJacobianTranslationalVelocity(
-            mc, _JacobianWrtV(), self._tool_frame, p_BQ, world, world)
+            mc, JacobianWrtVariable.kV, self._tool_frame, p_BQ, world, world)
         output.SetFromVector(self._tau_contact.Eval(context) + J.T @ self._f.Eval(context))
-
-
-def _JacobianWrtV():
-    from pydrake.multibody.tree import JacobianWrtVariable
-
-    return JacobianWrtVariable.kV
 
 
 def _CameraPose_BC(scenario: Scenario, X_BT: RigidTransform) -> RigidTransform:

@@ -48,6 +48,8 @@ ARM_JOINTS = [f"lwr_joint_{i}" for i in range(1, 8)]
 BASE_LINK = "lwr_base_link"
 FLANGE = "lwr_flange"
 FT_WELD = "ft_sensor_weld"
+# The wrist centre (joint-6 axis point) lies this far behind the flange [m].
+WRIST_TO_FLANGE_M = 0.078
 
 
 @dataclass
@@ -104,16 +106,9 @@ def _tool_spatial_inertia(tool: ToolConfig) -> SpatialInertia:
     return total
 
 
-def ToolMassAndCom(tool: ToolConfig) -> tuple[float, np.ndarray]:
-    """The whole tool's mass [kg] and COM past the flange along Ez [m].
-
-    The F/T sensor is included; this is the load data of the KUKA controller.
-    """
-    m_s = tool.ft_sensor_mass_kg
-    m_t = tool.spindle_mass_kg + tool.disc_mass_kg
-    com_t = _tool_spatial_inertia(tool).get_com()[2] + tool.ft_sensor_length_m
-    com = (m_s * tool.ft_sensor_length_m / 2 + m_t * com_t) / (m_s + m_t)
-    return m_s + m_t, np.array([0.0, 0.0, com])
+def ToolMass(tool: ToolConfig) -> float:
+    """The mass the F/T sensor carries: spindle and disc [kg]."""
+    return tool.spindle_mass_kg + tool.disc_mass_kg
 
 
 def AddTool(
@@ -205,8 +200,6 @@ def AddTool(
         disc_geometry=disc_geometry,
     )
 
-
-WRIST_TO_FLANGE_M = 0.078
 
 # The wall face's axes before tilt: Pz = -Wx (toward the robot), Py = Wz (up),
 # Px = Py x Pz = -Wy.
@@ -305,19 +298,32 @@ def MakeArmModel(scenario: Scenario, with_tool: bool = True):
 def JointLimits(plant: MultibodyPlant, arm: ModelInstanceIndex) -> dict[str, np.ndarray]:
     """Position [rad], velocity [rad/s] and effort [N.m] limits of the 7 joints."""
     joints = [plant.GetJointByName(n, arm) for n in ARM_JOINTS]
-    actuators = [plant.GetJointActuatorByName(n, arm) if plant.HasJointActuatorNamed(n, arm)
-                 else None for n in ARM_JOINTS]
-    effort = []
-    for joint, act in zip(joints, actuators, strict=True):
-        if act is None:
-            act = next(a for a in (plant.get_joint_actuator(i)
-                                   for i in plant.GetJointActuatorIndices(arm))
-                       if a.joint().index() == joint.index())
-        effort.append(act.effort_limit())
+    effort_by_joint = {
+        plant.get_joint_actuator(i).joint().index(): plant.get_joint_actuator(i).effort_limit()
+        for i in plant.GetJointActuatorIndices(arm)
+    }
     return {
         "position_lower": np.array([j.position_lower_limits()[0] for j in joints]),
         "position_upper": np.array([j.position_upper_limits()[0] for j in joints]),
         "velocity": np.array([j.velocity_upper_limits()[0] for j in joints]),
-        "effort": np.array(effort),
+        "effort": np.array([effort_by_joint[j.index()] for j in joints]),
     }
 
+
+class UncompensatedGravity:
+    """The tool's gravity torque, for when the KUKA controller lacks its load data.
+
+    ``tau(plant, context)`` returns the torque that holds the F/T sensor and
+    the tool against gravity (Eq. 5's g for our controller), given a plant
+    from ``MakeArmModel(scenario)`` whose context holds q: the difference of
+    the arm-and-tool model's and the arm-only model's gravity.
+    """
+
+    def __init__(self, scenario: Scenario):
+        self._arm, _ = MakeArmModel(scenario, with_tool=False)
+        self._context = self._arm.CreateDefaultContext()
+
+    def tau(self, plant: MultibodyPlant, context) -> np.ndarray:
+        self._arm.SetPositions(self._context, plant.GetPositions(context))
+        return -(plant.CalcGravityGeneralizedForces(context)
+                 - self._arm.CalcGravityGeneralizedForces(self._context))

@@ -3,7 +3,7 @@
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from grinding.cell_model import WallFacePose
+from grinding.cell_model import ToolMass, WallFacePose
 from grinding.scenario import Scenario
 
 G_W = np.array([0.0, 0.0, -9.81])
@@ -49,7 +49,7 @@ class NormalForceEstimate(LeafSystem):
     def __init__(self, scenario: Scenario):
         super().__init__()
         self._n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
-        self._m = scenario.tool.spindle_mass_kg + scenario.tool.disc_mass_kg
+        self._m = ToolMass(scenario.tool)
         self._w = self.DeclareVectorInputPort("wrench_S", 6)
         self._R = self.DeclareVectorInputPort("R_WS", 9)
         self._v = self.DeclareVectorInputPort("v_disc_W", 3)

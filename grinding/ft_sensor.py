@@ -10,6 +10,8 @@ wall's push transmitted through the tool (toward the robot, -Sz).
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import Value
+from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import LeafSystem
 
 
@@ -49,7 +51,7 @@ class ForceTorqueSensor(LeafSystem):
         super().__init__()
         self._weld = int(weld_joint_index)
         self._reaction = self.DeclareAbstractInputPort(
-            "reaction_forces", _ReactionForcesModel()
+            "reaction_forces", Value[list[SpatialForce]]([])
         )
         self._noise = self.DeclareVectorInputPort("noise", 6)
         state = self.DeclareDiscreteState(6)
@@ -61,9 +63,3 @@ class ForceTorqueSensor(LeafSystem):
         wrench = WrenchOnSensor(F.get_coeffs()) + self._noise.Eval(context)
         discrete_state.set_value(wrench)
 
-
-def _ReactionForcesModel():
-    from pydrake.common.value import Value
-    from pydrake.multibody.math import SpatialForce
-
-    return Value[list[SpatialForce]]([])

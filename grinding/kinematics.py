@@ -7,7 +7,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from grinding.cell_model import JointLimits, MakeArmModel, WallFacePose
+from grinding.cell_model import JointLimits, MakeArmModel, UncompensatedGravity, WallFacePose
 from grinding.scenario import Scenario, ScenarioError
 
 
@@ -67,6 +67,7 @@ def CheckPathReachable(scenario: Scenario) -> None:
     """
     plant, handles = MakeArmModel(scenario)
     limits = JointLimits(plant, handles.arm)
+    tool_gravity = None if scenario.driver.compensate_tool_load else UncompensatedGravity(scenario)
     context = plant.CreateDefaultContext()
     X_WP = WallFacePose(scenario.wall)
     n_W = X_WP.rotation().matrix()[:, 2]
@@ -82,11 +83,11 @@ def CheckPathReachable(scenario: Scenario) -> None:
         plant.SetPositions(context, q)
         J = plant.CalcJacobianTranslationalVelocity(
             context, JacobianWrtVariable.kV, handles.tool_frame, np.zeros(3), world, world)
-        # The arm pushes the wall with F along -n; the wall pushes back.
-        tau = J.T @ (scenario.task.force_N * n_W)
-        if not scenario.driver.compensate_tool_load:
-            tau -= plant.CalcGravityGeneralizedForces(context)
-            tau += _ArmGravityTorque(scenario, q)
+        # The arm pushes the wall with F along -n, and holds the tool's weight
+        # unless the KUKA controller does.
+        tau = J.T @ (-scenario.task.force_N * n_W)
+        if tool_gravity is not None:
+            tau += tool_gravity.tau(plant, context)
         over = np.flatnonzero(np.abs(tau) > limits["effort"])
         if over.size:
             j = int(over[0])
@@ -95,11 +96,4 @@ def CheckPathReachable(scenario: Scenario) -> None:
                 f"{i} needs {abs(tau[j]):.0f} N.m on joint {j + 1} (limit "
                 f"{limits['effort'][j]:.0f} N.m)"
             )
-
-
-def _ArmGravityTorque(scenario: Scenario, q: np.ndarray) -> np.ndarray:
-    plant, _ = MakeArmModel(scenario, with_tool=False)
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q)
-    return plant.CalcGravityGeneralizedForces(context)
 

@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-from grinding.cell_model import JointLimits, MakeArmModel, WallFacePose
+from grinding.cell_model import JointLimits, MakeArmModel, UncompensatedGravity, WallFacePose
 from grinding.scenario import Scenario
 
 POSITIONING_JOINTS = (0, 1, 3)  # A1, A2, A3 = joints 1, 2, 4 (0-based)
@@ -204,10 +204,8 @@ class OperationalSpaceCombiner(LeafSystem):
         self._plant, self._context = plant, plant.CreateDefaultContext()
         self._wrist = h.wrist_frame
         self._n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
-        self._compensate_tool = scenario.driver.compensate_tool_load
-        if not self._compensate_tool:
-            self._arm, _ = MakeArmModel(scenario, with_tool=False)
-            self._arm_context = self._arm.CreateDefaultContext()
+        self._tool_gravity = (None if scenario.driver.compensate_tool_load
+                              else UncompensatedGravity(scenario))
         self._limits = JointLimits(plant, h.arm)["effort"]
         self._idx = np.array(POSITIONING_JOINTS)
         self._q = self.DeclareVectorInputPort("q", 7)
@@ -231,12 +229,7 @@ class OperationalSpaceCombiner(LeafSystem):
         c = plant.CalcBiasTerm(pc)[idx]
         Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
             pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)[:, 0]
-        g = np.zeros(3)
-        if not self._compensate_tool:
-            self._arm.SetPositions(self._arm_context, q)
-            g_tool = (plant.CalcGravityGeneralizedForces(pc)
-                      - self._arm.CalcGravityGeneralizedForces(self._arm_context))
-            g = -g_tool[idx]
+        g = np.zeros(3) if self._tool_gravity is None else self._tool_gravity.tau(plant, pc)[idx]
         mu = OperationalBias(J, Lambda, c, Jdot_qdot, g)
         S_f, S_v = SelectionMatrices(float(self._S_f.Eval(context)[0]), self._n_W)
         F_vec = -self._n_W * float(self._F.Eval(context)[0])

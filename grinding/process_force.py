@@ -125,36 +125,36 @@ class GrindingProcess(LeafSystem):
                 prerequisites_of_calc={cache.ticket()},
             )
 
-    def _disc_contact(self, results: ContactResults):
-        """Total force of the wall on the disc and its force-weighted centroid."""
-        F = np.zeros(3)
-        weighted = np.zeros(3)
-        weight = 0.0
+    def _disc_forces(self, results: ContactResults):
+        """Yields (force of the wall on the disc, its point) for each disc contact.
+
+        Hydroelastic F_Ac_W acts on the body of geometry M; a point pair's
+        contact_force() acts on the body of geometry B.
+        """
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
-            if self._disc == surface.id_M():
-                f = np.asarray(info.F_Ac_W().translational())
-            elif self._disc == surface.id_N():
-                f = -np.asarray(info.F_Ac_W().translational())
-            else:
-                continue
-            F += f
-            w = abs(float(f @ self._n_W))
-            weighted += w * np.asarray(surface.centroid())
-            weight += w
+            sign = (1.0 if self._disc == surface.id_M()
+                    else -1.0 if self._disc == surface.id_N() else 0.0)
+            if sign:
+                yield sign * np.asarray(info.F_Ac_W().translational()), surface.centroid()
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             pair = info.point_pair()
-            if self._disc == pair.id_A:
-                f = -np.asarray(info.contact_force())
-            elif self._disc == pair.id_B:
-                f = np.asarray(info.contact_force())
-            else:
-                continue
+            sign = (-1.0 if self._disc == pair.id_A
+                    else 1.0 if self._disc == pair.id_B else 0.0)
+            if sign:
+                yield sign * np.asarray(info.contact_force()), info.contact_point()
+
+    def _disc_contact(self, results: ContactResults):
+        """Total force of the wall on the disc and its normal-force-weighted centroid."""
+        F = np.zeros(3)
+        weighted = np.zeros(3)
+        weight = 0.0
+        for f, point in self._disc_forces(results):
             F += f
             w = abs(float(f @ self._n_W))
-            weighted += w * np.asarray(info.contact_point())
+            weighted += w * np.asarray(point)
             weight += w
         return F, (weighted / weight if weight > 0 else None)
 

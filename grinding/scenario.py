@@ -580,6 +580,12 @@ def validate(s: Scenario) -> None:
         f"must be < transition.D_initial_m ({tr.D_final_m} >= {tr.D_initial_m})",
     )
     _positive(tr.contact_force_N, "transition.contact_force_N")
+    noise = s.ft_sensor.force_noise_std_N
+    _require(
+        tr.contact_force_N > 5 * noise, "transition.contact_force_N",
+        f"{tr.contact_force_N} N must exceed 5 x ft_sensor.force_noise_std_N ({5 * noise} N), "
+        "or the sensor's noise alone latches t_impact",
+    )
 
     g = s.gains
     for name in ("K_Pr", "K_Dr", "k_i_Nm_per_rad"):

@@ -52,8 +52,8 @@ def test_force_holding_and_path_following(short_run):
     assert m["zmp_inside_fraction"] >= 0.95
 
 
-def test_without_force_loop_the_force_is_not_held():
-    """The same run with the force reference off never presses: the test can fail."""
+def test_pressing_comes_from_the_force_reference():
+    """The same run with a 1 N target never presses hard: the test can fail."""
     s = quiet_scenario("task.force_N=1.0", "task.initial_force_N=0.0", name="Short")
     m, _ = RunScenario(s, out_dir=None, replay=False, figures=False, progress=False,
                        duration_s=8.5)
@@ -64,7 +64,7 @@ def test_main_job_writes_its_outputs(tmp_path):
     out = tmp_path / "run"
     code = main(["--scenario-name", "Short", "--out", str(out), "--quiet",
                  "--set", "ft_sensor.force_noise_std_N=0.5", "--duration", "3.0"])
-    assert code in (0, 1)
+    assert code == 1  # 3 s cannot finish the path
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("first_contact_time_s", "impact_time_s", "impact_overshoot_N",
                 "contact_force_max_N", "force_error_rms_N", "force_error_max_N",
@@ -72,7 +72,7 @@ def test_main_job_writes_its_outputs(tmp_path):
                 "wrist_torque_max_Nm", "zmp_inside_fraction", "sim_time_s", "wall_time_s",
                 "realtime_factor", "completed"):
         assert key in metrics
-    assert metrics["completed"] is False  # 3 s cannot finish the path
+    assert metrics["completed"] is False
     names = [f"fig{n:02d}_" for n in range(3, 12)]
     files = sorted(p.name for p in out.glob("fig*.png"))
     assert [f[:6] for f in files] == names

@@ -87,7 +87,9 @@ def test_driver_compensates_gravity_of_its_model():
     c2 = dut_limited.CreateDefaultContext()
     for port in ("state", "position_command", "torque_command", "stiffness", "damping"):
         dut_limited.GetInputPort(port).FixValue(c2, dut.GetInputPort(port).Eval(context))
-    assert np.all(np.abs(dut_limited.GetOutputPort("actuation").Eval(c2)) <= 1.0)
+    assert np.allclose(dut_limited.GetOutputPort("actuation").Eval(c2),
+                       np.clip(expected, -1.0, 1.0))
+    assert np.abs(expected).max() > 1.0  # the clip is exercised
 
 
 def test_arm_holds_its_pose_with_gravity_compensated_by_the_driver():
@@ -175,12 +177,8 @@ def test_ft_noise_has_the_scenario_std():
     assert np.all((std > 1.6) & (std < 2.4))
 
 
-@pytest.mark.parametrize("solver", ["sap", "lagged"])
-def test_pressing_flat_on_the_wall_gives_the_force(solver):
-    """A feed-forward push of F along -n through the driver; no process force."""
-    F = 80.0
-    s = quiet_scenario("tool.tangential_force_coefficient=0",
-                       f"plant.discrete_contact_approximation={solver}")
+def _press(s, F, k):
+    """The disc flat on the wall, pushed by a feed-forward torque J^T (-F n)."""
     q_c = contact_pose(s)
     s.robot.initial_q_deg = list(np.degrees(q_c))
     model, h = MakeArmModel(s)
@@ -190,8 +188,19 @@ def test_pressing_flat_on_the_wall_gives_the_force(solver):
     J = model.CalcJacobianTranslationalVelocity(mc, JacobianWrtVariable.kV, h.tool_frame,
                                                 np.zeros(3), W, W)
     n = WallFacePose(s.wall).rotation().matrix()[:, 2]
-    k = np.array([300, 300, 2000, 300, 10, 10, 10.0])
     station, context, sim = _start(s, q_c, tau=J.T @ (-F * n), k=k, zeta=np.full(7, 0.7))
+    return station, context, sim, model, mc, h, n
+
+
+@pytest.mark.parametrize("solver", ["sap", "lagged"])
+def test_pressing_flat_on_the_wall_gives_the_force(solver):
+    """A feed-forward push of F along -n through the driver; no process force."""
+    F = 80.0
+    s = quiet_scenario("tool.tangential_force_coefficient=0",
+                       f"plant.discrete_contact_approximation={solver}")
+    k = np.array([300, 300, 2000, 300, 10, 10, 10.0])
+    station, context, sim, model, mc, h, n = _press(s, F, k)
+    W = model.world_frame()
     m = _tool_mass(s)
     N_contact, N_ft = [], []
     for t in np.arange(0.005, 1.5001, 0.005):
@@ -213,17 +222,9 @@ def test_pressing_flat_on_the_wall_gives_the_force(solver):
 
 def test_process_force_is_tangential_with_the_scenario_coefficient():
     s = quiet_scenario()
-    q_c = contact_pose(s)
-    s.robot.initial_q_deg = list(np.degrees(q_c))
-    model, h = MakeArmModel(s)
-    mc = model.CreateDefaultContext()
-    model.SetPositions(mc, q_c)
-    W = model.world_frame()
-    J = model.CalcJacobianTranslationalVelocity(mc, JacobianWrtVariable.kV, h.tool_frame,
-                                                np.zeros(3), W, W)
-    n = WallFacePose(s.wall).rotation().matrix()[:, 2]
     k = np.array([2000, 2000, 2000, 2000, 10, 10, 10.0])
-    station, context, sim = _start(s, q_c, tau=J.T @ (-80.0 * n), k=k, zeta=np.full(7, 0.7))
+    station, context, sim, model, mc, h, n = _press(s, 80.0, k)
+    W = model.world_frame()
     sim.AdvanceTo(0.5)
     N = station.GetOutputPort("true_contact_force_W").Eval(context) @ n
     f = station.GetOutputPort("true_process_force_W").Eval(context)
