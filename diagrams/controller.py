@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import PassThrough, RandomSource, ZeroOrderHold
+from pydrake.systems.primitives import Adder, PassThrough, RandomSource, ZeroOrderHold
 
 from grinding.cell_model import WRIST_TO_FLANGE_M, MakeArmModel, WallFacePose
 from grinding.force_loop import ForceLoop, MovingAverageFilter
@@ -30,7 +30,7 @@ from grinding.opspace import ArmKinematics, OperationalSpaceCombiner, PositionLo
 from grinding.scenario import Scenario, ScenarioError
 from grinding.trajectory import PathTrajectory, TrajectoryGenerator
 from grinding.transition import TransitionSelector
-from grinding.wrist_impedance import WristImpedance
+from grinding.wrist_impedance import WristImpedance, WristMomentCompensation
 
 
 def WristToDiscFace(scenario: Scenario) -> float:
@@ -111,15 +111,17 @@ def MakeController(scenario: Scenario, path: PathTrajectory | None = None) -> Di
     selector = builder.AddNamedSystem("transition", TransitionSelector(
         tr.S_f_final, tr.D_final_m, tr.D_initial_m, tr.contact_force_N, rate))
     builder.Connect(dist.GetOutputPort("D_wall"), selector.GetInputPort("D_wall"))
-    builder.Connect(force.GetOutputPort("F_normal"), selector.GetInputPort("F_normal_raw"))
 
     filt = builder.AddNamedSystem(
         "force_filter", MovingAverageFilter(g.filter_samples, scenario.ft_sensor.rate_hz))
     builder.Connect(force.GetOutputPort("F_normal"), filt.GetInputPort("F_measured"))
+    builder.Connect(filt.GetOutputPort("F_filtered"), selector.GetInputPort("F_normal"))
     loop = builder.AddNamedSystem("force_loop", ForceLoop(
         task.force_N, task.ramp_time_s, task.initial_force_N, g.K_PF,
-        g.force_damping_Ns_per_m, rate))
+        g.force_damping_Ns_per_m, rate, window_s=g.filter_samples / scenario.ft_sensor.rate_hz,
+        feedback=g.force_feedback))
     builder.Connect(selector.GetOutputPort("t_impact"), loop.GetInputPort("t_impact"))
+    builder.Connect(selector.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
     builder.Connect(filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
     builder.Connect(force.GetOutputPort("v_normal"), loop.GetInputPort("v_normal"))
 
@@ -132,9 +134,24 @@ def MakeController(scenario: Scenario, path: PathTrajectory | None = None) -> Di
 
     wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario))
     builder.Connect(q.get_output_port(), wrist.GetInputPort("q"))
+    builder.Connect(kin.GetOutputPort("R_WB"), wrist.GetInputPort("R_WB"))
+
+    tau = combiner.GetOutputPort("tau")
+    if g.wrist_moment_compensation:
+        lateral = builder.AddNamedSystem("lateral_force_filter", MovingAverageFilter(
+            g.filter_samples, scenario.ft_sensor.rate_hz, size=3))
+        builder.Connect(force.GetOutputPort("F_lateral_W"), lateral.GetInputPort("F_measured"))
+        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation())
+        builder.Connect(lateral.GetOutputPort("F_filtered"), moment.GetInputPort("F_lateral_W"))
+        for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
+            builder.Connect(kin.GetOutputPort(name), moment.GetInputPort(name))
+        total = builder.AddNamedSystem("tau_total", Adder(2, 7))
+        builder.Connect(tau, total.get_input_port(0))
+        builder.Connect(moment.GetOutputPort("tau"), total.get_input_port(1))
+        tau = total.get_output_port()
 
     # The commands are sent once per control period and held in between.
-    for name, port in (("joint_torque_command", combiner.GetOutputPort("tau")),
+    for name, port in (("joint_torque_command", tau),
                        ("joint_position_command", wrist.GetOutputPort("position_command"))):
         hold = builder.AddNamedSystem(name + "_hold", ZeroOrderHold(period, 7))
         builder.Connect(port, hold.get_input_port())

@@ -186,9 +186,12 @@ def AddTool(
             properties=props,
         )
         props.AddProperty("material", "relaxation_time", tool.disc_relaxation_time_s)
-        AddCompliantHydroelasticProperties(
-            tool.disc_resolution_hint_m, tool.disc_hydroelastic_modulus_Pa, props
-        )
+        if tool.disc_hydroelastic == "rigid":
+            AddRigidHydroelasticProperties(tool.disc_resolution_hint_m, props)
+        else:
+            AddCompliantHydroelasticProperties(
+                tool.disc_resolution_hint_m, tool.disc_hydroelastic_modulus_Pa, props
+            )
         disc_geometry = plant.RegisterCollisionGeometry(
             tool_body, X_BD, disc_shape, "disc_collision", props
         )

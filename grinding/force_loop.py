@@ -52,22 +52,81 @@ def ForceReference(
     return float(F_final)
 
 
-def ForceCommand(
-    F_d: float, F_res: float, K_PF: float, D_f: float = 0.0, v_n: float = 0.0
+def ReferenceIntegral(
+    t: float, t_impact: float, F_final: float, w: float, F_0: float
 ) -> float:
-    """F_cmd = F_d + K_PF (F_d - F_res) - D_f v_n (Eq. 7, plus a damping term).
-
-    Eq. 7 has no damping along the force-controlled direction, so with a stiff
-    contact the arm's momentum at touch-down turns into an impact. D_f adds
-    viscous damping along that direction; D_f = 0 is the paper's law as
-    printed.
+    """G(t), the integral of F_d (Eq. 13) from -inf to t [N.s], in closed form.
 
     Args:
-        F_d: Desired force [N] (Eq. 13).
+        t, t_impact, F_final, w, F_0: as in :func:`ForceReference`.
+    """
+    t, t_impact = float(t), float(t_impact)
+    if not t > t_impact:  # also before impact (t_impact = +inf)
+        return 0.0
+    tau = t - t_impact
+    if tau <= w:
+        return F_0 * tau + (F_final - F_0) / w * tau * tau / 2.0
+    return w * (F_0 + F_final) / 2.0 + F_final * (tau - w)
+
+
+def FilteredReference(
+    t: float, t_impact: float, t_contact: float, F_final: float, w: float, F_0: float,
+    window_s: float,
+) -> float:
+    """The reference F_d seen through the force's moving average, from contact on.
+
+    H[F_d](t) = (G(t) - G(a)) / T with a = max(t - T, t_contact) and T the
+    filter's window (n samples at the sensor's rate): the mean of F_d over
+    the last T seconds, where the reference before the first felt contact
+    counts as zero (nothing can be pressed before the disc touches). It is 0
+    before t_contact. See :func:`ForceCommand` for why Eq. 7 compares the
+    filtered force with this rather than with F_d.
+
+    Args:
+        t, t_impact, F_final, w, F_0: as in :func:`ForceReference`.
+        t_contact: first felt contact [s] (+inf before).
+        window_s: T [s], > 0.
+    """
+    if not window_s > 0.0:
+        raise ValueError(f"window_s must be > 0, got {window_s}")
+    t, t_contact = float(t), float(t_contact)
+    if not t > t_contact:
+        return 0.0
+    a = max(t - window_s, t_contact)
+    G = ReferenceIntegral
+    return (G(t, t_impact, F_final, w, F_0) - G(a, t_impact, F_final, w, F_0)) / window_s
+
+
+def ForceCommand(
+    F_d: float, F_res: float, K_PF: float, D_f: float = 0.0, v_n: float = 0.0,
+    F_ref: float | None = None,
+) -> float:
+    """F_cmd = F_d + K_PF (F_ref - F_res) - D_f v_n (Eq. 7, read as below).
+
+    Eq. 7 as printed is F_cmd = F_d + K_PF (F_d - F_res) (F_ref = F_d,
+    D_f = 0). Two additions, each selectable:
+
+    - Damping D_f along the force direction. Eq. 7 has none, so with a stiff
+      contact the arm's momentum at touch-down turns into an impact. D_f = 0
+      is the paper's law.
+    - The reference the filtered force is compared with. F_res is the
+      moving average of the measured force (the paper's H(n)), which lags by
+      half its window (0.1 s for n = 200 at 1 kHz). Compared with F_d itself,
+      every ramp of F_d looks like an error of rate x lag (8 N on the paper's
+      80 N/s ramp) that K_PF turns into an overshoot, and the error builds up
+      while the disc is still crossing the last millimetre to the wall. With
+      F_ref = the reference through the same filter from the first felt
+      contact on (:func:`FilteredReference`) the loop compares like with
+      like: the error is the filtered tracking error, and it is zero before
+      the disc touches.
+
+    Args:
+        F_d: Desired force [N] (Eq. 13), the feed-forward.
         F_res: Measured (filtered) reaction force [N], positive pressing.
         K_PF: Proportional force gain [-], >= 0.
         D_f: Damping along the force direction [N.s/m], >= 0.
         v_n: Tool velocity along the force direction [m/s], + toward the wall.
+        F_ref: What F_res is compared with [N]; None: F_d (Eq. 7 as printed).
 
     Returns:
         F_cmd [N].
@@ -79,44 +138,49 @@ def ForceCommand(
         raise ValueError(f"K_PF must be >= 0, got {K_PF}")
     if not (D_f >= 0.0):
         raise ValueError(f"D_f must be >= 0, got {D_f}")
-    return float(F_d + K_PF * (F_d - F_res) - D_f * v_n)
+    F_ref = F_d if F_ref is None else F_ref
+    return float(F_d + K_PF * (F_ref - F_res) - D_f * v_n)
 
 
 def MovingAverageStep(
-    buffer: np.ndarray, index: int, count: int, sample: float
-) -> tuple[np.ndarray, int, int, float]:
+    buffer: np.ndarray, index: int, sample
+) -> tuple[np.ndarray, int, float | np.ndarray]:
     """One sample of the moving average H(n) = (sum of the last n samples) / n.
 
-    The mean is recomputed exactly from the buffer each sample (np.mean of at
-    most n values; cheap for n = 200, and no running-sum drift). Over the first
-    k < n samples it is the mean of those k samples, not diluted by the empty
-    slots. A non-finite sample is skipped: the state is returned unchanged and
-    the mean is that of the samples held so far (0 if there are none).
+    The buffer starts as n zeros (a finite-impulse-response filter at rest:
+    the run starts with the disc in free space), so over the first k < n
+    samples the mean is their sum over n, rising from 0 and free of the
+    noise of a short average. The mean is recomputed exactly from the buffer
+    each sample (cheap for n = 200, and no running-sum drift). A sample with
+    a non-finite element is skipped: the state is returned unchanged, with
+    its mean.
 
     Args:
-        buffer: Ring buffer of the last n samples (not modified).
+        buffer: Ring buffer of the last n samples, shape (n,) for scalars or
+            (n, k) for vectors of size k (not modified).
         index: Slot the next sample is written to, in [0, n).
-        count: Number of samples held, in [0, n].
-        sample: The new sample.
+        sample: The new sample (a float, or k values).
 
     Returns:
-        (buffer, index, count, mean) after the sample.
+        (buffer, index, mean) after the sample; the mean is a float for a
+        scalar buffer, else an array of k.
     """
     buffer = np.array(buffer, dtype=float)
-    n = buffer.size
-    index, count = int(index), int(count)
-    sample = float(sample)
-    if math.isfinite(sample):
+    n = buffer.shape[0]
+    index = int(index)
+    sample = np.asarray(sample, dtype=float)
+    if np.all(np.isfinite(sample)):
         buffer[index] = sample
         index = (index + 1) % n
-        count = min(count + 1, n)
-    # The ring is filled from slot 0, so the first `count` slots are the held ones.
-    mean = float(np.mean(buffer[:count])) if count > 0 else 0.0
-    return buffer, index, count, mean
+    mean = np.sum(buffer, axis=0) / n
+    return buffer, index, (float(mean) if buffer.ndim == 1 else mean)
 
 
 class MovingAverageFilter(LeafSystem):
     """The paper's moving-average filter H(n) of the measured force.
+
+    ``size`` > 1 filters a vector element by element (the ports then have
+    that size), e.g. the lateral force for the wrist's moment compensation.
 
     Samples F_measured at ``rate_hz`` (a periodic discrete update at offset 0)
     and outputs the mean of the last n samples (MovingAverageStep): n = 200 at
@@ -137,35 +201,40 @@ class MovingAverageFilter(LeafSystem):
         - F_filtered
     """
 
-    def __init__(self, n: int, rate_hz: float):
+    def __init__(self, n: int, rate_hz: float, size: int = 1):
         """
         Args:
             n: Number of samples averaged, >= 1.
             rate_hz: Sampling rate [Hz] (the sensor's: 1000 Hz), > 0.
+            size: Size of the filtered vector, >= 1.
         """
         super().__init__()
         if int(n) != n or n < 1:
             raise ValueError(f"n must be an integer >= 1, got {n}")
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
-        self._n = int(n)
-        self._input = self.DeclareVectorInputPort("F_measured", 1)
-        self._mean = self.DeclareDiscreteState(1)
-        self._buffer = self.DeclareDiscreteState(self._n)
-        self._counters = self.DeclareDiscreteState(2)
+        if int(size) != size or size < 1:
+            raise ValueError(f"size must be an integer >= 1, got {size}")
+        self._n, self._size = int(n), int(size)
+        self._input = self.DeclareVectorInputPort("F_measured", self._size)
+        self._mean = self.DeclareDiscreteState(self._size)
+        self._buffer = self.DeclareDiscreteState(self._n * self._size)
+        self._index = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareStateOutputPort("F_filtered", self._mean)
 
     def _update(self, context, discrete_state) -> None:
         buffer = context.get_discrete_state(self._buffer).get_value()
-        index, count = context.get_discrete_state(self._counters).get_value()
-        sample = self._input.Eval(context)[0]
-        buffer, index, count, mean = MovingAverageStep(
-            buffer, int(round(index)), int(round(count)), sample
-        )
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(buffer)
-        discrete_state.get_mutable_vector(self._counters).SetFromVector([index, count])
-        discrete_state.get_mutable_vector(self._mean).SetFromVector([mean])
+        index = context.get_discrete_state(self._index).get_value()[0]
+        sample = self._input.Eval(context)
+        if self._size == 1:
+            buffer, index, mean = MovingAverageStep(buffer, int(round(index)), sample[0])
+        else:
+            buffer, index, mean = MovingAverageStep(
+                buffer.reshape(self._n, self._size), int(round(index)), sample)
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(buffer.ravel())
+        discrete_state.get_mutable_vector(self._index).SetFromVector([index])
+        discrete_state.get_mutable_vector(self._mean).SetFromVector(np.atleast_1d(mean))
 
 
 # Indices in ForceLoop's discrete state.
@@ -177,14 +246,19 @@ class ForceLoop(LeafSystem):
 
     Runs at ``rate_hz`` (a periodic discrete update at offset 0, plus the same
     update at initialization); each tick at time t_k it stores
-    F_d = ForceReference(t_k, t_impact, F_final, w, F_0) and
-    F_cmd = ForceCommand(F_d, F_filtered, K_PF, D_f, v_normal).
+    F_d = ForceReference(t_k, t_impact, F_final, w, F_0) and F_cmd from
+    ForceCommand with one of two feedback errors (``feedback``):
 
-    Before impact (t_impact = +inf) F_d = 0 and Eq. 7 gives
-    F_cmd = -K_PF F_res - D_f v_n: the paper's law as printed. It is applied
-    through S_f, which is small far from the wall, so it only matters near the
-    wall. If F_filtered or v_normal is not finite the tick holds the previous
-    outputs. The default (pre-initialization) state is F_d = F_cmd = 0.
+    - "matched" (default): F_ref = FilteredReference(t_k, t_impact, t_contact,
+      ..., window_s) compared with F_filtered, and no feedback before the
+      first felt contact t_contact: F_cmd = F_d - D_f v_n until then.
+    - "eq7": Eq. 7 as printed, F_ref = F_d, at all times: before impact
+      (t_impact = +inf) F_d = 0 and F_cmd = -K_PF F_res - D_f v_n.
+
+    F_cmd is applied through S_f, which is small far from the wall, so it only
+    matters near the wall. If F_filtered or v_normal is not finite the tick
+    holds the previous outputs. The default (pre-initialization) state is
+    F_d = F_cmd = 0.
 
     Discrete state (one group): [F_d, F_cmd] [N].
 
@@ -193,12 +267,15 @@ class ForceLoop(LeafSystem):
         name: ForceLoop
         input_ports:
         - t_impact
+        - t_contact
         - F_filtered
         - v_normal
         output_ports:
         - F_d
         - F_cmd
     """
+
+    FEEDBACKS = ("matched", "eq7")
 
     def __init__(
         self,
@@ -208,6 +285,8 @@ class ForceLoop(LeafSystem):
         K_PF: float,
         D_f: float,
         rate_hz: float,
+        window_s: float = 0.2,
+        feedback: str = "matched",
     ):
         """
         Args:
@@ -217,6 +296,8 @@ class ForceLoop(LeafSystem):
             K_PF: Proportional force gain [-], >= 0.
             D_f: Damping along the force direction [N.s/m], >= 0 (0: Eq. 7).
             rate_hz: Update rate [Hz] (500 Hz in the paper), > 0.
+            window_s: The force filter's window [s] (n / sensor rate), > 0.
+            feedback: "matched" or "eq7" (see the class doc).
         """
         super().__init__()
         for name, value in (("F_final", F_final), ("F_0", F_0)):
@@ -225,12 +306,17 @@ class ForceLoop(LeafSystem):
         for name, value in (("w", w), ("K_PF", K_PF), ("D_f", D_f)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
-        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
-            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        for name, value in (("rate_hz", rate_hz), ("window_s", window_s)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be > 0, got {value}")
+        if feedback not in self.FEEDBACKS:
+            raise ValueError(f"feedback must be one of {self.FEEDBACKS}, got '{feedback}'")
         self._F_final, self._w, self._F_0 = float(F_final), float(w), float(F_0)
         self._K_PF, self._D_f = float(K_PF), float(D_f)
+        self._window, self._matched = float(window_s), feedback == "matched"
 
         self._t_impact = self.DeclareVectorInputPort("t_impact", 1)
+        self._t_contact = self.DeclareVectorInputPort("t_contact", 1)
         self._F_filtered = self.DeclareVectorInputPort("F_filtered", 1)
         self._v_normal = self.DeclareVectorInputPort("v_normal", 1)
         self._state = self.DeclareDiscreteState(2)
@@ -246,17 +332,26 @@ class ForceLoop(LeafSystem):
         )
 
     def _update(self, context, discrete_state) -> None:
+        t = context.get_time()
         t_impact = float(self._t_impact.Eval(context)[0])
+        t_contact = float(self._t_contact.Eval(context)[0])
         F_res = float(self._F_filtered.Eval(context)[0])
         v_n = float(self._v_normal.Eval(context)[0])
         if not (math.isfinite(F_res) and math.isfinite(v_n)):
             return  # Hold the previous outputs.
         if math.isnan(t_impact):
             t_impact = math.inf  # No impact known.
-        F_d = ForceReference(
-            context.get_time(), t_impact, self._F_final, self._w, self._F_0
-        )
-        F_cmd = ForceCommand(F_d, F_res, self._K_PF, self._D_f, v_n)
+        if math.isnan(t_contact):
+            t_contact = math.inf
+        F_d = ForceReference(t, t_impact, self._F_final, self._w, self._F_0)
+        if not self._matched:
+            F_cmd = ForceCommand(F_d, F_res, self._K_PF, self._D_f, v_n)
+        elif t > t_contact:
+            F_ref = FilteredReference(t, t_impact, t_contact, self._F_final, self._w,
+                                      self._F_0, self._window)
+            F_cmd = ForceCommand(F_d, F_res, self._K_PF, self._D_f, v_n, F_ref)
+        else:  # No feedback before the disc touches.
+            F_cmd = ForceCommand(F_d, 0.0, self._K_PF, self._D_f, v_n, 0.0)
         discrete_state.get_mutable_vector(self._state).SetFromVector([F_d, F_cmd])
 
     def _x(self, context) -> np.ndarray:

@@ -20,6 +20,17 @@ def NormalForce(wrench_S: np.ndarray, R_WS: np.ndarray, tool_mass_kg: float,
     return float(f_W @ n_W)
 
 
+def LateralForce(wrench_S: np.ndarray, R_WS: np.ndarray, tool_mass_kg: float,
+                 n_W: np.ndarray) -> np.ndarray:
+    """The wall's force on the disc in the wall's plane [N], in W.
+
+    F_wall = R_WS f_S - m g (as in :func:`NormalForce`), less its component
+    along n: the grinding process's tangential force (and any friction).
+    """
+    f_W = R_WS @ wrench_S[3:] - tool_mass_kg * G_W
+    return f_W - n_W * float(f_W @ n_W)
+
+
 def DiscWallDistance(p_disc_W: np.ndarray, tool_axis_W: np.ndarray, disc_radius: float,
                      p_WP: np.ndarray, n_W: np.ndarray) -> float:
     """D_wall from geometry: the disc's nearest rim point to the wall plane [m].
@@ -32,7 +43,8 @@ def DiscWallDistance(p_disc_W: np.ndarray, tool_axis_W: np.ndarray, disc_radius:
 
 
 class NormalForceEstimate(LeafSystem):
-    """The measured normal force F_res and the tool's velocity along -n.
+    """The measured normal force F_res, the tool's velocity along -n, and the
+    measured lateral force (the wall's in-plane force on the disc, in W).
 
     .. pydrake_system::
 
@@ -44,6 +56,7 @@ class NormalForceEstimate(LeafSystem):
         output_ports:
         - F_normal
         - v_normal
+        - F_lateral_W
     """
 
     def __init__(self, scenario: Scenario):
@@ -57,6 +70,9 @@ class NormalForceEstimate(LeafSystem):
             self._w.Eval(c), self._R.Eval(c).reshape(3, 3), self._m, self._n_W)))
         self.DeclareVectorOutputPort("v_normal", 1, lambda c, o: o.SetAtIndex(
             0, -float(self._v.Eval(c) @ self._n_W)))
+        self.DeclareVectorOutputPort("F_lateral_W", 3, lambda c, o: o.SetFromVector(
+            LateralForce(self._w.Eval(c), self._R.Eval(c).reshape(3, 3), self._m,
+                         self._n_W)))
 
 
 class GeometricWallDistance(LeafSystem):

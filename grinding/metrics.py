@@ -46,16 +46,18 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
 
     m: dict = {"first_contact_time_s": first_contact, "impact_time_s": t_impact,
                "grinding_start_s": grinding_start_s, "grinding_end_s": grinding_end_s}
-    # Free space: before the transition range starts (the transition hands
-    # the normal direction from position to force control on purpose).
-    free = log["D_wall"] > transition_start_m
+    # Free space: before first contact. Inside the transition range only the
+    # in-plane error counts: the transition hands the normal direction from
+    # position to force control on purpose.
+    before = t < first_contact if touching.size else np.ones(t.size, bool)
+    far = log["D_wall"] > transition_start_m
+    free_error = np.where(far, np.linalg.norm(error, axis=1), np.linalg.norm(in_plane, axis=1))
     if touching.size:
-        free &= t < first_contact
         window = (t >= first_contact) & (t <= first_contact + 0.5)
         m["impact_overshoot_N"] = _nan_max(F_contact[window] - F_d[window])
     else:
         m["impact_overshoot_N"] = math.nan
-    m["free_space_error_max_mm"] = 1000 * _nan_max(np.linalg.norm(error[free], axis=1))
+    m["free_space_error_max_mm"] = 1000 * _nan_max(free_error[before])
     m["contact_force_max_N"] = _nan_max(F_contact)
 
     start = (t_impact + ramp_time_s + 0.5) if math.isfinite(t_impact) else math.inf

@@ -23,6 +23,7 @@ from grinding.scenario import Scenario
 
 POSITIONING_JOINTS = (0, 1, 3)  # A1, A2, A3 = joints 1, 2, 4 (0-based)
 WRIST_JOINTS = (4, 5, 6)
+WRIST_BASE_JOINT = "lwr_joint_5"  # its parent frame B (on link 4) is the wrist's base
 
 
 def TaskSpaceInertia(J: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -82,7 +83,10 @@ class ArmKinematics(LeafSystem):
 
     Outputs (world frame): the wrist centre's position and velocity (P_res,
     V_res of Eq. 8), the disc face centre's position and velocity, the tool
-    axis Tz, and the F/T sensor's orientation R_WS (row-major, 9).
+    axis Tz, the F/T sensor's orientation R_WS and that of the wrist's base
+    frame B (joint 5's parent frame, for the wrist's inverse kinematics), both
+    row-major (9), and J_w_wrist, the tool's angular-velocity Jacobian with
+    respect to the wrist joints 5-7 (3x3, row-major).
 
     .. pydrake_system::
 
@@ -97,22 +101,25 @@ class ArmKinematics(LeafSystem):
         - v_disc_W
         - tool_axis_W
         - R_WS
+        - R_WB
+        - J_w_wrist
     """
 
     def __init__(self, scenario: Scenario):
         super().__init__()
         self._plant, h = MakeArmModel(scenario)
         self._context = self._plant.CreateDefaultContext()
-        self._frames = (h.wrist_frame, h.tool_frame, h.sensor_frame)
+        wrist_base = self._plant.GetJointByName(WRIST_BASE_JOINT, h.arm).frame_on_parent()
+        self._frames = (h.wrist_frame, h.tool_frame, h.sensor_frame, wrist_base)
         self._q = self.DeclareVectorInputPort("q", 7)
         self._v = self.DeclareVectorInputPort("v", 7)
         cache = self.DeclareCacheEntry(
-            "kinematics", _ValueProducer(np.zeros(24), self._calc),
+            "kinematics", _ValueProducer(np.zeros(42), self._calc),
             prerequisites_of_calc={self.all_input_ports_ticket()},
         )
         self._cache = cache
         sizes = (("p_wrist_W", 3), ("v_wrist_W", 3), ("p_disc_W", 3), ("v_disc_W", 3),
-                 ("tool_axis_W", 3), ("R_WS", 9))
+                 ("tool_axis_W", 3), ("R_WS", 9), ("R_WB", 9), ("J_w_wrist", 9))
         start = 0
         for name, size in sizes:
             self.DeclareVectorOutputPort(
@@ -128,15 +135,18 @@ class ArmKinematics(LeafSystem):
         plant.SetPositions(pc, self._q.Eval(context))
         plant.SetVelocities(pc, self._v.Eval(context))
         world = plant.world_frame()
-        wrist, tool, sensor = self._frames
+        wrist, tool, sensor, wrist_base = self._frames
         X_WE = plant.CalcRelativeTransform(pc, world, wrist)
         X_WT = plant.CalcRelativeTransform(pc, world, tool)
         V_WE = wrist.CalcSpatialVelocityInWorld(pc).translational()
         V_WT = tool.CalcSpatialVelocityInWorld(pc).translational()
         R_WS = plant.CalcRelativeTransform(pc, world, sensor).rotation().matrix()
+        R_WB = plant.CalcRelativeTransform(pc, world, wrist_base).rotation().matrix()
+        J_w = plant.CalcJacobianAngularVelocity(
+            pc, JacobianWrtVariable.kV, tool, world, world)[:, list(WRIST_JOINTS)]
         value.set_value(np.concatenate([
             X_WE.translation(), V_WE, X_WT.translation(), V_WT,
-            X_WT.rotation().matrix()[:, 2], R_WS.ravel(),
+            X_WT.rotation().matrix()[:, 2], R_WS.ravel(), R_WB.ravel(), J_w.ravel(),
         ]))
 
 

@@ -8,11 +8,18 @@ against its own rim velocity, where the abrasive bites:
 
 with c the scenario's ``tool.tangential_force_coefficient``, w the spin axis
 (Tz, its sign from ``tool.spindle_rpm``), and r the lever from the disc
-centre to the engagement point: the contact patch's centroid offset by the
-scenario's engagement lever (``engagement_radius_m`` at
-``engagement_angle_deg`` in T), which stands for the slight tilt with which a
-grinder bites on one side of its disc. F_t is applied at the patch centroid.
-This is the lateral force of the paper's Figure 6. The Drake contact itself
+centre to the engagement point, fixed in T (``engagement_radius_m`` at
+``engagement_angle_deg``): it stands for the slight tilt with which a grinder
+bites on one side of its disc. F_t is applied at the patch centroid. This is
+the lateral force of the paper's Figure 6.
+
+The engagement point does not follow the patch's centroid: if it did, the
+tilt that F_t's moment causes would move the centroid, turn F_t, tilt the
+disc further and walk the patch to the rim (a runaway of the model, not of
+the controller). Statics bound what any wrist impedance can do: F_t acts at
+the face, a lever L (wrist centre to face) from the wrist, so the normal
+force N must move the centre of pressure by c L from the disc centre to
+balance it; with c L close to the disc radius the disc rides on its rim. The Drake contact itself
 keeps a small friction coefficient: the spin makes the disc slide in every
 direction, so the wall's friction barely resists the tool's feed motion.
 """
@@ -29,8 +36,6 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 def TangentialProcessForce(
     normal_force_N: float,
-    p_WC: np.ndarray,
-    p_WT: np.ndarray,
     spin_axis_W: np.ndarray,
     n_W: np.ndarray,
     lever_W: np.ndarray,
@@ -40,16 +45,14 @@ def TangentialProcessForce(
 
     Args:
         normal_force_N: N, the wall's push on the disc along n_W (<= 0: none).
-        p_WC: the contact patch's centroid [m].
-        p_WT: the disc face's centre [m].
         spin_axis_W: unit spin axis (right-hand rule with the rotation).
         n_W: unit outward normal of the wall.
-        lever_W: engagement lever added to the centroid's offset [m].
+        lever_W: from the disc centre to the engagement point [m].
         coefficient: c, tangential over normal force.
     """
     if normal_force_N <= 0.0 or coefficient == 0.0:
         return np.zeros(3)
-    r = np.asarray(p_WC) - np.asarray(p_WT) + np.asarray(lever_W)
+    r = np.asarray(lever_W, float)
     r = r - n_W * float(r @ n_W)
     t = np.cross(spin_axis_W, r)
     t = t - n_W * float(t @ n_W)
@@ -170,9 +173,7 @@ class GrindingProcess(LeafSystem):
         R_WT = X_WT.rotation().matrix()
         z_W = R_WT[:, 2]
         f = TangentialProcessForce(
-            N, centroid, p_WT, self._spin_sign * z_W, self._n_W, R_WT @ self._lever_T,
-            self._c,
-        )
+            N, self._spin_sign * z_W, self._n_W, R_WT @ self._lever_T, self._c)
         value.set_value(np.concatenate([F_contact, centroid, f, p_WT, z_W]))
 
     def _calc_applied(self, context, output) -> None:

@@ -100,19 +100,22 @@ class ToolConfig:
     disc_diameter_m: float = 0.125
     disc_thickness_m: float = 0.010
     disc_mass_kg: float = 0.18
-    # Compliant hydroelastic disc: modulus [Pa], Hunt-Crossley dissipation
-    # [s/m] (TAMSI/lagged/similar), relaxation time [s] (SAP), mesh
+    # The disc's hydroelastic contact: "rigid" (the default: the compliance of
+    # the backing pad and of the wall's smoothing layer is the wall's, see
+    # WallConfig) or "compliant" with a modulus [Pa]; Hunt-Crossley
+    # dissipation [s/m] (TAMSI/lagged/similar), relaxation time [s] (SAP), mesh
     # resolution hint [m] and friction with the wall [-].
+    disc_hydroelastic: str = "rigid"
     disc_hydroelastic_modulus_Pa: float = 2.0e6
     disc_dissipation_s_per_m: float = 50.0
     disc_relaxation_time_s: float = 0.002
-    disc_resolution_hint_m: float = 0.03
+    disc_resolution_hint_m: float = 0.01
     disc_friction: float = 0.1
     # Spindle speed [rpm]; the sign gives the sense of rotation about Tz.
     spindle_rpm: float = 11000.0
     # Grinding process force: tangential force = coefficient x normal force,
-    # direction from the spindle's rotation at the engagement point (the
-    # contact patch's centroid offset by the engagement lever below).
+    # direction from the spindle's rotation at the engagement point (fixed in
+    # T by the engagement lever below; see grinding.process_force).
     tangential_force_coefficient: float = 0.2
     # Lever from the disc centre to where the abrasive bites, in T [m, deg]:
     # a grinder held with a slight tilt bites on one side of its disc.
@@ -181,9 +184,15 @@ class WallConfig:
     pitch_deg: float = 0.0
     # Box size: width (Px), height (Py), thickness (-Pz) [m].
     size_m: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.1])
-    # "rigid" or "compliant" hydroelastic; modulus [Pa] if compliant.
-    hydroelastic: str = "rigid"
-    hydroelastic_modulus_Pa: float = 5.0e7
+    # "rigid" or "compliant" hydroelastic; modulus [Pa] if compliant. Drake's
+    # compliant box has a pressure field linear in the depth (E depth / (half
+    # the thickness)), exact on its coarse mesh, so a flat disc on it feels a
+    # smooth pressure distribution. The default stands for the series
+    # compliance of the disc's backing pad and the smoothing layer on the
+    # concrete: with the 0.1 m thickness, 1 MPa gives about 0.25 MN/m over
+    # the 125 mm disc's face (80 N compress it by about 0.3 mm).
+    hydroelastic: str = "compliant"
+    hydroelastic_modulus_Pa: float = 1.0e6
     dissipation_s_per_m: float = 50.0
     relaxation_time_s: float = 0.002
     friction: float = 0.1
@@ -229,9 +238,10 @@ class TransitionConfig:
     # 0 <= D_final < D_initial.
     D_final_m: float = 0.0005
     D_initial_m: float = 0.05
-    # The raw F/T normal force that also latches t_impact [N] (contact felt
-    # before the distance says so).
-    contact_force_N: float = 12.0
+    # The filtered F/T normal force that means contact [N]: it latches
+    # t_impact if the distance has not (contact felt before the distance says
+    # so), and starts the force loop's feedback.
+    contact_force_N: float = 1.5
 
 
 @dataclass
@@ -250,6 +260,14 @@ class GainsConfig:
     force_damping_Ns_per_m: float = 3000.0
     # Moving-average filter of the measured normal force [samples].
     filter_samples: int = 200
+    # Eq. 7's feedback error: "matched" compares the filtered force with the
+    # reference through the same filter, from the first felt contact on;
+    # "eq7" compares it with F_d itself, as printed (see ForceCommand).
+    force_feedback: str = "matched"
+    # The wrist motors cancel the moment of the measured lateral force about
+    # the wrist centre (the paper's "active orientation control" outlook; see
+    # grinding.wrist_impedance); false: Eq. 14 alone.
+    wrist_moment_compensation: bool = True
 
 
 @dataclass
@@ -535,6 +553,15 @@ def validate(s: Scenario) -> None:
     for i, v in enumerate(w.size_m):
         _positive(v, f"wall.size_m[{i}]")
     _require(
+        t.disc_hydroelastic in ("rigid", "compliant"), "tool.disc_hydroelastic",
+        f"must be 'rigid' or 'compliant', got '{t.disc_hydroelastic}'",
+    )
+    _require(
+        t.disc_hydroelastic == "compliant" or w.hydroelastic == "compliant",
+        "wall.hydroelastic", "a rigid disc needs a compliant wall (Drake has no rigid-rigid "
+        "hydroelastic contact)",
+    )
+    _require(
         w.hydroelastic in ("rigid", "compliant"), "wall.hydroelastic",
         f"must be 'rigid' or 'compliant', got '{w.hydroelastic}'",
     )
@@ -580,10 +607,12 @@ def validate(s: Scenario) -> None:
         f"must be < transition.D_initial_m ({tr.D_final_m} >= {tr.D_initial_m})",
     )
     _positive(tr.contact_force_N, "transition.contact_force_N")
-    noise = s.ft_sensor.force_noise_std_N
+    # The filter (n samples) divides the sensor's white noise by sqrt(n).
+    noise = s.ft_sensor.force_noise_std_N / math.sqrt(max(s.gains.filter_samples, 1))
     _require(
         tr.contact_force_N > 5 * noise, "transition.contact_force_N",
-        f"{tr.contact_force_N} N must exceed 5 x ft_sensor.force_noise_std_N ({5 * noise} N), "
+        f"{tr.contact_force_N} N must exceed 5 x the filtered force's noise "
+        f"(ft_sensor.force_noise_std_N / sqrt(gains.filter_samples) = {noise:.3f} N), "
         "or the sensor's noise alone latches t_impact",
     )
 
@@ -593,6 +622,8 @@ def validate(s: Scenario) -> None:
     for name in ("K_PF", "d_i", "force_damping_Ns_per_m"):
         _non_negative(getattr(g, name), f"gains.{name}")
     _require(g.filter_samples >= 1, "gains.filter_samples", "must be >= 1")
+    _require(g.force_feedback in ("matched", "eq7"), "gains.force_feedback",
+             f"must be 'matched' or 'eq7', got '{g.force_feedback}'")
 
     _positive(s.control.rate_hz, "control.rate_hz")
     _non_negative(s.control.distance_noise_std_m, "control.distance_noise_std_m")

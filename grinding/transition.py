@@ -109,40 +109,48 @@ def VelocitySelection(S_f: float) -> float:
 
 
 # Indices in TransitionSelector's discrete state.
-_S_F, _LATCHED, _T_IMPACT = 0, 1, 2
+_S_F, _LATCHED, _T_IMPACT, _T_CONTACT = 0, 1, 2, 3
 
 
 class TransitionSelector(LeafSystem):
-    """S_f and S_v of the force-controlled direction, and the impact time.
+    """S_f and S_v of the force-controlled direction, the impact and contact times.
 
     Runs at ``rate_hz`` (a periodic discrete update at offset 0, plus the same
     update at initialization). Each tick, before the latch,
     S_f = ForceSelection(D_wall) (Eq. 9). The latch closes, and t_impact is set
     to the tick's time, on the first tick where either S_f reaches 1
-    (D_wall <= D_final) or the raw normal force F_normal_raw >= contact_force_N
-    (contact felt before the distance says so, e.g. with a biased distance).
-    From then on S_f holds 1: the disc is on the wall (leaving contact is the
-    business of a separate safety block, not this one). Before the latch
-    t_impact = +inf.
+    (D_wall <= D_final) or the filtered normal force F_normal >=
+    contact_force_N (contact felt before the distance says so, e.g. with a
+    biased distance). From then on S_f holds 1: the disc is on the wall
+    (leaving contact is the business of a separate safety block, not this
+    one). Before the latch t_impact = +inf.
+
+    t_contact is the first tick where F_normal >= contact_force_N, whether
+    before or after t_impact (+inf until then): the force loop's feedback
+    starts there (see ``grinding.force_loop.ForceLoop``). F_normal is the
+    moving average of the measured normal force, whose noise is the raw
+    sensor's over sqrt(n), so a threshold of a newton or two is safe.
 
     Non-finite measurements: a NaN (or infinite) D_wall, e.g. a lost marker,
-    holds the previous S_f rather than propagating it; a NaN F_normal_raw
-    never closes the latch. The default (pre-initialization) state is S_f = 0,
-    unlatched, t_impact = +inf.
+    holds the previous S_f rather than propagating it; a NaN F_normal never
+    closes the latch. The default (pre-initialization) state is S_f = 0,
+    unlatched, t_impact = t_contact = +inf.
 
-    Discrete state (one group): [S_f, latched (0/1), t_impact [s]]. The outputs
-    are computed from the state only: S_f, S_v = 1 - S_f (Eq. 10), t_impact.
+    Discrete state (one group): [S_f, latched (0/1), t_impact [s],
+    t_contact [s]]. The outputs are computed from the state only: S_f,
+    S_v = 1 - S_f (Eq. 10), t_impact, t_contact.
 
     .. pydrake_system::
 
         name: TransitionSelector
         input_ports:
         - D_wall
-        - F_normal_raw
+        - F_normal
         output_ports:
         - S_f
         - S_v
         - t_impact
+        - t_contact
     """
 
     def __init__(
@@ -158,7 +166,7 @@ class TransitionSelector(LeafSystem):
             S_f_final: S_f at D_initial, 0 < S_f_final < 1.
             D_final: End of the transition range [m], S_f = 1 at and below it.
             D_initial: Start of the transition range [m], > D_final.
-            contact_force_N: Raw normal force that also closes the latch [N], > 0.
+            contact_force_N: Filtered normal force that means contact [N], > 0.
             rate_hz: Update rate [Hz] (500 Hz in the paper), > 0.
         """
         super().__init__()
@@ -173,8 +181,8 @@ class TransitionSelector(LeafSystem):
         self._contact_force = float(contact_force_N)
 
         self._D_wall = self.DeclareVectorInputPort("D_wall", 1)
-        self._F_normal = self.DeclareVectorInputPort("F_normal_raw", 1)
-        self._state = self.DeclareDiscreteState(np.array([0.0, 0.0, np.inf]))
+        self._F_normal = self.DeclareVectorInputPort("F_normal", 1)
+        self._state = self.DeclareDiscreteState(np.array([0.0, 0.0, np.inf, np.inf]))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
 
@@ -188,22 +196,27 @@ class TransitionSelector(LeafSystem):
         self.DeclareVectorOutputPort(
             "t_impact", 1, self._calc_t_impact, prerequisites_of_calc=ticket
         )
+        self.DeclareVectorOutputPort(
+            "t_contact", 1, self._calc_t_contact, prerequisites_of_calc=ticket
+        )
 
     def _update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value().copy()
-        if x[_LATCHED] > 0.5:
-            return  # S_f holds 1, t_impact holds.
-        D_wall = float(self._D_wall.Eval(context)[0])
         F_normal = float(self._F_normal.Eval(context)[0])
-        if math.isfinite(D_wall):
-            x[_S_F] = ForceSelection(
-                D_wall, self._S_f_final, self._D_final, self._D_initial
-            )
-        # else: hold the previous S_f.
-        if x[_S_F] >= 1.0 or F_normal >= self._contact_force:  # NaN: False.
-            x[_S_F] = 1.0
-            x[_LATCHED] = 1.0
-            x[_T_IMPACT] = context.get_time()
+        touching = F_normal >= self._contact_force  # NaN: False.
+        if touching and math.isinf(x[_T_CONTACT]):
+            x[_T_CONTACT] = context.get_time()
+        if x[_LATCHED] < 0.5:
+            D_wall = float(self._D_wall.Eval(context)[0])
+            if math.isfinite(D_wall):
+                x[_S_F] = ForceSelection(
+                    D_wall, self._S_f_final, self._D_final, self._D_initial
+                )
+            # else: hold the previous S_f.
+            if x[_S_F] >= 1.0 or touching:
+                x[_S_F] = 1.0
+                x[_LATCHED] = 1.0
+                x[_T_IMPACT] = context.get_time()
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
     def _x(self, context) -> np.ndarray:
@@ -217,3 +230,6 @@ class TransitionSelector(LeafSystem):
 
     def _calc_t_impact(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, self._x(context)[_T_IMPACT])
+
+    def _calc_t_contact(self, context, output: BasicVector) -> None:
+        output.SetAtIndex(0, self._x(context)[_T_CONTACT])

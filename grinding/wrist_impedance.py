@@ -9,24 +9,99 @@ The KUKA controller realises tau_j = k_j (q_FRI_j - q_j) + D(d_j) + tau_FRI_j
 - the locked redundant joint E1 (joint 3): a high stiffness holding its
   initial angle (``robot.locked_joint_stiffness_Nm_per_rad``);
 - the spherical wrist, joints 5-7: the paper's k_i and d_i (Table 1), with
-  setpoints at the wrist angles of the initial pose, where the disc faces the
-  wall: the wrist complies so the disc lies flat on the wall.
+  setpoints that put the disc flat on the wall (Tz = -Pz, Ty = -Py) at the
+  measured positioning joints. The paper's q_d of Eq. 14 is "the wrist
+  configuration where the disc faces the wall"; it depends on where the
+  positioning joints have carried the wrist, so it is recomputed every tick
+  by a closed-form inverse kinematics of the spherical wrist
+  (``SphericalWristAngles``). Fixed setpoints (the initial wrist angles) tilt
+  the disc by several degrees along the path, onto its rim.
 
 Damping is KUKA's normalised damping (see ``grinding.kuka_driver``).
+
+``WristMomentCompensation`` adds what the paper names as its next step
+("active orientation control to better overcome the lateral forces and keep
+the normal force centered on the tool"): the wrist motors cancel the moment
+of the measured lateral force about the wrist centre, so the normal force
+need not, and its centre of pressure stays near the disc's centre. Without
+it, the lateral force's moment (c N L for a lever L from the wrist to the
+face) pushes the centre of pressure toward the rim, where the contact's
+restoring moment collapses and the wrist (a pivot L behind the face, pressed
+with N) tips the disc over. It is selectable
+(``gains.wrist_moment_compensation``; off is the paper's law).
 """
+
+from __future__ import annotations
+
+import math
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from grinding.cell_model import MakeArmModel, WallFacePose
 from grinding.opspace import WRIST_JOINTS
 from grinding.scenario import Scenario
 
+FLANGE_LINK = "lwr_link_7"
+
+
+def _Wrap(angle: float, near: float) -> float:
+    """angle + 2 pi k, the nearest to ``near``."""
+    return near + math.remainder(angle - near, 2.0 * math.pi)
+
+
+def SphericalWristAngles(R_BL7: np.ndarray, q_near: np.ndarray) -> np.ndarray:
+    """Joints 5-7 of the LWR 4+ that give the flange link the orientation R_BL7.
+
+    The LWR's wrist axes are +z, -y, +z (joints 5, 6, 7), intersecting, with
+    all three joint frames aligned at zero, so R_BL7 = Rz(q5) Ry(-q6) Rz(q7):
+    a z-y-z Euler decomposition with the middle angle negated. Of its two
+    branches (q5, q6, q7) and (q5 + pi, -q6, q7 + pi) the one nearest to
+    ``q_near`` is returned, each angle wrapped to the nearest of its 2 pi
+    copies. At the singularity q6 = 0 only q5 + q7 is defined: q5 stays at
+    ``q_near[0]``.
+
+    Args:
+        R_BL7: 3x3 rotation of link 7 in the wrist's base frame B (joint 5's
+            parent frame, on link 4).
+        q_near: current joints 5-7 [rad], to choose the branch.
+
+    Returns:
+        (q5, q6, q7) [rad].
+    """
+    R = np.asarray(R_BL7, float)
+    q_near = np.asarray(q_near, float)
+    sin_b = math.hypot(R[0, 2], R[1, 2])
+    best, best_cost = None, math.inf
+    if sin_b < 1e-9:  # q6 = 0 (or pi): only the sum (or difference) is known.
+        beta = 0.0 if R[2, 2] > 0 else math.pi
+        total = math.atan2(R[1, 0], R[0, 0]) if R[2, 2] > 0 else math.atan2(-R[1, 0], -R[0, 0])
+        q5 = q_near[0]
+        q7 = (total - q5) if R[2, 2] > 0 else (q5 - total)
+        return np.array([q5, _Wrap(-beta, q_near[1]), _Wrap(q7, q_near[2])])
+    for s in (1.0, -1.0):
+        beta = math.atan2(s * sin_b, R[2, 2])
+        alpha = math.atan2(s * R[1, 2], s * R[0, 2])
+        gamma = math.atan2(s * R[2, 1], -s * R[2, 0])
+        q = np.array([_Wrap(alpha, q_near[0]), _Wrap(-beta, q_near[1]),
+                      _Wrap(gamma, q_near[2])])
+        cost = float(np.sum((q - q_near) ** 2))
+        if cost < best_cost:
+            best, best_cost = q, cost
+    return best
+
+
+def DesiredToolOrientation(scenario: Scenario) -> np.ndarray:
+    """R_WT with the disc flat on the wall: Tz = -Pz, Ty = -Py (so Tx = Px)."""
+    return WallFacePose(scenario.wall).rotation().matrix() @ np.diag([1.0, -1.0, -1.0])
+
 
 def JointImpedanceCommands(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The constant parts: (wrist and E1 setpoints, stiffness, damping), 7 each.
+    """The constant parts: (E1's setpoint, stiffness, damping), 7 each.
 
-    The setpoint vector holds NaN on the torque-controlled joints, whose
-    setpoint follows the measured position.
+    The setpoint vector holds NaN on the joints whose setpoint is computed
+    each tick (the torque-controlled joints follow the measured position;
+    the wrist's come from ``SphericalWristAngles``).
     """
     q0 = np.radians(scenario.robot.initial_q_deg)
     setpoint = np.full(7, np.nan)
@@ -37,7 +112,6 @@ def JointImpedanceCommands(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, 
     k[lock] = scenario.robot.locked_joint_stiffness_Nm_per_rad
     d[lock] = scenario.robot.locked_joint_damping
     for j in WRIST_JOINTS:
-        setpoint[j] = q0[j]
         k[j] = scenario.gains.k_i_Nm_per_rad
         d[j] = scenario.gains.d_i
     return setpoint, k, d
@@ -46,11 +120,16 @@ def JointImpedanceCommands(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, 
 class WristImpedance(LeafSystem):
     """Joint-impedance setpoints, stiffness and damping for the KUKA interface.
 
+    Input ``R_WB`` is the orientation of the wrist's base frame B (joint 5's
+    parent frame on link 4) from the measured positions (row-major, 9), as
+    ``ArmKinematics`` outputs it.
+
     .. pydrake_system::
 
         name: WristImpedance
         input_ports:
         - q
+        - R_WB
         output_ports:
         - position_command
         - stiffness
@@ -61,7 +140,16 @@ class WristImpedance(LeafSystem):
         super().__init__()
         self._setpoint, k, d = JointImpedanceCommands(scenario)
         self._follow = np.isnan(self._setpoint)
+        self._follow[list(WRIST_JOINTS)] = False
+        self._wrist = np.array(WRIST_JOINTS)
+        # R_WL7 for the desired tool orientation: R_WT (R_L7T)^T, R_L7T constant.
+        plant, h = MakeArmModel(scenario)
+        context = plant.CreateDefaultContext()
+        link7 = plant.GetBodyByName(FLANGE_LINK, h.arm).body_frame()
+        R_L7T = plant.CalcRelativeTransform(context, link7, h.tool_frame).rotation().matrix()
+        self._R_WL7_desired = DesiredToolOrientation(scenario) @ R_L7T.T
         self._q = self.DeclareVectorInputPort("q", 7)
+        self._R_WB = self.DeclareVectorInputPort("R_WB", 9)
         self.DeclareVectorOutputPort("position_command", 7, self._calc_setpoint)
         self.DeclareVectorOutputPort(
             "stiffness", 7, lambda context, out: out.SetFromVector(k),
@@ -72,4 +160,59 @@ class WristImpedance(LeafSystem):
 
     def _calc_setpoint(self, context, out) -> None:
         q = self._q.Eval(context)
-        out.SetFromVector(np.where(self._follow, q, self._setpoint))
+        R_WB = self._R_WB.Eval(context).reshape(3, 3)
+        setpoint = np.where(self._follow, q, self._setpoint)
+        setpoint[self._wrist] = SphericalWristAngles(
+            R_WB.T @ self._R_WL7_desired, q[self._wrist])
+        out.SetFromVector(setpoint)
+
+
+def WristMomentTorques(
+    F_lateral_W: np.ndarray, p_wrist_W: np.ndarray, p_disc_W: np.ndarray,
+    J_w_wrist: np.ndarray,
+) -> np.ndarray:
+    """Wrist torques that cancel the lateral force's moment about the wrist centre.
+
+    The lateral force F acts at the disc face's centre p_disc; its moment
+    about the wrist centre E is (p_disc - p_E) x F, and the wrist joints
+    (whose axes meet at E, so forces at E load none of them) apply the
+    opposite moment: tau = J_w^T (-(p_disc - p_E) x F), with J_w the tool's
+    angular-velocity Jacobian for joints 5-7.
+
+    Returns:
+        tau for joints 5-7 [N.m].
+    """
+    M = -np.cross(np.asarray(p_disc_W) - np.asarray(p_wrist_W), np.asarray(F_lateral_W))
+    return np.asarray(J_w_wrist).reshape(3, 3).T @ M
+
+
+class WristMomentCompensation(LeafSystem):
+    """Additive wrist torques cancelling the moment of the lateral force (7 joints).
+
+    Inputs: the filtered lateral force F_lateral_W, the wrist centre p_wrist_W,
+    the disc face centre p_disc_W and J_w_wrist (row-major 3x3), all from the
+    measured state. Output ``tau``: zero except on joints 5-7.
+
+    .. pydrake_system::
+
+        name: WristMomentCompensation
+        input_ports:
+        - F_lateral_W
+        - p_wrist_W
+        - p_disc_W
+        - J_w_wrist
+        output_ports:
+        - tau
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._ports = [self.DeclareVectorInputPort(name, size) for name, size in (
+            ("F_lateral_W", 3), ("p_wrist_W", 3), ("p_disc_W", 3), ("J_w_wrist", 9))]
+        self._wrist = np.array(WRIST_JOINTS)
+        self.DeclareVectorOutputPort("tau", 7, self._calc)
+
+    def _calc(self, context, out) -> None:
+        tau = np.zeros(7)
+        tau[self._wrist] = WristMomentTorques(*(p.Eval(context) for p in self._ports))
+        out.SetFromVector(tau)

@@ -1,8 +1,9 @@
 """Closed-loop runs of the controller on the simulated cell (the main job's core).
 
-The bounds below are those the current controller meets with margin; the
-issue's stricter targets (impact overshoot <= 2 N, force error <= 5 N, path
-error <= 5 mm) are tracked in the README's status section.
+The bounds are the controller issue's targets, met by the same gains on the
+paper's scenario, on a wall tilted by 5 degrees and on a wall 5 cm nearer,
+each over its whole path, with the sensors' noise and the grinding process's
+tangential force on. An ablation shows each bound can fail.
 """
 
 import json
@@ -10,54 +11,78 @@ import math
 
 import numpy as np
 import pytest
-from conftest import quiet_scenario
 
 from diagrams.grinding_run import RunScenario
 from grinding.cli import main
+from grinding.scenario import load_scenario
+
+SCENARIOS = ("Paper", "TiltedWall", "NearWall")
+_RUNS: dict = {}
 
 
-@pytest.fixture(scope="module")
-def short_run():
-    s = quiet_scenario(name="Short")
-    return s, *RunScenario(s, out_dir=None, replay=False, figures=False, progress=False)
+def _run(name: str, *overrides: str, duration_s=None):
+    key = (name, overrides, duration_s)
+    if key not in _RUNS:
+        s = load_scenario(name=name, overrides=["camera.enabled=false", *overrides])
+        _RUNS[key] = (s, *RunScenario(s, out_dir=None, replay=False, figures=False,
+                                      progress=False, duration_s=duration_s))
+    return _RUNS[key]
 
 
-def test_free_space_tracking(short_run):
-    _, m, log = short_run
-    assert m["free_space_error_max_mm"] < 15.0
+@pytest.fixture(scope="module", params=SCENARIOS)
+def run(request):
+    return _run(request.param)
+
+
+def test_free_space_tracking(run):
+    _, m, log = run
+    assert m["free_space_error_max_mm"] <= 5.0
     # The approach really moved: the disc travelled toward the wall.
     assert np.linalg.norm(log["p"][-1] - log["p"][0]) > 0.05
 
 
-def test_smooth_contact_without_large_impact(short_run):
-    s, m, log = short_run
+def test_smooth_contact_without_impact(run):
+    s, m, log = run
     assert math.isfinite(m["first_contact_time_s"])
     assert math.isfinite(m["impact_time_s"])
-    # Far below the 150-480 N peaks of a force ramp started at first touch.
-    assert m["impact_overshoot_N"] < 15.0
-    assert m["contact_force_max_N"] < 1.15 * s.task.force_N
-    # S_f rose continuously from ~0 to 1 (no switch): small steps only.
-    assert log["S_f"][0] < 0.02 and log["S_f"][-1] == 1.0
+    assert m["impact_overshoot_N"] <= 2.0
+    assert m["contact_force_max_N"] <= 1.05 * s.task.force_N
+    # S_f rose continuously from its value at the start (small: the disc
+    # starts at or beyond half the transition range) to 1, in small steps.
+    assert log["S_f"][0] < 0.1 and log["S_f"][-1] == 1.0
     assert np.max(np.abs(np.diff(log["S_f"]))) < 0.1
 
 
-def test_force_holding_and_path_following(short_run):
-    s, m, _ = short_run
+def test_force_holding(run):
+    s, m, log = run
     assert m["completed"]
     assert not m["contact_lost_in_grinding"]
-    assert m["grinding_samples"] > 500
-    assert m["force_error_max_N"] < 10.0  # the paper's bound
-    assert m["force_error_rms_N"] < 5.0
-    assert m["path_error_max_mm"] < 30.0
+    assert m["grinding_samples"] > 5000
+    assert m["force_error_max_N"] <= 5.0
+    assert m["force_error_rms_N"] <= 2.0
+    # The grinding's tangential force was on throughout.
+    grinding = log["t"] > m["impact_time_s"] + s.task.ramp_time_s + 0.5
+    lateral = np.linalg.norm(log["process_force_W"][grinding], axis=1)
+    assert np.min(lateral) > 0.5 * s.tool.tangential_force_coefficient * s.task.force_N
+
+
+def test_path_following(run):
+    _, m, _ = run
+    assert m["path_error_max_mm"] <= 5.0
     assert m["zmp_inside_fraction"] >= 0.95
 
 
+def test_eq7_as_printed_overshoots_at_impact():
+    """Ablation: Eq. 7 against the unfiltered reference breaks the impact bound."""
+    _, m, _ = _run("Short", "gains.force_feedback=eq7", duration_s=8.0)
+    assert m["impact_overshoot_N"] > 2.0
+
+
 def test_pressing_comes_from_the_force_reference():
-    """The same run with a 1 N target never presses hard: the test can fail."""
-    s = quiet_scenario("task.force_N=1.0", "task.initial_force_N=0.0", name="Short")
-    m, _ = RunScenario(s, out_dir=None, replay=False, figures=False, progress=False,
-                       duration_s=8.5)
-    assert not (m["contact_force_max_N"] > 40.0)
+    """The same run with a 5 N target never presses hard: the test can fail."""
+    _, m, _ = _run("Short", "task.force_N=5.0", duration_s=8.5)
+    assert math.isfinite(m["first_contact_time_s"])
+    assert m["contact_force_max_N"] < 8.0
 
 
 def test_main_job_writes_its_outputs(tmp_path):

@@ -9,11 +9,13 @@ from hypothesis import strategies as st
 from pydrake.systems.analysis import Simulator
 
 from grinding.force_loop import (
+    FilteredReference,
     ForceCommand,
     ForceLoop,
     ForceReference,
     MovingAverageFilter,
     MovingAverageStep,
+    ReferenceIntegral,
 )
 
 # Paper's values: 80 N final force, 500 Hz loop, 1000 Hz sensor, n = 200.
@@ -112,6 +114,66 @@ def test_command_invalid():
         ForceCommand(80.0, 70.0, 1.2, D_f=-1.0)
 
 
+def test_command_compares_with_given_reference():
+    # F_cmd = F_d + K_PF (F_ref - F_res) - D_f v_n, by hand.
+    assert ForceCommand(50.0, 40.0, 1.2, 3000.0, 0.001, F_ref=45.0) == pytest.approx(
+        50.0 + 1.2 * 5.0 - 3.0)
+    assert ForceCommand(50.0, 40.0, 1.2, F_ref=None) == ForceCommand(50.0, 40.0, 1.2)
+
+
+# --- ReferenceIntegral and FilteredReference -----------------------------------
+
+
+@pytest.mark.parametrize("t", [0.5, 2.0, 2.3, 2.999, 3.0, 3.4, 10.0])
+def test_reference_integral_against_quadrature(t):
+    t_impact = 2.0
+    s = np.linspace(0.0, t, 200001)
+    F = np.array([ForceReference(x, t_impact, F_FINAL_N, W_S, F_0_N) for x in s])
+    expected = float(np.sum((F[1:] + F[:-1]) / 2 * np.diff(s)))
+    assert ReferenceIntegral(t, t_impact, F_FINAL_N, W_S, F_0_N) == pytest.approx(
+        expected, abs=2e-3)
+    assert ReferenceIntegral(t, math.inf, F_FINAL_N, W_S, F_0_N) == 0.0
+
+
+@pytest.mark.parametrize("t_contact", [2.0, 2.07, 2.5])
+def test_filtered_reference_equals_moving_average_of_samples(t_contact):
+    # The reference through the sensor's moving average (n samples at 1 kHz),
+    # with the samples before the first felt contact counted as zero.
+    t_impact, window = 2.0, N_SAMPLES / SENSOR_HZ
+    dut = MovingAverageFilter(N_SAMPLES, SENSOR_HZ)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    port = dut.GetInputPort("F_measured")
+    port.FixValue(context, [0.0])
+    simulator.Initialize()
+    k = 0
+    for t_check in [2.05, 2.2, 2.6, 3.05, 3.3, 4.0]:
+        while (k + 1) / SENSOR_HZ <= t_check + 1e-12:
+            t_k = k / SENSOR_HZ
+            F = ForceReference(t_k, t_impact, F_FINAL_N, W_S, F_0_N) if t_k > t_contact else 0.0
+            port.FixValue(context, [F])
+            k += 1
+            simulator.AdvanceTo((k - 0.5) / SENSOR_HZ)
+        t_last = (k - 1) / SENSOR_HZ
+        expected = float(dut.GetOutputPort("F_filtered").Eval(context)[0])
+        got = FilteredReference(t_last, t_impact, t_contact, F_FINAL_N, W_S, F_0_N, window)
+        # Continuous integral against the sum of samples: half a sample of
+        # the 70 N/s ramp, plus one sample of the F_0 step.
+        assert got == pytest.approx(expected, abs=F_0_N / N_SAMPLES + 0.1)
+
+
+def test_filtered_reference_zero_before_contact_and_settles():
+    args = (F_FINAL_N, W_S, F_0_N, 0.2)
+    assert FilteredReference(2.5, 2.0, math.inf, *args) == 0.0
+    assert FilteredReference(2.5, 2.0, 2.5, *args) == 0.0
+    assert FilteredReference(5.0, 2.0, 2.1, *args) == pytest.approx(F_FINAL_N)
+    # On the ramp, a full window lags the reference by half the window.
+    F_mid = ForceReference(2.5 - 0.1, 2.0, *args[:3])
+    assert FilteredReference(2.5, 2.0, 2.0, *args) == pytest.approx(F_mid)
+    with pytest.raises(ValueError, match="window_s"):
+        FilteredReference(2.5, 2.0, 2.0, F_FINAL_N, W_S, F_0_N, 0.0)
+
+
 # --- MovingAverageStep -------------------------------------------------------
 
 
@@ -123,15 +185,13 @@ def test_command_invalid():
     ),
 )
 def test_step_equals_mean_of_last_n_finite_samples(n, samples):
-    buffer, index, count = np.zeros(n), 0, 0
-    kept = []
+    buffer, index = np.zeros(n), 0
+    kept = [0.0] * n  # The filter starts at rest: n zeros.
     for s in samples:
-        buffer, index, count, mean = MovingAverageStep(buffer, index, count, s)
+        buffer, index, mean = MovingAverageStep(buffer, index, s)
         if not math.isnan(s):
             kept.append(s)
-        expected = sum(kept[-n:]) / len(kept[-n:]) if kept else 0.0
-        assert mean == pytest.approx(expected, rel=1e-9, abs=1e-9)
-        assert count == min(len(kept), n)
+        assert mean == pytest.approx(sum(kept[-n:]) / n, rel=1e-9, abs=1e-9)
 
 
 # --- MovingAverageFilter -----------------------------------------------------
@@ -171,19 +231,17 @@ def test_filter_step_response():
     assert _Filtered(dut, context) == A
 
 
-def test_filter_first_samples_not_diluted():
+def test_filter_starts_at_rest():
     A = 80.0
     dut, simulator, context = _MakeFilter(value=A)
     assert _Filtered(dut, context) == 0.0  # No sample yet.
     for k in [1, 2, 10, N_SAMPLES // 2]:
         _AdvanceSamples(simulator, k)
-        assert _Filtered(dut, context) == A
-    # The mean of the first k samples of 1, 2, ...
-    dut, simulator, context = _MakeFilter(n=10)
-    for k in range(1, 6):
-        dut.GetInputPort("F_measured").FixValue(context, [float(k)])
-        _AdvanceSamples(simulator, k)
-        assert _Filtered(dut, context) == pytest.approx((k + 1) / 2.0)
+        assert _Filtered(dut, context) == pytest.approx(A * k / N_SAMPLES, rel=1e-12)
+    # A single noisy first sample moves the mean by sample / n only.
+    dut, simulator, context = _MakeFilter(n=10, value=5.0)
+    _AdvanceSamples(simulator, 1)
+    assert _Filtered(dut, context) == pytest.approx(0.5)
 
 
 def test_filter_ramp_lags_by_half_window():
@@ -206,9 +264,9 @@ def test_filter_skips_nan():
         _AdvanceSamples(simulator, k)
         y = _Filtered(dut, context)
         if k == 2:
-            assert y == pytest.approx(1.5)
+            assert y == pytest.approx(3.0 / 4)
         if k in (3, 4):
-            assert y == pytest.approx(1.5)  # NaN skipped: the mean holds.
+            assert y == pytest.approx(3.0 / 4)  # NaN skipped: the mean holds.
     # The NaNs took no slot: the last 4 finite samples are 2, 3, 4, 5.
     assert y == pytest.approx(3.5)
 
@@ -218,27 +276,52 @@ def test_filter_invalid():
         MovingAverageFilter(0, SENSOR_HZ)
     with pytest.raises(ValueError, match="rate_hz"):
         MovingAverageFilter(10, -1.0)
+    with pytest.raises(ValueError, match="size"):
+        MovingAverageFilter(10, SENSOR_HZ, size=0)
+
+
+def test_vector_filter_is_the_scalar_filter_per_element():
+    rng = np.random.default_rng(3)
+    n, k = 7, 3
+    dut = MovingAverageFilter(n, SENSOR_HZ, size=k)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    samples = rng.normal(size=(25, k))
+    samples[9, 1] = math.nan  # A sample with a NaN is skipped whole.
+    kept = [np.zeros(k)] * n
+    for i, x in enumerate(samples):
+        dut.GetInputPort("F_measured").FixValue(context, x)
+        simulator.AdvanceTo((i + 0.5) / SENSOR_HZ)
+        if np.all(np.isfinite(x)):
+            kept.append(x)
+        np.testing.assert_allclose(dut.GetOutputPort("F_filtered").Eval(context),
+                                   np.sum(kept[-n:], axis=0) / n, atol=1e-12)
 
 
 # --- ForceLoop ---------------------------------------------------------------
 
 
-def _MakeLoop():
-    dut = ForceLoop(F_FINAL_N, W_S, F_0_N, K_PF, D_F, LOOP_HZ)
+def _MakeLoop(feedback="eq7"):
+    dut = ForceLoop(F_FINAL_N, W_S, F_0_N, K_PF, D_F, LOOP_HZ, WINDOW_S, feedback)
     context = dut.CreateDefaultContext()
     return dut, context
 
 
-def _Fix(dut, context, t_impact, F_filtered, v_normal):
+WINDOW_S = N_SAMPLES / SENSOR_HZ
+
+
+def _Fix(dut, context, t_impact, F_filtered, v_normal, t_contact=math.inf):
     dut.GetInputPort("t_impact").FixValue(context, [t_impact])
+    dut.GetInputPort("t_contact").FixValue(context, [t_contact])
     dut.GetInputPort("F_filtered").FixValue(context, [F_filtered])
     dut.GetInputPort("v_normal").FixValue(context, [v_normal])
 
 
 def test_loop_ports():
     dut, _ = _MakeLoop()
-    assert [dut.get_input_port(i).get_name() for i in range(3)] == [
+    assert [dut.get_input_port(i).get_name() for i in range(4)] == [
         "t_impact",
+        "t_contact",
         "F_filtered",
         "v_normal",
     ]
@@ -256,8 +339,8 @@ def test_loop_ports():
         (2.5, 1.0, 78.0, 0.0001),  # After the ramp.
     ],
 )
-def test_loop_matches_pure_functions(t_tick, t_impact, F_res, v_n):
-    dut, context = _MakeLoop()
+def test_loop_eq7_matches_pure_functions(t_tick, t_impact, F_res, v_n):
+    dut, context = _MakeLoop("eq7")
     _Fix(dut, context, t_impact, F_res, v_n)
     context.SetTime(t_tick)
     x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
@@ -270,6 +353,51 @@ def test_loop_matches_pure_functions(t_tick, t_impact, F_res, v_n):
     context.SetDiscreteState(x)
     assert dut.GetOutputPort("F_d").Eval(context)[0] == pytest.approx(F_d)
     assert dut.GetOutputPort("F_cmd").Eval(context)[0] == pytest.approx(F_cmd)
+
+
+@pytest.mark.parametrize(
+    "t_tick, t_impact, t_contact, F_res, v_n",
+    [
+        (0.4, math.inf, math.inf, 3.0, 0.005),  # Free space: damping only.
+        (1.1, 1.0, math.inf, 0.5, 0.004),  # Ramp started, not touching yet.
+        (1.2, 1.0, 1.15, 9.0, 0.001),  # Touching: matched feedback.
+        (1.6, 1.0, 1.15, 45.0, 0.0),
+        (3.0, 1.0, 1.15, 79.0, 0.0),
+        (1.3, math.inf, 1.2, 4.0, 0.0),  # Felt before the distance said so.
+    ],
+)
+def test_loop_matched_gates_feedback_until_contact(t_tick, t_impact, t_contact, F_res, v_n):
+    dut, context = _MakeLoop("matched")
+    _Fix(dut, context, t_impact, F_res, v_n, t_contact)
+    context.SetTime(t_tick)
+    F_d_out, F_cmd = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    F_d = ForceReference(t_tick, t_impact, F_FINAL_N, W_S, F_0_N)
+    assert F_d_out == pytest.approx(F_d, abs=1e-12)
+    if t_tick <= t_contact:
+        assert F_cmd == pytest.approx(F_d - D_F * v_n, abs=1e-9)
+    else:
+        F_ref = FilteredReference(t_tick, t_impact, t_contact, F_FINAL_N, W_S, F_0_N,
+                                  WINDOW_S)
+        assert F_cmd == pytest.approx(F_d + K_PF * (F_ref - F_res) - D_F * v_n, abs=1e-9)
+        # A steady force equal to the settled reference gives no feedback.
+    if t_tick == 3.0:
+        assert F_cmd == pytest.approx(F_FINAL_N + K_PF * (F_FINAL_N - F_res))
+
+
+def test_loop_matched_ramp_without_spurious_error():
+    # If the filtered force is exactly the filtered reference (a contact
+    # force that follows F_d), the matched loop commands F_d itself, while
+    # Eq. 7 as printed adds K_PF x (rate x half the window).
+    t_impact, t_contact, t = 1.0, 1.0, 1.5
+    F_res = FilteredReference(t, t_impact, t_contact, F_FINAL_N, W_S, F_0_N, WINDOW_S)
+    F_d = ForceReference(t, t_impact, F_FINAL_N, W_S, F_0_N)
+    for feedback, extra in (("matched", 0.0),
+                            ("eq7", K_PF * (F_FINAL_N - F_0_N) / W_S * WINDOW_S / 2)):
+        dut, context = _MakeLoop(feedback)
+        _Fix(dut, context, t_impact, F_res, 0.0, t_contact)
+        context.SetTime(t)
+        F_cmd = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[1]
+        assert F_cmd == pytest.approx(F_d + extra, abs=1e-6)
 
 
 def test_loop_in_simulator_holds_last_tick():
@@ -294,15 +422,16 @@ def test_loop_in_simulator_holds_last_tick():
 
 
 def test_loop_holds_on_nan_input():
-    dut, context = _MakeLoop()
-    _Fix(dut, context, 0.0, 50.0, 0.0)
-    context.SetTime(0.5)
-    x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
-    context.SetDiscreteState(x)
-    _Fix(dut, context, 0.0, math.nan, 0.0)
-    context.SetTime(0.6)
-    held = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
-    np.testing.assert_array_equal(held, x)
+    for feedback in ForceLoop.FEEDBACKS:
+        dut, context = _MakeLoop(feedback)
+        _Fix(dut, context, 0.0, 50.0, 0.0, 0.1)
+        context.SetTime(0.5)
+        x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+        context.SetDiscreteState(x)
+        _Fix(dut, context, 0.0, math.nan, 0.0, 0.1)
+        context.SetTime(0.6)
+        held = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+        np.testing.assert_array_equal(held, x)
 
 
 @pytest.mark.parametrize(
@@ -313,6 +442,8 @@ def test_loop_holds_on_nan_input():
         (dict(D_f=-1.0), "D_f"),
         (dict(F_final=math.nan), "F_final"),
         (dict(rate_hz=0.0), "rate_hz"),
+        (dict(window_s=-0.2), "window_s"),
+        (dict(feedback="pid"), "feedback"),
     ],
 )
 def test_loop_invalid(kwargs, name):

@@ -8,9 +8,15 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
 from grinding.cell_model import JointLimits, MakeArmModel, WallFacePose
-from grinding.force_sensing import DiscWallDistance, NormalForce, NormalForceEstimate
+from grinding.force_sensing import (
+    DiscWallDistance,
+    LateralForce,
+    NormalForce,
+    NormalForceEstimate,
+)
 from grinding.opspace import (
     POSITIONING_JOINTS,
+    ArmKinematics,
     HybridForce,
     OperationalBias,
     OperationalSpaceCombiner,
@@ -20,7 +26,13 @@ from grinding.opspace import (
     SelectionMatrices,
     TaskSpaceInertia,
 )
-from grinding.wrist_impedance import WristImpedance
+from grinding.wrist_impedance import (
+    DesiredToolOrientation,
+    SphericalWristAngles,
+    WristImpedance,
+    WristMomentCompensation,
+    WristMomentTorques,
+)
 
 IDX = np.array(POSITIONING_JOINTS)
 OTHERS = np.array([j for j in range(7) if j not in POSITIONING_JOINTS])
@@ -370,11 +382,79 @@ def test_combiner_saturates(scenario, model):
 # --- WristImpedance (Eq. 14) -------------------------------------------------
 
 
-def test_wrist_impedance(scenario, rng):
+def test_arm_kinematics_wrist_outputs(model, scenario, rng):
+    plant, handles, context = model
+    B, L7 = _frames(plant, handles)
+    dut = ArmKinematics(scenario)
+    ctx = dut.CreateDefaultContext()
+    q = q0_of(scenario) + rng.uniform(-0.3, 0.3, size=7)
+    dut.GetInputPort("q").FixValue(ctx, q)
+    dut.GetInputPort("v").FixValue(ctx, np.zeros(7))
+    plant.SetPositions(context, q)
+    world = plant.world_frame()
+    R_WB = plant.CalcRelativeTransform(context, world, B).rotation().matrix()
+    np.testing.assert_allclose(dut.GetOutputPort("R_WB").Eval(ctx), R_WB.ravel(), atol=1e-12)
+    # J_w by finite differences of the tool's orientation over joints 5-7.
+    R_WT = plant.CalcRelativeTransform(context, world, handles.tool_frame).rotation().matrix()
+    J = np.zeros((3, 3))
+    h = 1e-6
+    for col, j in enumerate((4, 5, 6)):
+        dq = np.zeros(7)
+        dq[j] = h
+        plant.SetPositions(context, q + dq)
+        R = plant.CalcRelativeTransform(context, world, handles.tool_frame).rotation().matrix()
+        W = (R - R_WT) @ R_WT.T / h  # skew(omega)
+        J[:, col] = [W[2, 1], W[0, 2], W[1, 0]]
+    np.testing.assert_allclose(dut.GetOutputPort("J_w_wrist").Eval(ctx).reshape(3, 3), J,
+                               atol=1e-5)
+
+
+def _frames(plant, handles):
+    B = plant.GetJointByName("lwr_joint_5", handles.arm).frame_on_parent()
+    L7 = plant.GetBodyByName("lwr_link_7", handles.arm).body_frame()
+    return B, L7
+
+
+def test_spherical_wrist_angles_invert_forward_kinematics(model, scenario, rng):
+    plant, handles, context = model
+    B, L7 = _frames(plant, handles)
+    for _ in range(20):
+        q = q0_of(scenario) + rng.uniform(-1.0, 1.0, size=7)
+        plant.SetPositions(context, q)
+        R_BL7 = plant.CalcRelativeTransform(context, B, L7).rotation().matrix()
+        # From near the true angles: the same branch, the same 2 pi copy.
+        got = SphericalWristAngles(R_BL7, q[4:] + rng.uniform(-0.3, 0.3, size=3))
+        np.testing.assert_allclose(got, q[4:], atol=1e-9)
+        # From near the other branch (q5 + pi, -q6, q7 + pi): that one.
+        other = q[4:] + np.array([np.pi, 0, np.pi]) * [1, 0, 1]
+        other[1] = -q[5]
+        got = SphericalWristAngles(R_BL7, other + 0.1)
+        np.testing.assert_allclose(got, other, atol=1e-9)
+        # Both give the same orientation (forward kinematics of the result).
+        q2 = q.copy()
+        q2[4:] = got
+        plant.SetPositions(context, q2)
+        np.testing.assert_allclose(
+            plant.CalcRelativeTransform(context, B, L7).rotation().matrix(), R_BL7, atol=1e-9)
+
+
+def test_spherical_wrist_angles_at_the_singularity(model, scenario):
+    plant, handles, context = model
+    B, L7 = _frames(plant, handles)
+    q = q0_of(scenario)
+    q[4:] = [0.4, 0.0, -0.9]  # q6 = 0: only q5 + q7 is defined.
+    plant.SetPositions(context, q)
+    R_BL7 = plant.CalcRelativeTransform(context, B, L7).rotation().matrix()
+    got = SphericalWristAngles(R_BL7, np.array([0.1, 0.05, -0.2]))
+    assert got[0] == pytest.approx(0.1) and got[1] == pytest.approx(0.0, abs=1e-12)
+    assert got[0] + got[2] == pytest.approx(0.4 - 0.9)
+
+
+def test_wrist_impedance(model, scenario, rng):
+    plant, handles, context = model
+    B, _ = _frames(plant, handles)
     dut = WristImpedance(scenario)
     ctx = dut.CreateDefaultContext()
-    q = rng.uniform(-1.0, 1.0, size=7)
-    dut.GetInputPort("q").FixValue(ctx, q)
     k_i, d_i = scenario.gains.k_i_Nm_per_rad, scenario.gains.d_i
     k_lock = scenario.robot.locked_joint_stiffness_Nm_per_rad
     d_lock = scenario.robot.locked_joint_damping
@@ -384,9 +464,57 @@ def test_wrist_impedance(scenario, rng):
     np.testing.assert_array_equal(dut.GetOutputPort("damping").Eval(ctx),
                                   [0.0, 0.0, d_lock, 0.0, d_i, d_i, d_i])
     q0 = q0_of(scenario)
-    expected = np.array([q[0], q[1], q0[2], q[3], q0[4], q0[5], q0[6]])
-    np.testing.assert_allclose(dut.GetOutputPort("position_command").Eval(ctx), expected,
-                               rtol=0, atol=1e-15)
+    R_WT_desired = DesiredToolOrientation(scenario)
+    for _ in range(5):
+        q = q0 + rng.uniform(-0.3, 0.3, size=7)
+        plant.SetPositions(context, q)
+        R_WB = plant.CalcRelativeTransform(context, plant.world_frame(), B).rotation().matrix()
+        dut.GetInputPort("q").FixValue(ctx, q)
+        dut.GetInputPort("R_WB").FixValue(ctx, R_WB.ravel())
+        setpoint = dut.GetOutputPort("position_command").Eval(ctx)
+        # Positioning joints follow; E1 holds its initial angle.
+        np.testing.assert_array_equal(setpoint[[0, 1, 3]], q[[0, 1, 3]])
+        assert setpoint[2] == q0[2]
+        # The wrist setpoints put the disc flat on the wall (Tz = -Pz, Ty = -Py)
+        # at the measured q1..q4: forward kinematics of (q1..q4, setpoints).
+        q_set = q.copy()
+        q_set[4:] = setpoint[4:]
+        plant.SetPositions(context, q_set)
+        R_WT = plant.CalcRelativeTransform(
+            context, plant.world_frame(), handles.tool_frame).rotation().matrix()
+        np.testing.assert_allclose(R_WT, R_WT_desired, atol=1e-9)
+        n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
+        np.testing.assert_allclose(R_WT[:, 2], -n_W, atol=1e-9)
+        # The nearest branch: close to the measured wrist.
+        assert np.all(np.abs(setpoint[4:] - q[4:]) < 1.5)
+
+
+def test_wrist_moment_torques_cancel_the_lateral_force(model, scenario, rng):
+    # Independent: Drake's Jacobian of the disc face point gives the torques
+    # the lateral force itself produces; the compensation is their opposite.
+    plant, handles, context = model
+    world = plant.world_frame()
+    dut = WristMomentCompensation()
+    ctx = dut.CreateDefaultContext()
+    for _ in range(5):
+        q = q0_of(scenario) + rng.uniform(-0.3, 0.3, size=7)
+        F = rng.normal(0, 10, size=3)
+        plant.SetPositions(context, q)
+        p_E = plant.CalcRelativeTransform(context, world, handles.wrist_frame).translation()
+        p_T = plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
+        J_v = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, handles.tool_frame, np.zeros(3), world, world)
+        J_w = plant.CalcJacobianAngularVelocity(
+            context, JacobianWrtVariable.kV, handles.tool_frame, world, world)[:, 4:]
+        tau_F = J_v.T @ F
+        got = WristMomentTorques(F, p_E, p_T, J_w.ravel())
+        np.testing.assert_allclose(got, -tau_F[4:], atol=1e-9)
+        for name, value in (("F_lateral_W", F), ("p_wrist_W", p_E), ("p_disc_W", p_T),
+                            ("J_w_wrist", J_w.ravel())):
+            dut.GetInputPort(name).FixValue(ctx, value)
+        tau = dut.GetOutputPort("tau").Eval(ctx)
+        np.testing.assert_array_equal(tau[:4], 0.0)
+        np.testing.assert_allclose(tau[4:], got, atol=1e-12)
 
 
 # --- NormalForce, DiscWallDistance, NormalForceEstimate ---------------------------
@@ -418,6 +546,10 @@ def test_normal_force_hanging_and_pushed(rng):
         assert NormalForce(w, R_WS, m, n) == pytest.approx(40.0, abs=1e-10)
         # With the wrong mass the weight leaks into the estimate (the mass matters).
         assert abs(NormalForce(w, R_WS, m + 1.0, n) - 40.0) > 0.05
+        # The lateral part is the friction along the wall, whatever the pose.
+        np.testing.assert_allclose(LateralForce(w, R_WS, m, n), 5.0 * t, atol=1e-10)
+        np.testing.assert_allclose(
+            LateralForce(_sensor_wrench(R_WS, np.zeros(3), m), R_WS, m, n), 0.0, atol=1e-10)
 
 
 def test_disc_wall_distance(rng):
@@ -448,3 +580,4 @@ def test_normal_force_estimate_block(scenario, rng):
     dut.GetInputPort("v_disc_W").FixValue(ctx, -0.02 * n + np.array([0.0, 0.1, -0.05]))
     assert dut.GetOutputPort("F_normal").Eval(ctx)[0] == pytest.approx(30.0, abs=1e-9)
     assert dut.GetOutputPort("v_normal").Eval(ctx)[0] == pytest.approx(0.02)
+    np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(ctx), 0.0, atol=1e-9)

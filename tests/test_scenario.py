@@ -65,7 +65,7 @@ def test_misspelled_key_is_an_error_naming_it(kwargs, field):
     ("wall.hydroelastic=soft", "wall.hydroelastic"),
     ("plant.time_step=0.0015", "plant.time_step"),
     ("ft_sensor.rate_hz=0", "ft_sensor.rate_hz"),
-    ("transition.contact_force_N=8", "transition.contact_force_N"),
+    ("transition.contact_force_N=0.5", "transition.contact_force_N"),
 ])
 def test_invalid_value_is_an_error_naming_the_field(override, field):
     with pytest.raises(ScenarioError, match=f"'{field.replace('[', '.').replace(']', '.')}"):

@@ -132,7 +132,7 @@ def _MakeSimulator(D_wall=0.1, F_normal=0.0):
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
     dut.GetInputPort("D_wall").FixValue(context, [D_wall])
-    dut.GetInputPort("F_normal_raw").FixValue(context, [F_normal])
+    dut.GetInputPort("F_normal").FixValue(context, [F_normal])
     simulator.Initialize()
     return dut, simulator, context
 
@@ -153,12 +153,13 @@ def test_selector_ports():
     dut = TransitionSelector(S_F_FINAL, D_FINAL, D_INITIAL, CONTACT_FORCE_N, RATE_HZ)
     assert [dut.get_input_port(i).get_name() for i in range(2)] == [
         "D_wall",
-        "F_normal_raw",
+        "F_normal",
     ]
-    assert [dut.get_output_port(i).get_name() for i in range(3)] == [
+    assert [dut.get_output_port(i).get_name() for i in range(4)] == [
         "S_f",
         "S_v",
         "t_impact",
+        "t_contact",
     ]
 
 
@@ -199,21 +200,39 @@ def test_selector_latches_on_force():
     D = 0.02  # S_f < 1: the distance alone would not latch.
     dut, simulator, context = _MakeSimulator(D_wall=D)
     # Just below the threshold: no latch.
-    dut.GetInputPort("F_normal_raw").FixValue(context, [CONTACT_FORCE_N - 0.1])
+    dut.GetInputPort("F_normal").FixValue(context, [CONTACT_FORCE_N - 0.1])
     simulator.AdvanceTo(0.0051)
     S_f, _, t_impact = _Outputs(dut, context)
     assert S_f == pytest.approx(_Sf(D)) and S_f < 1.0
     assert t_impact == math.inf
-    dut.GetInputPort("F_normal_raw").FixValue(context, [CONTACT_FORCE_N + 1.0])
+    dut.GetInputPort("F_normal").FixValue(context, [CONTACT_FORCE_N + 1.0])
     simulator.AdvanceTo(0.0081)
     S_f, S_v, t_impact = _Outputs(dut, context)
     assert (S_f, S_v) == (1.0, 0.0)
     assert t_impact == pytest.approx(_NextTick(0.0051), abs=1e-12)
+    # Contact was felt at the same tick.
+    t_contact = float(dut.GetOutputPort("t_contact").Eval(context)[0])
+    assert t_contact == pytest.approx(0.006, abs=1e-12)
     # Leaving contact does not unlatch.
-    dut.GetInputPort("F_normal_raw").FixValue(context, [0.0])
+    dut.GetInputPort("F_normal").FixValue(context, [0.0])
     simulator.AdvanceTo(0.05)
     assert _Outputs(dut, context)[0] == 1.0
     assert _Outputs(dut, context)[2] == pytest.approx(0.006, abs=1e-12)
+    assert float(dut.GetOutputPort("t_contact").Eval(context)[0]) == t_contact
+
+
+def test_selector_contact_after_distance_latch():
+    # The distance latches first; t_contact waits for the force.
+    dut, simulator, context = _MakeSimulator(D_wall=D_FINAL)
+    assert _Outputs(dut, context)[2] == 0.0
+    assert float(dut.GetOutputPort("t_contact").Eval(context)[0]) == math.inf
+    simulator.AdvanceTo(0.0301)
+    assert float(dut.GetOutputPort("t_contact").Eval(context)[0]) == math.inf
+    dut.GetInputPort("F_normal").FixValue(context, [CONTACT_FORCE_N])
+    simulator.AdvanceTo(0.0341)
+    assert float(dut.GetOutputPort("t_contact").Eval(context)[0]) == pytest.approx(
+        _NextTick(0.0301), abs=1e-12)
+    assert _Outputs(dut, context)[2] == 0.0  # t_impact unchanged.
 
 
 def test_selector_latches_at_initialization():
@@ -230,7 +249,7 @@ def test_selector_nan_distance_holds():
     assert _Outputs(dut, context) == held
     assert held[0] == pytest.approx(_Sf(0.03))
     # A NaN force does not latch either.
-    dut.GetInputPort("F_normal_raw").FixValue(context, [math.nan])
+    dut.GetInputPort("F_normal").FixValue(context, [math.nan])
     simulator.AdvanceTo(0.0401)
     assert _Outputs(dut, context) == held
     dut.GetInputPort("D_wall").FixValue(context, [0.01])
@@ -244,10 +263,10 @@ def test_selector_unique_periodic_update_uses_tick_time():
     context = dut.CreateDefaultContext()
     assert _Outputs(dut, context) == (0.0, 1.0, math.inf)  # Default state.
     dut.GetInputPort("D_wall").FixValue(context, [0.0001])
-    dut.GetInputPort("F_normal_raw").FixValue(context, [0.0])
+    dut.GetInputPort("F_normal").FixValue(context, [0.0])
     context.SetTime(1.234)
     x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
-    np.testing.assert_array_equal(x, [1.0, 1.0, 1.234])
+    np.testing.assert_array_equal(x, [1.0, 1.0, 1.234, math.inf])
 
 
 @pytest.mark.parametrize(

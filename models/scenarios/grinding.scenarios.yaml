@@ -37,9 +37,12 @@ Paper: &Paper
     height_m: 0.55
 
 # The same gains on a wall tilted by 5 degrees (pitch about the face's
-# horizontal axis).
+# horizontal axis). The start pose is the paper's, turned to face the tilted
+# wall: the disc 80 mm from it at the first waypoint (SolveToolOnWall).
 TiltedWall:
   <<: *Paper
+  robot:
+    initial_q_deg: [6.48, -25.67, 0.0, 87.51, 13.46, 28.88, -102.4]
   wall:
     <<: *PaperWall
     pitch_deg: 5.0
