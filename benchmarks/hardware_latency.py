@@ -1,0 +1,167 @@
+"""Benchmark: what the hardware chain costs per FRI cycle, and the margins left.
+
+    python3 benchmarks/hardware_latency.py [--duration S] [--packets N] [--json FILE]
+
+1. The lockstep loopback (``diagrams.hardware_loopback``: controller -> LCM
+   memq -> bridge -> FRI UDP 127.0.0.1 -> simulated KRC) on the ``Short``
+   scenario (camera off, noise on), for ``--duration`` s of simulated time
+   (default 8 s: the approach, the impact and the dwell on the wall), at
+   500 Hz control with a 2 ms FRI cycle (the paper) and at 1 kHz with 1 ms.
+   Per FRI cycle (p50, p99):
+   - controller tick: the controller diagram's work for one status
+     (``LcmControllerLoop``: advance to the status time, the tick's updates,
+     the command publish);
+   - bridge reply latency: measurement packet in -> command packet out, the
+     in-process controller tick included (the bridge waits for the command
+     answering the packet);
+   - KRC round trip: UDP send -> answer received, as the KRC sees it.
+2. The bridge alone, with a controller that answers at once (no diagram):
+   its reply latency in process (the core) and over UDP 127.0.0.1.
+
+The margin is the FRI cycle minus the p99: what a real KRC would have left
+before the answer comes too late (FRI's quality counts late answers as
+misses). Prints the figures (and writes them as JSON if asked); asserts
+nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import threading
+import time
+
+import numpy as np
+from drake import lcmt_iiwa_status
+from pydrake.lcm import DrakeLcm
+
+from diagrams.hardware_loopback import RunHardwareLoopback
+from grinding import fri_packets as fri
+from grinding.fri_bridge import BridgeConfig, FriBridgeCore, FriBridgeUdp
+from grinding.lcm_messages import MakeCommand
+from grinding.scenario import load_scenario
+
+
+def _p(values) -> tuple[float, float]:
+    p50, p99 = np.percentile(np.asarray(values, float), [50, 99])
+    return float(p50), float(p99)
+
+
+def Loopback(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
+    """The loopback's per-cycle figures at one control rate and FRI cycle."""
+    s = load_scenario(name="Short", overrides=[
+        "camera.enabled=false", f"control.rate_hz={rate_hz}",
+        f"hardware.fri_cycle_s={cycle_s}"])
+    m, _ = RunHardwareLoopback(s, None, replay=False, figures=False, progress=False,
+                               duration_s=duration_s)
+    return {
+        "rate_hz": rate_hz, "fri_cycle_s": cycle_s, "cycles": m["krc_cycles"],
+        "misses": m["krc_misses"], "holds": m["bridge_holds"],
+        "realtime_factor": m["realtime_factor"],
+        "controller_tick_s": (m["controller_tick_p50_s"], m["controller_tick_p99_s"]),
+        "bridge_reply_s": (m["bridge_reply_latency_p50_s"], m["bridge_reply_latency_p99_s"]),
+        "krc_round_trip_s": (m["krc_round_trip_p50_s"], m["krc_round_trip_p99_s"]),
+    }
+
+
+def _Measurement(seq: int, q: np.ndarray) -> bytes:
+    p = fri.NewMeasurement()
+    p["head"]["send_seq"] = seq & 0xFFFF
+    p["intf"]["state"] = fri.STATE_CMD
+    p["intf"]["quality"] = fri.QUALITY_PERFECT
+    p["robot"]["power"] = fri.ALL_DRIVES_ON
+    p["robot"]["control"] = fri.CTRL_JNT_IMP
+    p["data"]["q_msr"] = q
+    p["data"]["q_cmd"] = q
+    return fri.Encode(p)
+
+
+def BridgeAlone(packets: int) -> dict:
+    """The bridge's own reply latency, in process and over UDP."""
+    s = load_scenario(name="Short")
+    config = BridgeConfig.FromScenario(s)
+    q = np.radians(s.robot.initial_q_deg)
+    out = {}
+    for mode in ("core", "udp"):
+        lcm = DrakeLcm("memq://")
+        clock = {"t": 0.0}
+        core = FriBridgeCore(config, lcm, clock=lambda c=clock: c["t"])
+
+        def answer(data, lcm=lcm):
+            msg = lcmt_iiwa_status.decode(data)
+            lcm.Publish(config.command_channel, MakeCommand(
+                msg.utime, msg.joint_position_measured, np.zeros(7)).encode())
+
+        lcm.Subscribe(config.status_channel, answer)
+        if mode == "core":
+            times = []
+            for k in range(packets):
+                clock["t"] = k * config.cycle_s
+                start = time.perf_counter()
+                core.OnMeasurement(_Measurement(k, q))
+                times.append(time.perf_counter() - start)
+            out["core_reply_s"] = _p(times)
+            continue
+        udp = FriBridgeUdp(core, "127.0.0.1", 0, silence_timeout_s=1.0)
+        stop = threading.Event()
+        thread = threading.Thread(target=udp.Serve, args=(stop,), daemon=True)
+        thread.start()
+        krc = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        krc.bind(("127.0.0.1", 0))
+        krc.connect(udp.address)
+        krc.settimeout(1.0)
+        times = []
+        for k in range(packets):
+            clock["t"] = k * config.cycle_s
+            start = time.perf_counter()
+            krc.send(_Measurement(k, q))
+            krc.recv(4096)
+            times.append(time.perf_counter() - start)
+        stop.set()
+        thread.join(timeout=5)
+        udp.Close()
+        krc.close()
+        out["udp_round_trip_s"] = _p(times)
+        out["udp_bridge_reply_s"] = _p(core.stats.latencies_s)
+    return out
+
+
+def _ms(pair) -> str:
+    return f"{1000 * pair[0]:6.3f} / {1000 * pair[1]:6.3f}"
+
+
+def main(argv=None) -> int:
+    """Runs the benchmark and prints its figures."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--duration", type=float, default=8.0, help="simulated seconds per run")
+    p.add_argument("--packets", type=int, default=5000, help="packets for the bridge alone")
+    p.add_argument("--json", default=None, help="also write the figures to this file")
+    args = p.parse_args(argv)
+    results = {"loopback": [Loopback(500.0, 0.002, args.duration),
+                            Loopback(1000.0, 0.001, args.duration)],
+               "bridge_alone": BridgeAlone(args.packets)}
+    print(f"Short scenario, {args.duration:g} s simulated, lockstep loopback "
+          "(p50 / p99 per FRI cycle, ms; margin = cycle - p99)")
+    for r in results["loopback"]:
+        cycle_ms = 1000 * r["fri_cycle_s"]
+        print(f"\n{r['rate_hz']:.0f} Hz control, {cycle_ms:g} ms FRI cycle: {r['cycles']} cycles, "
+              f"{r['misses']} misses, {r['holds']} holds, {r['realtime_factor']:.2f}x real time")
+        for key, label in (("controller_tick_s", "controller tick"),
+                           ("bridge_reply_s", "bridge reply (tick included)"),
+                           ("krc_round_trip_s", "KRC UDP round trip")):
+            margin = cycle_ms - 1000 * r[key][1]
+            print(f"  {label:30s} {_ms(r[key])}   margin {margin:+7.3f}")
+    b = results["bridge_alone"]
+    print(f"\nbridge alone ({args.packets} packets, answered at once):")
+    print(f"  {'in process (core)':30s} {_ms(b['core_reply_s'])}")
+    print(f"  {'UDP: bridge reply':30s} {_ms(b['udp_bridge_reply_s'])}")
+    print(f"  {'UDP: round trip 127.0.0.1':30s} {_ms(b['udp_round_trip_s'])}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,212 @@
+"""The hardware interface: the simulated cell's ports, backed by LCM.
+
+``MakeLcmStation(scenario, lcm)`` exports the controller-facing ports of
+``diagrams.station`` with the same names, sizes and meanings, so the
+controller diagram cannot tell them apart (``MakeStation`` chooses by
+``hardware.interface``):
+
+Inputs:
+    joint_position_command, joint_torque_command  -> ``lcmt_iiwa_command``
+        (IiwaCommandSender, position and torque mode) on
+        ``hardware.command_channel``, published when the loop forces it
+        (``diagrams.lcm_loop``: once a control tick, after the tick).
+    joint_stiffness, joint_damping  the bridge sets the impedance from its
+        own configuration (FRI 1.x takes it in each packet, lcmt_iiwa_command
+        has no field for it); ``ImpedanceCheck`` fails loudly if the
+        controller ever commands another one than the bridge sends.
+
+Outputs:
+    joint_position_measured, joint_velocity_estimated, joint_torque_measured,
+    joint_torque_external  <- ``lcmt_iiwa_status`` (IiwaStatusReceiver) on
+        ``hardware.status_channel``
+    ft_wrench_S  <- ``lcmt_force_torque`` on ``hardware.ft_channel``
+        ([tx ty tz fx fy fz] in S; see ``grinding.lcm_messages``)
+    camera_rgb   <- ``lcmt_image`` on ``hardware.camera_channel`` (only if
+        ``camera.enabled``): any process publishing the camera's frames,
+        e.g. one reading a local OpenCV capture and encoding each frame with
+        ``grinding.lcm_messages.EncodeRgbaImage``.
+
+There is no ground truth (no ``true_*`` ports): metrics on hardware come
+from the measured signals. The subscribers latch each message into the
+Context when the simulator next steps; nothing here polls LCM (the loop, or
+the bridge in the same process, calls ``HandleSubscriptions``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status, lcmt_image
+from pydrake.common.value import Value
+from pydrake.geometry import Meshcat
+from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, TriggerType
+from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.sensors import ImageRgba8U
+
+from grinding.lcm_messages import DecodeImageToRgba, WrenchFromLcm
+from grinding.scenario import Scenario
+from grinding.wrist_impedance import JointImpedanceCommands
+
+
+class ForceTorqueReceiver(LeafSystem):
+    """The F/T wrench [tx ty tz fx fy fz] in S from an ``lcmt_force_torque``.
+
+    .. pydrake_system::
+
+        name: ForceTorqueReceiver
+        input_ports:
+        - lcmt_force_torque
+        output_ports:
+        - wrench_S
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._msg = self.DeclareAbstractInputPort(
+            "lcmt_force_torque", Value[object](lcmt_force_torque()))
+        self.DeclareVectorOutputPort(
+            "wrench_S", 6, lambda c, o: o.SetFromVector(WrenchFromLcm(self._msg.Eval(c))))
+
+
+class LcmImageToRgba(LeafSystem):
+    """An ``ImageRgba8U`` from an ``lcmt_image`` (black until the first frame).
+
+    .. pydrake_system::
+
+        name: LcmImageToRgba
+        input_ports:
+        - lcmt_image
+        output_ports:
+        - color_image
+    """
+
+    def __init__(self, width: int, height: int):
+        super().__init__()
+        self._size = (width, height)
+        self._msg = self.DeclareAbstractInputPort("lcmt_image", Value[object](lcmt_image()))
+        self.DeclareAbstractOutputPort(
+            "color_image", lambda: Value(ImageRgba8U(width, height)), self._calc)
+
+    def _calc(self, context, output) -> None:
+        msg = self._msg.Eval(context)
+        image = output.get_mutable_value()
+        if msg.width == 0:
+            image.resize(*self._size)
+            image.mutable_data[:] = 0
+            return
+        rgba = DecodeImageToRgba(msg)
+        image.resize(msg.width, msg.height)
+        image.mutable_data[:] = rgba
+
+
+class ImpedanceMismatchError(RuntimeError):
+    """The controller commands a joint impedance the bridge does not send."""
+
+
+class ImpedanceCheck(LeafSystem):
+    """Fails if the commanded stiffness or damping differs from the bridge's.
+
+    Checked at the control rate; the message names the joint and both values.
+
+    .. pydrake_system::
+
+        name: ImpedanceCheck
+        input_ports:
+        - joint_stiffness
+        - joint_damping
+    """
+
+    def __init__(self, stiffness: np.ndarray, damping: np.ndarray, period_s: float):
+        super().__init__()
+        self._expected = {"joint_stiffness": np.asarray(stiffness, float),
+                          "joint_damping": np.asarray(damping, float)}
+        self._ports = {name: self.DeclareVectorInputPort(name, 7) for name in self._expected}
+        self.DeclarePeriodicPublishEvent(period_s, 0.0, self._check)
+
+    def _check(self, context) -> None:
+        for name, port in self._ports.items():
+            got = port.Eval(context)
+            bad = np.flatnonzero(~np.isclose(got, self._expected[name], rtol=1e-9, atol=1e-12))
+            if bad.size:
+                j = int(bad[0])
+                raise ImpedanceMismatchError(
+                    f"the controller commands {name}[{j}] = {got[j]:g} but the FRI bridge sends "
+                    f"{self._expected[name][j]:g} (from the scenario's gains and robot fields)")
+
+
+def MakeLcmStation(scenario: Scenario, lcm) -> Diagram:
+    """Builds the LCM interface station (ports in this module's docstring).
+
+    Args:
+        scenario: A validated scenario; its ``hardware`` section names the
+            channels.
+        lcm: The DrakeLcmInterface shared with the bridge.
+
+    Returns:
+        The diagram "grinding_lcm_station"; its forced-publish command
+        publisher is the subsystem "command_publisher".
+    """
+    h = scenario.hardware
+    builder = DiagramBuilder()
+    status_sub = builder.AddNamedSystem("status_subscriber", LcmSubscriberSystem.Make(
+        h.status_channel, lcmt_iiwa_status, lcm, use_cpp_serializer=True))
+    status = builder.AddNamedSystem("status_receiver", IiwaStatusReceiver(7))
+    builder.Connect(status_sub.get_output_port(), status.get_input_port())
+    for port, name in ((status.get_position_measured_output_port(), "joint_position_measured"),
+                       (status.get_velocity_estimated_output_port(), "joint_velocity_estimated"),
+                       (status.get_torque_measured_output_port(), "joint_torque_measured"),
+                       (status.get_torque_external_output_port(), "joint_torque_external")):
+        builder.ExportOutput(port, name)
+
+    ft_sub = builder.AddNamedSystem("ft_subscriber", LcmSubscriberSystem.Make(
+        h.ft_channel, lcmt_force_torque, lcm))
+    ft = builder.AddNamedSystem("ft_receiver", ForceTorqueReceiver())
+    builder.Connect(ft_sub.get_output_port(), ft.get_input_port())
+    builder.ExportOutput(ft.get_output_port(), "ft_wrench_S")
+
+    sender = builder.AddNamedSystem(
+        "command_sender", IiwaCommandSender(7, IiwaControlMode.kPositionAndTorque))
+    publisher = builder.AddNamedSystem("command_publisher", LcmPublisherSystem.Make(
+        h.command_channel, lcmt_iiwa_command, lcm, use_cpp_serializer=True,
+        publish_triggers={TriggerType.kForced}))
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+    builder.ExportInput(sender.get_position_input_port(), "joint_position_command")
+    builder.ExportInput(sender.get_torque_input_port(), "joint_torque_command")
+
+    _, k, d = JointImpedanceCommands(scenario)
+    check = builder.AddNamedSystem(
+        "impedance_check", ImpedanceCheck(k, d, 1.0 / scenario.control.rate_hz))
+    builder.ExportInput(check.GetInputPort("joint_stiffness"), "joint_stiffness")
+    builder.ExportInput(check.GetInputPort("joint_damping"), "joint_damping")
+
+    if scenario.camera.enabled:
+        image_sub = builder.AddNamedSystem("camera_subscriber", LcmSubscriberSystem.Make(
+            h.camera_channel, lcmt_image, lcm))
+        to_rgba = builder.AddNamedSystem(
+            "camera_decoder", LcmImageToRgba(scenario.camera.width, scenario.camera.height))
+        builder.Connect(image_sub.get_output_port(), to_rgba.get_input_port())
+        builder.ExportOutput(to_rgba.get_output_port(), "camera_rgb")
+
+    diagram = builder.Build()
+    diagram.set_name("grinding_lcm_station")
+    return diagram
+
+
+def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, lcm=None) -> Diagram:
+    """The simulated cell or the LCM interface, as ``hardware.interface`` says.
+
+    Args:
+        scenario: A validated scenario.
+        meshcat: For the simulated cell's visualizers (unused on hardware).
+        lcm: The bus for the LCM interface; default a DrakeLcm on
+            ``hardware.lcm_url``.
+    """
+    if scenario.hardware.interface == "simulation":
+        from diagrams.station import MakeGrindingStation
+
+        return MakeGrindingStation(scenario, meshcat)
+    if lcm is None:
+        from pydrake.lcm import DrakeLcm
+
+        lcm = DrakeLcm(scenario.hardware.lcm_url)
+    return MakeLcmStation(scenario, lcm)

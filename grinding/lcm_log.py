@@ -1,0 +1,133 @@
+"""LCM logs of hardware and loopback runs, and ``grinding-replay``.
+
+A run records every LCM message on its bus to an LCM log file in the
+lcm-logger format (written with ``lcm.EventLog``, so ``lcm-logplayer``,
+``lcm-spy`` and ``lcm.EventLog(path)`` read it): one event a message, in the
+order the bus delivered them, stamped with the wall-clock time of receipt
+[us since 1970] as lcm-logger stamps them. The messages' own ``utime`` fields
+carry the robot's time (FRI cycles).
+
+``grinding-replay LOG`` feeds the log's F/T and status messages, in order,
+through the controller on an in-process bus (``memq://``), checks that it
+publishes the same commands as recorded, and writes the run's metrics,
+``log.npz`` and figures from the measured data
+(``diagrams.lcm_loop.MakeMeasuredLog``). Its scenario is ``scenario.yaml``
+beside the log (every run writes one) unless ``--scenario`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import lcm
+
+
+class LcmLogRecorder:
+    """Records every message of a DrakeLcm bus to an LCM log file.
+
+    The recording happens in the bus's message handlers, so on the thread
+    that calls ``HandleSubscriptions``.
+
+    Args:
+        drake_lcm: The bus (a DrakeLcmInterface).
+        path: The log file; overwritten if it exists.
+    """
+
+    def __init__(self, drake_lcm, path: str | os.PathLike):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = lcm.EventLog(str(self.path), "w", overwrite=True)
+        self.count = 0
+        drake_lcm.SubscribeAllChannels(self._OnMessage)
+
+    def _OnMessage(self, channel: str, data: bytes) -> None:
+        if self._log is None:
+            return
+        self._log.write_event(int(time.time() * 1e6), channel, bytes(data))
+        self.count += 1
+
+    def Close(self) -> None:
+        """Closes the file; later messages are not recorded."""
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+
+def ReadLcmLog(path: str | os.PathLike) -> Iterator[tuple[int, str, bytes]]:
+    """(timestamp [us], channel, data) of each event of an LCM log, in order.
+
+    Raises:
+        FileNotFoundError: If there is no such file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no LCM log at {path}")
+    log = lcm.EventLog(str(path), "r")
+    try:
+        for event in log:
+            yield event.timestamp, event.channel, event.data
+    finally:
+        log.close()
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="grinding-replay", description=(
+        "Replay an LCM log through the controller offline and regenerate the figures."))
+    p.add_argument("log", type=Path, help="LCM log of a run (lcm.log)")
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="scenario file (default: scenario.yaml beside the log)")
+    p.add_argument("--scenario-name", default=None,
+                   help="which scenario of --scenario (default: the file's root)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: replay/ beside the log)")
+    p.add_argument("--no-figures", action="store_true", help="metrics and log.npz only")
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of ``grinding-replay``: 0 replayed, 1 commands differ, 2 bad input."""
+    from grinding.scenario import ScenarioError, load_scenario
+
+    args = _parser().parse_args(argv)
+    try:
+        if not args.log.is_file():
+            raise ScenarioError(f"no LCM log at {args.log}")
+        if args.scenario is None:
+            beside = args.log.parent / "scenario.yaml"
+            if not beside.is_file():
+                raise ScenarioError(f"no scenario.yaml beside {args.log}; pass --scenario")
+            scenario = load_scenario(text=beside.read_text())
+        elif args.scenario_name is None:
+            scenario = load_scenario(text=args.scenario.read_text())
+        else:
+            scenario = load_scenario(args.scenario, args.scenario_name)
+    except (ScenarioError, OSError) as e:
+        print(f"grinding-replay: error: {e}", file=sys.stderr)
+        return 2
+    from diagrams.lcm_loop import ReplayLog
+
+    out = args.out or args.log.parent / "replay"
+    try:
+        metrics, _ = ReplayLog(scenario, args.log, out, figures=not args.no_figures)
+    except ValueError as e:
+        print(f"grinding-replay: error: {e}", file=sys.stderr)
+        return 2
+    diff = metrics["replay_command_max_diff"]
+    print(f"replayed {metrics['replay_statuses']} status messages: "
+          f"{metrics['replay_commands_compared']} commands compared, max difference {diff:.3g}")
+    for key in ("force_error_rms_N", "force_error_max_N", "path_error_rms_mm",
+                "path_error_max_mm"):
+        value = metrics.get(key, math.nan)
+        print(f"  {key:22s} {value if value is not None else math.nan:10.3f}")
+    print(f"wrote {out}/ (metrics.json, log.npz" + (")" if args.no_figures else ", figures)"))
+    return 0 if metrics["replay_commands_match"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,398 @@
+"""The FRI bridge: its cycle, its safety, and the chain against the simulated KRC.
+
+The core is driven packet by packet on an in-process bus (memq) with a fake
+clock and a scripted controller; the UDP tests use 127.0.0.1 only.
+"""
+
+import math
+import threading
+
+import numpy as np
+import pytest
+from drake import lcmt_force_torque, lcmt_iiwa_status
+from pydrake.lcm import DrakeLcm
+
+from grinding import fri_packets as fri
+from grinding.fri_bridge import BridgeConfig, BridgeState, FriBridgeCore, FriBridgeUdp
+from grinding.lcm_messages import MakeCommand
+from grinding.scenario import load_scenario
+from grinding.simulated_krc import SimulatedKrc
+
+N = 5  # max_missed_cycles in these tests
+CYCLE = 0.002
+Q0 = np.radians([6.49, -23.81, 0.0, 85.11, 19.33, 19.96, -108.24])
+STEP = 1e-3  # the scripted controller's setpoint encodes the status it answers
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(name="Short", overrides=[
+        "camera.enabled=false", "ft_sensor.force_noise_std_N=0",
+        "ft_sensor.torque_noise_std_Nm=0", f"hardware.max_missed_cycles={N}"])
+
+
+@pytest.fixture(scope="module")
+def config(scenario):
+    return BridgeConfig.FromScenario(scenario)
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+class ScriptedController:
+    """Answers each status with q = q0 + step * (its cycle) and tau = 0.5 N.m."""
+
+    def __init__(self, lcm, config, step=STEP):
+        self.lcm = lcm
+        self.config = config
+        self.step = step
+        self.enabled = True
+        self.poison = None  # "nan_q" / "inf_tau": the next command is invalid
+        self.statuses: list[lcmt_iiwa_status] = []
+        self.wrenches: list[lcmt_force_torque] = []
+        lcm.Subscribe(config.status_channel, self._on_status)
+        lcm.Subscribe(config.ft_channel,
+                      lambda d: self.wrenches.append(lcmt_force_torque.decode(d)))
+
+    def _on_status(self, data):
+        msg = lcmt_iiwa_status.decode(data)
+        self.statuses.append(msg)
+        if not self.enabled:
+            return
+        cycle = msg.utime // round(CYCLE * 1e6)
+        q = Q0 + self.step * cycle
+        tau = np.full(7, 0.5) if self.step else np.zeros(7)
+        if self.poison == "nan_q":
+            q = q.copy()
+            q[4] = math.nan
+        elif self.poison == "inf_tau":
+            tau = tau.copy()
+            tau[1] = math.inf
+        self.poison = None
+        self.lcm.Publish(self.config.command_channel, MakeCommand(msg.utime, q, tau).encode())
+
+
+def Measurement(seq, q=Q0, quality=fri.QUALITY_PERFECT, state=fri.STATE_CMD, ft=None):
+    p = fri.NewMeasurement()
+    p["head"]["send_seq"] = seq & 0xFFFF
+    p["intf"]["state"] = state
+    p["intf"]["quality"] = quality
+    p["robot"]["power"] = fri.ALL_DRIVES_ON
+    p["robot"]["control"] = fri.CTRL_JNT_IMP
+    p["data"]["q_msr"] = q
+    p["data"]["q_cmd"] = Q0
+    p["data"]["tau_msr"] = np.arange(7.0)
+    p["data"]["tau_ext"] = -np.arange(7.0)
+    p["krl"]["real"][:6] = [1.0, 2.0, -60.0, 0.1, 0.2, 0.3] if ft is None else ft
+    return fri.Encode(p)
+
+
+class Rig:
+    """A bridge core, a bus, a clock and a scripted controller."""
+
+    def __init__(self, config):
+        self.lcm = DrakeLcm("memq://")
+        self.clock = Clock()
+        self.core = FriBridgeCore(config, self.lcm, clock=self.clock)
+        self.controller = ScriptedController(self.lcm, config)
+        self.seq = 100
+        self.replies = []  # decoded replies (None: not answered)
+        self.reply_cycles = []  # the FRI cycle of each (packets since the first)
+
+    def cycle(self, seq_step=1, dt=CYCLE, **kwargs):
+        self.seq += seq_step
+        self.clock.t += dt
+        data = self.core.OnMeasurement(Measurement(self.seq, **kwargs))
+        reply = None if data is None else fri.DecodeCommand(data)
+        self.replies.append(reply)
+        self.reply_cycles.append(self.seq - 101)
+        return reply
+
+
+def IsHold(reply, config, q_hold):
+    cmd = reply["cmd"]
+    return (np.all(cmd["tau_add"] == 0)
+            and np.allclose(cmd["stiffness"], config.hold_stiffness)
+            and np.allclose(cmd["q"], q_hold, atol=1e-6))
+
+
+def test_normal_cycle_forwards_the_answer_with_the_configured_impedance(config):
+    rig = Rig(config)
+    for _ in range(3):
+        reply = rig.cycle()
+    assert rig.core.state == BridgeState.ARMED
+    assert int(reply["head"]["refl_seq"]) == rig.seq
+    cmd = reply["cmd"]
+    assert int(cmd["flags"]) == fri.CMD_JNTPOS | fri.CMD_JNTTRQ | fri.CMD_JNTSTIFF | fri.CMD_JNTDAMP
+    # The answer to this very status (the third: cycle 2).
+    np.testing.assert_allclose(cmd["q"], Q0 + 2 * STEP, atol=1e-6)
+    np.testing.assert_allclose(cmd["tau_add"], 0.5)
+    # Zero on the positioning joints, high on E1, k_i / d_i on the wrist.
+    expected_k = [0, 0, 2000, 0, 10, 10, 10]
+    np.testing.assert_allclose(cmd["stiffness"], expected_k)
+    np.testing.assert_allclose(cmd["damping"], [0, 0, 0.7, 0, 1.0, 1.0, 1.0])
+    assert int(reply["krl"]["int"][0]) == BridgeState.ARMED
+    # Status: utime counts cycles, velocity is the backward difference.
+    status = rig.controller.statuses
+    assert [s.utime for s in status] == [0, 2000, 4000]
+    np.testing.assert_allclose(status[-1].joint_position_measured, np.float32(Q0))
+    np.testing.assert_allclose(status[-1].joint_velocity_estimated, 0.0)
+    np.testing.assert_allclose(status[-1].joint_torque_measured, np.arange(7.0))
+    np.testing.assert_allclose(status[-1].joint_torque_external, -np.arange(7.0))
+    np.testing.assert_allclose(status[-1].joint_position_commanded, Q0 + STEP, atol=1e-6)
+    # F/T from the KRL reals (fx fy fz tx ty tz).
+    w = rig.controller.wrenches[-1]
+    np.testing.assert_allclose([w.fx, w.fy, w.fz, w.tx, w.ty, w.tz],
+                               np.float32([1, 2, -60, 0.1, 0.2, 0.3]))
+
+
+def test_velocity_is_the_backward_difference_over_lost_cycles(config):
+    rig = Rig(config)
+    rig.cycle(q=Q0)
+    rig.cycle(seq_step=3, dt=3 * CYCLE, q=Q0 + 0.006)
+    status = rig.controller.statuses[-1]
+    assert status.utime == 3 * 2000
+    np.testing.assert_allclose(status.joint_velocity_estimated, 0.006 / (3 * CYCLE), rtol=1e-4)
+
+
+def _run_fault(config, fault: str):
+    """10 healthy cycles, then the fault; returns (rig, first faulty cycle index)."""
+    rig = Rig(config)
+    for _ in range(10):
+        rig.cycle()
+    assert rig.core.state == BridgeState.ARMED
+    onset = len(rig.replies)
+    if fault == "dropped packets":
+        rig.cycle(seq_step=N + 1, dt=(N + 1) * CYCLE)  # N packets lost on the way
+    elif fault == "delayed packets":
+        rig.cycle(dt=N * CYCLE)  # in sequence, but N cycles late
+    elif fault == "controller stops publishing":
+        rig.controller.enabled = False
+    elif fault == "NaN in a command":
+        rig.controller.poison = "nan_q"
+    elif fault == "inf torque in a command":
+        rig.controller.poison = "inf_tau"
+    elif fault == "FRI quality drop":
+        rig.cycle(quality=fri.QUALITY_BAD)
+    elif fault == "NaN in the measurement":
+        q = Q0.copy()
+        q[2] = math.nan
+        rig.cycle(q=q)
+    elif fault == "NaN in the F/T wrench":
+        rig.cycle(ft=[0, 0, math.nan, 0, 0, 0])
+    for _ in range(2 * N):
+        rig.cycle()
+    return rig, onset
+
+
+FAULTS = ["dropped packets", "delayed packets", "controller stops publishing",
+          "NaN in a command", "inf torque in a command", "FRI quality drop",
+          "NaN in the measurement", "NaN in the F/T wrench"]
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_each_fault_ends_in_a_safe_hold_within_the_configured_cycles(config, fault):
+    rig, onset = _run_fault(config, fault)
+    core = rig.core
+    assert core.state == BridgeState.HOLD, fault
+    assert core.hold_reason
+    hold_at = next(i for i, r in enumerate(rig.replies)
+                   if r is not None and int(r["krl"]["int"][0]) == BridgeState.HOLD)
+    assert onset <= hold_at <= onset + N, (fault, onset, hold_at)
+    q_hold = rig.replies[hold_at]["cmd"]["q"].copy()
+    # The hold is the measured position (the last valid one), zero torque, hold stiffness.
+    np.testing.assert_allclose(q_hold, np.float32(Q0), atol=1e-6)
+    for reply in rig.replies[hold_at:]:
+        assert IsHold(reply, config, q_hold), fault
+    # Nothing sent from stale data: every setpoint forwarded before the hold
+    # answers a status at most N - 1 cycles old, and is finite.
+    for reply, cycle in zip(rig.replies[:hold_at], rig.reply_cycles[:hold_at], strict=True):
+        answered = round((float(reply["cmd"]["q"][0]) - Q0[0]) / STEP)
+        assert 0 <= cycle - answered < N, (fault, cycle, answered)
+        assert np.all(np.isfinite(reply["cmd"]["q"]))
+        assert np.all(np.isfinite(reply["cmd"]["tau_add"]))
+
+
+def test_hold_resumes_only_when_rearmed(config):
+    rig = Rig(config)
+    rig.cycle()
+    assert not rig.core.Rearm()  # armed: a re-arm now cannot pre-empt a later hold
+    rig, _ = _run_fault(config, "FRI quality drop")
+    for _ in range(3):
+        rig.cycle()
+    assert rig.core.state == BridgeState.HOLD  # healthy again, still holding
+    assert rig.core.Rearm()
+    reply = rig.cycle()
+    assert rig.core.state == BridgeState.ARMED
+    assert np.all(reply["cmd"]["tau_add"] == np.float32(0.5))
+    assert [e for _, e in rig.core.events][-3:] == [
+        "hold: FRI quality BAD below OK", "re-armed: waiting for fresh data", "armed"]
+
+
+def test_rearm_waits_for_fresh_data(config):
+    rig, _ = _run_fault(config, "controller stops publishing")
+    rig.core.Rearm()
+    rig.cycle()
+    assert rig.core.state == BridgeState.WAITING  # no command yet: still holding
+    assert IsHold(rig.replies[-1], config, rig.replies[-2]["cmd"]["q"])
+    rig.controller.enabled = True
+    rig.cycle()
+    assert rig.core.state == BridgeState.ARMED
+
+
+def test_limits_are_enforced_on_every_packet(config):
+    rig = Rig(config)
+    rig.cycle()
+    # A setpoint beyond the soft limit is clipped; torques beyond theirs too.
+    cmd = MakeCommand(10**9, Q0 + np.array([0, 0, 0, 0, 0, 0, 10.0]),
+                      np.array([500.0, 0, 0, 0, 0, 0, -90.0]))
+    rig.lcm.Publish(config.command_channel, cmd.encode())
+    rig.controller.enabled = False
+    reply = rig.cycle()["cmd"]
+    assert reply["q"][6] == pytest.approx(config.q_upper[6], abs=1e-6)
+    assert reply["tau_add"][0] == pytest.approx(config.tau_max[0])
+    assert reply["tau_add"][6] == pytest.approx(-config.tau_max[6])
+    assert rig.core.stats.clipped == 1
+    rig.controller.enabled = True
+    # A measured position beyond the soft limit holds.
+    q = Q0.copy()
+    q[1] = config.q_upper[1] + 0.01
+    rig.cycle(q=q)
+    assert rig.core.state == BridgeState.HOLD and "soft limit" in rig.core.hold_reason
+
+
+def test_contact_force_above_the_maximum_holds(config):
+    rig = Rig(config)
+    rig.cycle()
+    rig.cycle(ft=[0, 0, -(config.max_contact_force_N + 1), 0, 0, 0])
+    assert rig.core.state == BridgeState.HOLD
+    assert "contact force" in rig.core.hold_reason
+
+
+def test_monitor_mode_mirrors_the_krc(config):
+    rig = Rig(config)
+    reply = rig.cycle(state=fri.STATE_MON)
+    assert rig.core.state == BridgeState.WAITING
+    np.testing.assert_allclose(reply["cmd"]["q"], np.float32(Q0))
+    assert np.all(reply["cmd"]["tau_add"] == 0)
+
+
+def test_old_duplicate_and_malformed_packets_are_not_answered(config):
+    rig = Rig(config)
+    rig.cycle()
+    rig.cycle()
+    assert rig.cycle(seq_step=0) is None  # the same packet again
+    assert rig.cycle(seq_step=-1) is None  # an older one
+    assert rig.core.OnMeasurement(b"\x00" * 20) is None
+    assert rig.core.stats.ignored_old == 2 and rig.core.stats.malformed == 1
+    assert rig.core.state == BridgeState.ARMED
+
+
+def test_without_any_valid_measurement_only_the_krc_is_mirrored(config):
+    rig = Rig(config)
+    q = np.full(7, math.nan)
+    data = rig.core.OnMeasurement(Measurement(1, q=q))
+    # No valid position yet: the KRC's own commanded position is mirrored.
+    np.testing.assert_allclose(fri.DecodeCommand(data)["cmd"]["q"], np.float32(Q0))
+    p = fri.DecodeMeasurement(Measurement(2, q=q))
+    p["data"]["q_cmd"] = math.nan
+    assert rig.core.OnMeasurement(fri.Encode(p)) is None  # nothing valid to send
+    assert rig.controller.statuses == []  # no status from invalid data
+    assert rig.core.state == BridgeState.WAITING
+
+
+# ---------------------------------------------------------------------------
+# Over UDP, against the simulated KRC.
+
+
+def _udp_chain(scenario, config, script=None, cycles=100):
+    """The bridge on 127.0.0.1 against the simulated KRC; ``script(k, packet, controller)``
+    runs before each measurement is sent and returns False to drop it."""
+    lcm = DrakeLcm("memq://")
+    krc_box = {}
+    core = FriBridgeCore(config, lcm, clock=lambda: krc_box["krc"].time_s)
+    controller = ScriptedController(lcm, config, step=0.0)  # holds q0, no torque
+    udp = FriBridgeUdp(core, "127.0.0.1", 0, silence_timeout_s=1.0)
+    inject = None if script is None else (lambda k, packet: script(k, packet, controller))
+    krc = SimulatedKrc(scenario, udp.address, inject=inject)
+    krc_box["krc"] = krc
+    stop = threading.Event()
+    thread = threading.Thread(target=udp.Serve, args=(stop,), daemon=True)
+    thread.start()
+    try:
+        krc.Run(cycles * CYCLE)
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        udp.Close()
+        krc.Close()
+    return core, krc, controller
+
+
+def test_bridge_against_the_simulated_krc(scenario, config):
+    core, krc, controller = _udp_chain(scenario, config)
+    assert krc.cycles == 100 and krc.misses == 0
+    assert krc.quality == fri.QUALITY_PERFECT and krc.failure is None
+    assert core.stats.replies == 100 and core.state == BridgeState.ARMED
+    status = controller.statuses
+    assert [s.utime for s in status] == [2000 * k for k in range(100)]
+    # The status carries the simulated arm's positions (float32 on the wire).
+    q_end = krc.station.GetOutputPort("joint_position_measured").Eval(krc.station_context)
+    assert np.max(np.abs(np.array(status[-1].joint_position_measured) - q_end)) < 1e-3
+    assert np.max(np.abs(np.array(status[0].joint_position_measured) - Q0)) < 1e-6
+    # Held near q0 by the wrist and E1 stiffness, gravity by the driver.
+    assert np.max(np.abs(q_end - Q0)) < 0.02
+
+
+def _drop(k, packet, controller):
+    return not 40 <= k < 40 + N + 2
+
+
+def _stop(k, packet, controller):
+    controller.enabled = k < 40
+    return True
+
+
+def _nan(k, packet, controller):
+    if k == 40:
+        controller.poison = "nan_q"
+    return True
+
+
+def _quality(k, packet, controller):
+    if k >= 40:
+        packet["intf"]["quality"] = fri.QUALITY_BAD
+    return True
+
+
+@pytest.mark.parametrize("script,reason,misses", [
+    (_drop, "measurement packets lost", N + 2),
+    (_stop, "no fresh command", 0),
+    (_nan, "non-finite joint position", 0),
+    (_quality, "quality BAD", 0),
+])
+def test_faults_on_the_wire_hold_the_simulated_arm(scenario, config, script, reason, misses):
+    core, krc, _ = _udp_chain(scenario, config, script)
+    assert core.state == BridgeState.HOLD and reason in core.hold_reason
+    (hold_utime, _) = next(e for e in core.events if e[1].startswith("hold"))
+    assert 40 * 2000 <= hold_utime <= (40 + N + 2) * 2000
+    assert krc.misses == misses
+    # The KRC executes the hold: zero torque, the hold stiffness.
+    tau = krc.station.GetInputPort("joint_torque_command").Eval(krc.station_context)
+    k = krc.station.GetInputPort("joint_stiffness").Eval(krc.station_context)
+    assert np.all(tau == 0)
+    np.testing.assert_allclose(k, config.hold_stiffness)
+
+
+def test_the_bridge_process_refuses_an_in_process_bus(capsys):
+    from grinding.fri_bridge import main
+
+    assert main(["--scenario-name", "Short"]) == 2
+    assert "'memq://null' stays inside this process" in capsys.readouterr().err
+    assert main(["--lcm-url", "memq://", "--set", "hardware.fri_cycle_s=5"]) == 2
+    assert "hardware.fri_cycle_s" in capsys.readouterr().err

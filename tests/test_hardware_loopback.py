@@ -1,0 +1,117 @@
+"""The whole hardware chain on the Short scenario, against the direct simulation.
+
+controller -> LCM (memq) -> bridge -> FRI UDP on 127.0.0.1 -> simulated KRC.
+"""
+
+import json
+import math
+
+import lcm
+import numpy as np
+import pytest
+from conftest import quiet_scenario
+from drake import lcmt_iiwa_command, lcmt_iiwa_status
+
+from diagrams.grinding_run import RunScenario
+from diagrams.hardware_loopback import CompareMetrics, RunHardwareLoopback
+from grinding.cli import main as sim_main
+from grinding.lcm_log import main as replay_main
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    s = quiet_scenario(name="Short")
+    direct, _ = RunScenario(s, out_dir=None, replay=False, figures=False, progress=False)
+    out = tmp_path_factory.mktemp("loopback")
+    loopback, log = RunHardwareLoopback(s, out, replay=False, figures=False, progress=False)
+    return s, direct, loopback, log, out
+
+
+def test_loopback_matches_the_direct_simulation(runs):
+    _, direct, loopback, _, _ = runs
+    assert loopback["completed"] and loopback["failure"] is None
+    table = CompareMetrics(direct, loopback)
+    bad = {k: v for k, v in table.items() if not v[2]}
+    assert not bad, bad  # within 10 %, force errors within 1 N
+    # The comparison is not vacuous: the run pressed and ground.
+    assert loopback["grinding_samples"] > 500 and loopback["contact_force_max_N"] > 40
+
+
+def test_the_chain_ran_clean(runs):
+    _, _, m, _, _ = runs
+    assert m["bridge_holds"] == 0 and m["bridge_final_state"] == "ARMED"
+    assert m["krc_misses"] == 0 and m["bridge_lost_packets"] == 0
+    assert m["bridge_replies"] == m["krc_cycles"] > 4000
+
+
+def test_every_message_is_in_an_lcm_log(runs):
+    s, _, m, _, out = runs
+    h = s.hardware
+    counts, utimes = {}, []
+    for event in lcm.EventLog(str(out / "lcm.log"), "r"):
+        counts[event.channel] = counts.get(event.channel, 0) + 1
+        if event.channel == h.status_channel:
+            utimes.append(lcmt_iiwa_status.decode(event.data).utime)
+        elif event.channel == h.command_channel:
+            lcmt_iiwa_command.decode(event.data)
+    assert counts[h.status_channel] == counts[h.ft_channel] == m["krc_cycles"]
+    # One command per control tick, until the controller's end.
+    assert abs(counts[h.command_channel] - m["krc_cycles"]) <= 1
+    assert sum(counts.values()) == m["lcm_messages_logged"]
+    assert utimes == [2000 * k for k in range(len(utimes))]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] and (out / "log.npz").is_file()
+    assert (out / "scenario.yaml").is_file()
+
+
+def test_replay_reproduces_the_commands_and_the_figures(runs, tmp_path):
+    _, _, loopback, _, out = runs
+    replay_out = tmp_path / "replay"
+    assert replay_main([str(out / "lcm.log"), "--out", str(replay_out)]) == 0
+    m = json.loads((replay_out / "metrics.json").read_text())
+    assert m["replay_commands_match"] and m["replay_command_max_diff"] == 0.0
+    assert m["replay_commands_compared"] > 4000
+    # The controller's own signals are the run's; the figures are regenerated.
+    assert m["force_error_max_N"] == pytest.approx(loopback["force_error_max_N"], abs=1e-9)
+    assert m["ground_truth"] is False
+    assert len(list(replay_out.glob("fig*.png"))) == 9
+
+
+def test_replay_refuses_bad_input(tmp_path, capsys):
+    assert replay_main([str(tmp_path / "missing.log")]) == 2
+    assert "no LCM log" in capsys.readouterr().err
+    log = tmp_path / "lcm.log"
+    lcm.EventLog(str(log), "w").close()
+    assert replay_main([str(log)]) == 2  # no scenario.yaml beside it
+
+
+def test_cli_hardware_loopback_writes_the_same_files(tmp_path):
+    out = tmp_path / "run"
+    code = sim_main(["--scenario-name", "Short", "--out", str(out), "--quiet",
+                     "--duration", "0.3", "--hardware-loopback"])
+    assert code == 1  # 0.3 s cannot finish the path
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["hardware_loopback"] and metrics["sim_time_s"] == pytest.approx(0.3)
+    assert math.isfinite(metrics["controller_tick_p99_s"])
+    assert len(list(out.glob("fig*.png"))) == 9
+    for name in ("log.npz", "lcm.log", "scenario.yaml", "replay.html"):
+        assert (out / name).is_file(), name
+    assert set(np.load(out / "log.npz").files) >= {"t", "F_d", "F_filtered", "zmp_T"}
+
+
+def test_cli_hardware_loopback_bad_timing_exits_2(capsys):
+    code = sim_main(["--scenario-name", "Short", "--quiet", "--hardware-loopback",
+                     "--set", "control.rate_hz=1000"])
+    assert code == 2
+    assert "hardware.fri_cycle_s" in capsys.readouterr().err
+
+
+def test_a_controller_whose_impedance_the_bridge_does_not_send_fails_safe(tmp_path):
+    # The admittance baseline holds joints 1, 2, 4 stiff; the bridge sends zero there.
+    s = quiet_scenario(name="Short")
+    m, _ = RunHardwareLoopback(s, tmp_path, replay=False, figures=False, progress=False,
+                               duration_s=0.05, controller="admittance")
+    assert not m["completed"]
+    assert m["failure"].startswith("ImpedanceMismatchError") and "joint_stiffness" in m["failure"]
+    assert m["bridge_final_state"] == "WAITING"  # never armed: the arm was held
+    assert json.loads((tmp_path / "metrics.json").read_text())["failure"] == m["failure"]
