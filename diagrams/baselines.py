@@ -1,0 +1,293 @@
+"""The baseline controllers as diagrams with exactly the paper's controller's ports.
+
+``MakeNamedController(name, scenario, path)`` builds any of
+``grinding.baseline_laws.CONTROLLER_NAMES``: ``smooth`` is
+``diagrams.controller.MakeController``; the three baselines below export the
+same inputs and outputs in the same order (``BuildClosedLoop`` and the logger
+cannot tell them apart). They reuse the paper's blocks for everything but the
+law that differs, so the comparison isolates that law:
+
+- the same measurement front end: ArmKinematics, TrajectoryGenerator (the same
+  path), GeometricWallDistance (logged; only the smooth transition uses it),
+  NormalForceEstimate and the MovingAverageFilter;
+- the same contact signal and threshold as the smooth transition: the filtered
+  normal force against ``transition.contact_force_N`` (:class:`ContactSwitch`);
+- the same wrist: WristImpedance (Eq. 14) on joints 5-7, E1 held stiff, and
+  (``gains.wrist_moment_compensation``) the same additive wrist torques
+  against the lateral force's moment.
+
+``hard-switch``: PositionLoopSystem, ForceLoop and OperationalSpaceCombiner
+with the paper's gains, S_f from ContactSwitch instead of TransitionSelector.
+
+``impedance``: WallClampedReference -> CartesianImpedance (tau on joints 1, 2,
+4). Log outputs: F_d is the steady-state force the setpoint's depth behind the
+wall asks for, F_cmd the commanded normal force; S_f/S_v/t_impact report the
+contact switch.
+
+``admittance``: NormalAdmittance -> ResolvedRateIK -> the joint setpoints of
+joints 1, 2, 4, held by ``baselines.position_stiffness_Nm_per_rad``; no
+additive torque on them. F_d (= F_cmd) is Eq. 13's ramp from the detected
+contact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from types import SimpleNamespace
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    PassThrough,
+    RandomSource,
+)
+
+from diagrams.controller import (
+    AddSafetySupervisor,
+    GuardMeasurements,
+    MakeController,
+    MakePath,
+    WristToDiscFace,
+)
+from grinding.baseline_laws import (
+    CONTROLLER_NAMES,
+    CartesianImpedance,
+    ContactCompliance,
+    ContactSwitch,
+    NormalAdmittance,
+    ResolvedRateIK,
+    WallClampedReference,
+)
+from grinding.cell_model import WallFacePose
+from grinding.force_loop import ForceLoop, MovingAverageFilter
+from grinding.force_sensing import GeometricWallDistance, NormalForceEstimate
+from grinding.opspace import (
+    POSITIONING_JOINTS,
+    ArmKinematics,
+    OperationalSpaceCombiner,
+    PositionLoopSystem,
+)
+from grinding.scenario import Scenario
+from grinding.trajectory import PathTrajectory, TrajectoryGenerator
+from grinding.wrist_impedance import WristImpedance, WristMomentCompensation
+
+
+def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory):
+    """The measurement side every controller shares, wired as in MakeController."""
+    period = 1.0 / scenario.control.rate_hz
+    f = SimpleNamespace()
+    f.q = builder.AddNamedSystem("q_measured", PassThrough(7))
+    f.v = builder.AddNamedSystem("v_measured", PassThrough(7))
+    f.ft = builder.AddNamedSystem("ft_measured", PassThrough(6))
+    builder.ExportInput(f.q.get_input_port(), "joint_position_measured")
+    builder.ExportInput(f.v.get_input_port(), "joint_velocity_estimated")
+    builder.ExportInput(f.ft.get_input_port(), "ft_wrench_S")
+    f.raw = (f.q, f.v, f.ft)  # the safety supervisor's; the laws see the guards
+    f.q, f.v, f.ft = GuardMeasurements(builder, scenario, *f.raw)
+
+    f.kin = builder.AddNamedSystem("kinematics", ArmKinematics(scenario))
+    builder.Connect(f.q.get_output_port(), f.kin.GetInputPort("q"))
+    builder.Connect(f.v.get_output_port(), f.kin.GetInputPort("v"))
+    f.traj = builder.AddNamedSystem(
+        "trajectory", TrajectoryGenerator(path, scenario.control.rate_hz))
+
+    noise = builder.AddNamedSystem(
+        "distance_noise", RandomSource(RandomDistribution.kGaussian, 1, period))
+    f.dist = builder.AddNamedSystem("wall_distance", GeometricWallDistance(scenario))
+    builder.Connect(f.kin.GetOutputPort("p_disc_W"), f.dist.GetInputPort("p_disc_W"))
+    builder.Connect(f.kin.GetOutputPort("tool_axis_W"), f.dist.GetInputPort("tool_axis_W"))
+    builder.Connect(noise.get_output_port(), f.dist.GetInputPort("noise"))
+
+    f.force = builder.AddNamedSystem("normal_force", NormalForceEstimate(scenario))
+    builder.Connect(f.ft.get_output_port(), f.force.GetInputPort("wrench_S"))
+    builder.Connect(f.kin.GetOutputPort("R_WS"), f.force.GetInputPort("R_WS"))
+    builder.Connect(f.kin.GetOutputPort("v_disc_W"), f.force.GetInputPort("v_disc_W"))
+    f.filt = builder.AddNamedSystem("force_filter", MovingAverageFilter(
+        scenario.gains.filter_samples, scenario.ft_sensor.rate_hz))
+    builder.Connect(f.force.GetOutputPort("F_normal"), f.filt.GetInputPort("F_measured"))
+
+    # The contact signal and threshold of the smooth transition's latch.
+    f.switch = builder.AddNamedSystem("contact_switch", ContactSwitch(
+        scenario.transition.contact_force_N, scenario.control.rate_hz))
+    builder.Connect(f.filt.GetOutputPort("F_filtered"), f.switch.GetInputPort("F_normal"))
+
+    f.wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario))
+    builder.Connect(f.q.get_output_port(), f.wrist.GetInputPort("q"))
+    builder.Connect(f.kin.GetOutputPort("R_WB"), f.wrist.GetInputPort("R_WB"))
+    f.wrist_tau = None
+    if scenario.gains.wrist_moment_compensation:  # the wrist's additive torques, as smooth's
+        lateral = builder.AddNamedSystem("lateral_force_filter", MovingAverageFilter(
+            scenario.gains.filter_samples, scenario.ft_sensor.rate_hz, size=3))
+        builder.Connect(f.force.GetOutputPort("F_lateral_W"), lateral.GetInputPort("F_measured"))
+        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation())
+        builder.Connect(lateral.GetOutputPort("F_filtered"), moment.GetInputPort("F_lateral_W"))
+        for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
+            builder.Connect(f.kin.GetOutputPort(name), moment.GetInputPort(name))
+        f.wrist_tau = moment.GetOutputPort("tau")
+    return f
+
+
+def _Finish(builder: DiagramBuilder, scenario: Scenario, f, tau, position, stiffness, damping,
+            F_d, F_cmd, name: str) -> Diagram:
+    """Holds the commands, exports every port in MakeController's order, builds.
+
+    The safety supervisor holds the commands (as MakeController's does); the
+    baselines' paths cannot pause, so a contact loss holds.
+    """
+    if f.wrist_tau is not None:
+        total = builder.AddNamedSystem("tau_total", Adder(2, 7))
+        builder.Connect(tau, total.get_input_port(0))
+        builder.Connect(f.wrist_tau, total.get_input_port(1))
+        tau = total.get_output_port()
+    AddSafetySupervisor(
+        builder, scenario, f.raw,
+        {"F_normal": f.force.GetOutputPort("F_normal"),
+         "F_filtered": f.filt.GetOutputPort("F_filtered"), "F_cmd": F_cmd, "F_d": F_d,
+         "D_wall": f.dist.GetOutputPort("D_wall"), "t_impact": f.switch.GetOutputPort("t_impact"),
+         "t_contact": f.switch.GetOutputPort("t_contact")},
+        {"position_command": position, "torque_command": tau, "stiffness": stiffness,
+         "damping": damping}, reapproach=False)
+    for port_name, port in (
+            ("r_d", f.traj.GetOutputPort("r_d")), ("r_d_dot", f.traj.GetOutputPort("r_d_dot")),
+            ("segment", f.traj.GetOutputPort("segment")),
+            ("p_wrist_W", f.kin.GetOutputPort("p_wrist_W")),
+            ("p_disc_W", f.kin.GetOutputPort("p_disc_W")),
+            ("v_disc_W", f.kin.GetOutputPort("v_disc_W")),
+            ("D_wall", f.dist.GetOutputPort("D_wall")), ("S_f", f.switch.GetOutputPort("S_f")),
+            ("S_v", f.switch.GetOutputPort("S_v")),
+            ("t_impact", f.switch.GetOutputPort("t_impact")),
+            ("F_normal", f.force.GetOutputPort("F_normal")),
+            ("F_filtered", f.filt.GetOutputPort("F_filtered")), ("F_d", F_d), ("F_cmd", F_cmd)):
+        builder.ExportOutput(port, port_name)
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram
+
+
+def MakeHardSwitchController(scenario: Scenario, path: PathTrajectory | None = None) -> Diagram:
+    """Hybrid position/force control whose S_f steps 0 -> 1 at the detected contact."""
+    builder = DiagramBuilder()
+    path = MakePath(scenario) if path is None else path
+    g, task = scenario.gains, scenario.task
+    f = _FrontEnd(builder, scenario, path)
+    pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
+    for name in ("r_d", "r_d_dot", "r_d_ddot"):
+        builder.Connect(f.traj.GetOutputPort(name), pos.GetInputPort(name))
+    builder.Connect(f.kin.GetOutputPort("p_wrist_W"), pos.GetInputPort("P_res"))
+    builder.Connect(f.kin.GetOutputPort("v_wrist_W"), pos.GetInputPort("V_res"))
+    loop = builder.AddNamedSystem("force_loop", ForceLoop(
+        task.force_N, task.ramp_time_s, task.initial_force_N, g.K_PF,
+        g.force_damping_Ns_per_m, scenario.control.rate_hz,
+        window_s=g.filter_samples / scenario.ft_sensor.rate_hz, feedback=g.force_feedback))
+    builder.Connect(f.switch.GetOutputPort("t_impact"), loop.GetInputPort("t_impact"))
+    builder.Connect(f.switch.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
+    builder.Connect(f.filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
+    builder.Connect(f.force.GetOutputPort("v_normal"), loop.GetInputPort("v_normal"))
+    combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario))
+    builder.Connect(f.q.get_output_port(), combiner.GetInputPort("q"))
+    builder.Connect(f.v.get_output_port(), combiner.GetInputPort("v"))
+    builder.Connect(pos.GetOutputPort("alpha_v"), combiner.GetInputPort("alpha_v"))
+    builder.Connect(f.switch.GetOutputPort("S_f"), combiner.GetInputPort("S_f"))
+    builder.Connect(loop.GetOutputPort("F_cmd"), combiner.GetInputPort("F_cmd"))
+    return _Finish(builder, scenario, f, combiner.GetOutputPort("tau"),
+                   f.wrist.GetOutputPort("position_command"), f.wrist.GetOutputPort("stiffness"),
+                   f.wrist.GetOutputPort("damping"), loop.GetOutputPort("F_d"),
+                   loop.GetOutputPort("F_cmd"), "grinding_controller_hard_switch")
+
+
+def MakeImpedanceController(scenario: Scenario, path: PathTrajectory | None = None) -> Diagram:
+    """Constant-gain Cartesian impedance pressing with a setpoint behind the wall."""
+    builder = DiagramBuilder()
+    path = MakePath(scenario) if path is None else path
+    b = scenario.baselines
+    X_WP = WallFacePose(scenario.wall)
+    n_W = X_WP.rotation().matrix()[:, 2]
+    f = _FrontEnd(builder, scenario, path)
+    ref = builder.AddNamedSystem("wall_clamped_setpoint", WallClampedReference(
+        X_WP.translation(), n_W, WristToDiscFace(scenario), b.impedance_stiffness_N_per_m,
+        scenario.task.force_N, scenario.task.approach_overtravel_m, ContactCompliance(scenario)))
+    builder.Connect(f.traj.GetOutputPort("r_d"), ref.GetInputPort("r_d"))
+    builder.Connect(f.traj.GetOutputPort("r_d_dot"), ref.GetInputPort("r_d_dot"))
+    imp = builder.AddNamedSystem("cartesian_impedance", CartesianImpedance(
+        scenario, n_W, b.impedance_stiffness_N_per_m, b.impedance_damping_Ns_per_m))
+    builder.Connect(f.q.get_output_port(), imp.GetInputPort("q"))
+    builder.Connect(f.v.get_output_port(), imp.GetInputPort("v"))
+    builder.Connect(ref.GetOutputPort("r_ref"), imp.GetInputPort("r_ref"))
+    builder.Connect(ref.GetOutputPort("r_ref_dot"), imp.GetInputPort("r_ref_dot"))
+    builder.Connect(f.kin.GetOutputPort("p_wrist_W"), imp.GetInputPort("P_res"))
+    builder.Connect(f.kin.GetOutputPort("v_wrist_W"), imp.GetInputPort("V_res"))
+    return _Finish(builder, scenario, f, imp.GetOutputPort("tau"),
+                   f.wrist.GetOutputPort("position_command"), f.wrist.GetOutputPort("stiffness"),
+                   f.wrist.GetOutputPort("damping"), ref.GetOutputPort("F_d"),
+                   imp.GetOutputPort("F_cmd"), "grinding_controller_impedance")
+
+
+def MakeAdmittanceController(scenario: Scenario, path: PathTrajectory | None = None) -> Diagram:
+    """Admittance on the wall normal over a position-controlled arm (joint setpoints by IK)."""
+    builder = DiagramBuilder()
+    path = MakePath(scenario) if path is None else path
+    b, task = scenario.baselines, scenario.task
+    rate = scenario.control.rate_hz
+    n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
+    f = _FrontEnd(builder, scenario, path)
+    adm = builder.AddNamedSystem("normal_admittance", NormalAdmittance(
+        n_W, b.admittance_mass_kg, b.admittance_damping_Ns_per_m, task.force_N,
+        task.ramp_time_s, task.initial_force_N, rate))
+    builder.Connect(f.traj.GetOutputPort("r_d"), adm.GetInputPort("r_d"))
+    builder.Connect(f.filt.GetOutputPort("F_filtered"), adm.GetInputPort("F_filtered"))
+    builder.Connect(f.switch.GetOutputPort("t_impact"), adm.GetInputPort("t_impact"))
+    ik = builder.AddNamedSystem("inverse_kinematics", ResolvedRateIK(scenario, b.ik_damping_m,
+                                                                      rate))
+    builder.Connect(adm.GetOutputPort("r_ref"), ik.GetInputPort("r_ref"))
+
+    # Joint setpoints: the IK's on joints 1, 2, 4, the wrist impedance's elsewhere.
+    idx = list(POSITIONING_JOINTS)
+    keep = np.eye(7)
+    keep[idx, idx] = 0.0
+    place = np.zeros((7, 3))
+    place[idx, range(3)] = 1.0
+    mux = builder.AddNamedSystem("setpoint_mux", Multiplexer([7, 3]))
+    builder.Connect(f.wrist.GetOutputPort("position_command"), mux.get_input_port(0))
+    builder.Connect(ik.GetOutputPort("q_cmd"), mux.get_input_port(1))
+    merge = builder.AddNamedSystem("setpoint_merge", MatrixGain(np.hstack([keep, place])))
+    builder.Connect(mux.get_output_port(), merge.get_input_port())
+    gains = {}
+    for name, value in (("stiffness", b.position_stiffness_Nm_per_rad),
+                        ("damping", b.position_damping)):
+        extra = np.zeros(7)
+        extra[idx] = value
+        source = builder.AddNamedSystem(f"position_{name}", ConstantVectorSource(extra))
+        add = builder.AddNamedSystem(f"{name}_sum", Adder(2, 7))
+        builder.Connect(f.wrist.GetOutputPort(name), add.get_input_port(0))
+        builder.Connect(source.get_output_port(), add.get_input_port(1))
+        gains[name] = add.get_output_port()
+    no_torque = builder.AddNamedSystem("no_torque", ConstantVectorSource(np.zeros(7)))
+    return _Finish(builder, scenario, f, no_torque.get_output_port(), merge.get_output_port(),
+                   gains["stiffness"], gains["damping"], adm.GetOutputPort("F_d"),
+                   adm.GetOutputPort("F_cmd"), "grinding_controller_admittance")
+
+
+CONTROLLERS: dict[str, Callable[..., Diagram]] = {
+    "smooth": MakeController,
+    "hard-switch": MakeHardSwitchController,
+    "impedance": MakeImpedanceController,
+    "admittance": MakeAdmittanceController,
+}
+assert tuple(CONTROLLERS) == CONTROLLER_NAMES
+
+
+def MakeNamedController(name: str, scenario: Scenario,
+                        path: PathTrajectory | None = None) -> Diagram:
+    """The controller diagram called ``name`` (one of CONTROLLER_NAMES).
+
+    Raises:
+        ValueError: An unknown name (the message lists the known ones).
+    """
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller '{name}' (known: {', '.join(CONTROLLER_NAMES)})")
+    return CONTROLLERS[name](scenario, path)

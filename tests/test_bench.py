@@ -1,0 +1,184 @@
+"""``grinding-bench``: its helpers, and that ``--quick`` runs and writes a well-formed table.
+
+The benchmark's figures are printed and recorded, never asserted: these tests
+check the measuring, not the speed.
+"""
+
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+from conftest import quiet_scenario
+from pydrake.systems.framework import LeafSystem
+
+from grinding.baseline_laws import CONTROLLER_NAMES
+from grinding.bench import (
+    QUALITY_COLUMNS,
+    BrakingDistance,
+    CallbackTimer,
+    ContactQuality,
+    OverheadRatio,
+    SweepOverrides,
+    main,
+)
+from grinding.trajectory import SmoothTrapezoid
+
+
+def test_braking_distance_matches_the_profile():
+    for v in (0.005, 0.015, 0.1):
+        # Independently: integrate the profile's speed over its deceleration half.
+        profile = SmoothTrapezoid(1.0, v, 0.1, 1.0)
+        t = np.linspace(profile.duration - profile.accel_time, profile.duration, 20001)
+        speed = np.array([profile.eval(x)[1] for x in t])
+        assert math.isclose(BrakingDistance(v, 0.1, 1.0), np.trapezoid(speed, t), rel_tol=1e-4)
+
+
+def test_sweep_reaches_the_wall_at_speed():
+    s = quiet_scenario(name="Short")
+    for v in (0.005, 0.1):
+        over = dict(o.split("=") for o in SweepOverrides(s, v))
+        overtravel = float(over["task.approach_overtravel_m"])
+        assert overtravel >= BrakingDistance(v, 0.1, 1.0) + 0.002 - 1e-12
+        assert overtravel >= s.task.force_N / s.baselines.impedance_stiffness_N_per_m
+        assert float(over["task.approach_speed_m_per_s"]) == v
+
+
+def _log(F, t, v_n=-0.02):
+    n = t.size
+    R_WP = np.eye(3)
+    return {"t": t, "F_contact": F, "v": np.tile([0.0, 0.0, v_n], (n, 1)), "R_WP": R_WP,
+            "S_f": np.r_[np.zeros(n // 2), np.ones(n - n // 2)]}
+
+
+def test_contact_quality_settling_and_speed():
+    s = quiet_scenario(name="Short")
+    t = np.arange(0.0, 4.0, 0.002)
+    F = np.where(t < 1.0, 0.0, 80.0)
+    F[(t >= 1.0) & (t < 1.5)] = 40.0  # out of the 2 N band until 1.5 s
+    F[(t >= 2.0) & (t < 2.1)] = 83.0  # and again until 2.1 s
+    q = ContactQuality({"impact_overshoot_N": 3.0, "completed": True}, _log(F, t), s, 3.0)
+    assert math.isclose(q["settling_time_s"], 2.1 - 1.0, abs_tol=1e-9)
+    assert math.isclose(q["contact_speed_mm_s"], 20.0)  # toward the wall (-n)
+    assert q["S_f_max_step"] == 1.0 and q["impact_overshoot_N"] == 3.0
+    # Out of the band at the end of the window: not settled.
+    F[t > 2.5] = 70.0
+    q = ContactQuality({}, _log(F, t), s, 3.0)
+    assert math.isnan(q["settling_time_s"])
+    # No contact at all.
+    q = ContactQuality({}, _log(np.zeros(t.size), t), s, 3.0)
+    assert math.isnan(q["contact_speed_mm_s"]) and math.isnan(q["settling_time_s"])
+
+
+def test_overhead_ratio_weights_the_phases():
+    full = {"sim_time_s": 30.0, "sim_time_s_free": 10.0, "sim_time_s_contact": 20.0,
+            "realtime_factor": 0.5, "realtime_factor_free": 1.0, "realtime_factor_contact": 0.4,
+            "realtime_factor_cpu": 0.5}
+    free = {"realtime_factor": 5.0, "realtime_factor_cpu": 5.0}
+    contact = {"realtime_factor": 1.0, "realtime_factor_cpu": 1.0}
+    r = OverheadRatio(full, free, contact)
+    # Physics alone on the same phases: 10 / 5 + 20 / 1 = 22 s of wall for 30 s.
+    assert math.isclose(r["physics_realtime_factor_same_phases"], 30.0 / 22.0)
+    assert math.isclose(r["overhead_ratio"], 0.5 * 22.0 / 30.0)
+    assert math.isclose(r["overhead_ratio_contact"], 0.4)
+
+
+class _Sleeper(LeafSystem):
+    """A block whose output takes a known time and evaluates another timed block."""
+
+    def __init__(self, seconds, inner=None):
+        super().__init__()
+        self._seconds, self._inner = seconds, inner
+        self.DeclareVectorOutputPort("y", 1, self._calc, prerequisites_of_calc={
+            self.time_ticket()})
+
+    def _calc(self, context, out):
+        end = time.perf_counter() + self._seconds
+        while time.perf_counter() < end:
+            pass
+        if self._inner is not None:
+            system, ctx = self._inner
+            system.get_output_port().Eval(ctx)
+        out.SetAtIndex(0, 1.0)
+
+
+def test_callback_timer_groups_and_excludes_nested_callbacks():
+    timer = CallbackTimer()
+    inner = timer._Patched("station", lambda: _Sleeper(0.02))
+    inner_context = inner.CreateDefaultContext()
+    outer = timer._Patched("controller", lambda: _Sleeper(0.01, (inner, inner_context)))
+    untimed = _Sleeper(0.01)  # built outside: not wrapped
+    assert LeafSystem.DeclareVectorOutputPort.__name__ != "declare"  # restored
+    outer.get_output_port().Eval(outer.CreateDefaultContext())
+    untimed.get_output_port().Eval(untimed.CreateDefaultContext())
+    assert 0.02 <= timer.GroupTotal("station") < 0.03
+    assert 0.01 <= timer.GroupTotal("controller") < 0.018  # the nested 20 ms excluded
+    assert timer.GroupCalls("controller") == 1 and timer.GroupCalls("station") == 1
+    assert set(timer.totals) == {"controller:_Sleeper", "station:_Sleeper"}  # keyed by block
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    assert main(["--quick", "--out", str(out)]) == 0
+    return out
+
+
+def test_quick_bench_writes_well_formed_results(quick):
+    results = json.loads((quick / "results.json").read_text())  # strict JSON: no NaN
+    rows = results["quality"]
+    assert [r["controller"] for r in rows] == list(CONTROLLER_NAMES)
+    for r in rows:
+        for key, _, _ in QUALITY_COLUMNS:
+            assert key in r, key
+        assert r["completed"] in (True, False)
+    assert {t["target"] for t in results["targets"]} and len(results["targets"]) == 5
+    cost = results["cost"]
+    for key in ("realtime_factor", "realtime_factor_free", "wall_time_s"):
+        assert cost["default"][key] is None or cost["default"][key] > 0
+    assert cost["physics_contact"]["contact_force_mean_N"] > 0.5 * 80.0  # it presses
+    assert cost["physics_free"]["contact_force_mean_N"] < 0.5  # it does not
+    ticks = cost["ticks"]
+    assert ticks["controller"]["n"] > 0 and ticks["controller"]["p99_us"] >= \
+        ticks["controller"]["p50_us"] > 0
+    assert ticks["isolated"]["n"] > 0
+    blocks = ticks["blocks_us_per_period"]
+    assert {"controller:OperationalSpaceCombiner", "station:EmulatedKukaDriver"} <= set(blocks)
+    assert [c["distance"] for c in cost["camera"]] == ["geometric", "camera"]
+    assert results["profile"]["by_cumulative_time"]
+    assert png_is_small(quick / "impact_vs_speed.png")
+
+
+def png_is_small(path):
+    data = path.read_bytes()
+    return data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) < 100_000
+
+
+def test_quick_bench_markdown_table(quick):
+    text = (quick / "results.md").read_text()
+    lines = text.splitlines()
+    header = "| " + " | ".join(title for _, title, _ in QUALITY_COLUMNS) + " |"
+    start = lines.index(header)
+    assert set(lines[start + 1].replace("|", "")) == {"-"}
+    body = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        body.append([c.strip() for c in line.strip("|").split("|")])
+    assert [row[0] for row in body] == list(CONTROLLER_NAMES)
+    for row in body:
+        assert len(row) == len(QUALITY_COLUMNS)
+        for cell, (_, _, digits) in zip(row, QUALITY_COLUMNS, strict=True):
+            if digits is not None and cell != "—":
+                float(cell)
+    assert "impact_vs_speed.png" in text
+    for section in ("## Targets", "## 1. Contact quality", "## 2. Cost",
+                    "## 3. Where the time goes"):
+        assert section in text
+
+
+def test_bad_arguments_exit_2(capsys):
+    assert main(["--jobs", "0"]) == 2
+    assert "--jobs" in capsys.readouterr().err
+    assert main(["--speeds", "-5"]) == 2
