@@ -3,7 +3,12 @@
 ``BuildClosedLoop`` wires the controller to the station through the station's
 exported ports only (the same names the hardware interface exports).
 ``RunScenario`` simulates it, then writes ``metrics.json``, ``log.npz``, the
-figures and ``replay.html`` into the output folder.
+figures and ``replay.html`` into the output folder: in every case, a safety
+trip (the run then stops ``safety.stop_after_s`` after a trip into hold or
+retract), a simulation that fails, or an interrupt (outputs written, then the
+KeyboardInterrupt goes on). Faults (grinding.faults) are injected where they
+would happen: in the cell, between the station and the controller, in the
+controller's model, between the controller and the station.
 """
 
 from __future__ import annotations
@@ -22,11 +27,21 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
+from diagrams.baselines import MakeNamedController
 from diagrams.controller import MakeController, MakePath, WristToDiscFace
 from diagrams.station import InitializeStationContext, MakeGrindingStation
+from grinding.camera_calibration import CameraCalibrationFor, WriteCalibration
 from grinding.cell_model import WallFacePose
-from grinding.metrics import ComputeMetrics
-from grinding.scenario import Scenario
+from grinding.faults import (
+    CommandDelay,
+    ControllerScenario,
+    ImageFault,
+    MeasurementFaults,
+)
+from grinding.force_sensing import DiscWallDistance
+from grinding.metrics import ComputeMetrics, SafetyMetrics
+from grinding.safety import Mode
+from grinding.scenario import Scenario, ScenarioError
 
 COMMANDS = ("joint_position_command", "joint_torque_command", "joint_stiffness",
             "joint_damping")
@@ -44,7 +59,16 @@ LOGGED = (
     ("station", "true_contact_centroid_W", 3), ("station", "true_process_force_W", 3),
     ("station", "true_disc_position_W", 3), ("station", "true_tool_axis_W", 3),
     ("station", "joint_position_measured", 7),
+    ("controller", "safety_status", 6), ("controller", "joint_torque_command", 7),
+    ("controller", "joint_position_command", 7),
 )
+# Logged too when D_wall comes from the camera (distance="camera").
+CAMERA_LOGGED = (("controller", "marker_lost_frames", 1), ("controller", "distance_valid", 1))
+
+
+def LoggedSignals(distance: str = "geometric") -> tuple:
+    """The (subsystem, port, size) rows a closed loop with that distance source logs."""
+    return LOGGED + CAMERA_LOGGED if distance == "camera" else LOGGED
 
 
 @dataclass
@@ -56,31 +80,83 @@ class ClosedLoop:
     controller: Diagram
     logger: object
     path: object
+    logged: tuple = LOGGED
 
 
-def BuildClosedLoop(scenario: Scenario, meshcat: Meshcat | None = None) -> ClosedLoop:
-    """The station and the controller, connected port by port, plus a logger."""
+def BuildClosedLoop(scenario: Scenario, meshcat: Meshcat | None = None,
+                    controller: str = "smooth", distance: str = "geometric",
+                    faults=()) -> ClosedLoop:
+    """The station and the controller, connected port by port, plus a logger.
+
+    ``controller`` names the controller diagram (``diagrams.baselines.CONTROLLERS``:
+    "smooth", the paper's, or a baseline). ``distance`` is the source of D_wall
+    (``diagrams.controller.DISTANCE_SOURCES``); "camera" (smooth controller
+    only) wires the station's ``camera_rgb`` to the controller, and needs
+    ``camera.enabled``. ``faults`` (grinding.faults.Fault, checked with
+    CheckFaults) adds the fault layers: the cell's in the station,
+    MeasurementFaults and ImageFault between the station and the controller,
+    CommandDelay between the controller and the station, and the controller
+    built from ControllerScenario (what a wrong calibration makes it believe).
+    """
+    if distance == "camera":
+        if controller != "smooth":
+            raise ScenarioError(f"the camera distance drives the smooth controller only, "
+                                f"not '{controller}'")
+        if not scenario.camera.enabled:
+            raise ScenarioError("scenario field 'camera.enabled': the camera distance needs "
+                                "the camera (camera.enabled: true)")
+    faults = tuple(faults)
     builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeGrindingStation(scenario, meshcat))
+    station = builder.AddNamedSystem("station", MakeGrindingStation(scenario, meshcat, faults))
     path = MakePath(scenario)
-    controller = builder.AddNamedSystem("controller", MakeController(scenario, path))
-    for name in COMMANDS:
-        builder.Connect(controller.GetOutputPort(name), station.GetInputPort(name))
-    for name in MEASUREMENTS:
-        builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
+    believed = ControllerScenario(scenario, faults)
+    if distance == "camera":
+        controller = builder.AddNamedSystem(
+            "controller", MakeController(believed, path, distance=distance))
+        image = station.GetOutputPort("camera_rgb")
+        lost = next((f for f in faults if f.layer == "image"), None)
+        if lost is not None:
+            layer = builder.AddNamedSystem("image_fault", ImageFault(
+                lost, scenario.camera.width, scenario.camera.height))
+            builder.Connect(image, layer.get_input_port())
+            image = layer.get_output_port()
+        builder.Connect(image, controller.GetInputPort("camera_rgb"))
+    else:
+        controller = builder.AddNamedSystem(
+            "controller", MakeNamedController(controller, believed, path))
+    commands = {name: controller.GetOutputPort(name) for name in COMMANDS}
+    delay = next((f for f in faults if f.layer == "command"), None)
+    if delay is not None:
+        layer = builder.AddNamedSystem("command_fault", CommandDelay(
+            delay, scenario.control.rate_hz))
+        for name, port in commands.items():
+            builder.Connect(port, layer.GetInputPort(name))
+        commands = {name: layer.GetOutputPort(name) for name in COMMANDS}
+    for name, port in commands.items():
+        builder.Connect(port, station.GetInputPort(name))
+    measurements = {name: station.GetOutputPort(name) for name in MEASUREMENTS}
+    if any(f.layer == "measurement" for f in faults):
+        layer = builder.AddNamedSystem("measurement_fault", MeasurementFaults(
+            faults, scenario.ft_sensor.rate_hz))
+        for name, port in measurements.items():
+            builder.Connect(port, layer.GetInputPort(name))
+        measurements = {name: layer.GetOutputPort(name) for name in MEASUREMENTS}
+    for name, port in measurements.items():
+        builder.Connect(port, controller.GetInputPort(name))
     systems = {"station": station, "controller": controller}
-    mux = builder.AddNamedSystem("log_mux", Multiplexer([size for _, _, size in LOGGED]))
-    for i, (system, port, _) in enumerate(LOGGED):
+    logged = LoggedSignals(distance)
+    mux = builder.AddNamedSystem("log_mux", Multiplexer([size for _, _, size in logged]))
+    for i, (system, port, _) in enumerate(logged):
         builder.Connect(systems[system].GetOutputPort(port), mux.get_input_port(i))
     logger = LogVectorOutput(mux.get_output_port(), builder, 1.0 / scenario.control.rate_hz)
     diagram = builder.Build()
     diagram.set_name("grinding_closed_loop")
-    return ClosedLoop(diagram, station, controller, logger, path)
+    return ClosedLoop(diagram, station, controller, logger, path, logged)
 
 
-def _Unpack(data: np.ndarray) -> dict[str, np.ndarray]:
+def _Unpack(data: np.ndarray, logged: tuple = LOGGED) -> dict[str, np.ndarray]:
     out, row = {}, 0
-    for _, port, size in LOGGED:
+    for _, port, size in logged:
         out[port] = data[row:row + size].T if size > 1 else data[row]
         row += size
     return out
@@ -119,6 +195,16 @@ def MakeLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenario) -> di
         "D_wall": raw["D_wall"], "t_impact": raw["t_impact"], "segment": raw["segment"],
         "q": raw["joint_position_measured"], "process_force_W": raw["true_process_force_W"],
         "contact_force_W": F_contact_W,
+        "D_wall_true": np.array([
+            DiscWallDistance(p[i], axis[i] / np.linalg.norm(axis[i]),
+                             scenario.tool.disc_diameter_m / 2, X_WP.translation(), n_W)
+            if np.all(np.isfinite(axis[i])) and np.linalg.norm(axis[i]) > 0 else np.nan
+            for i in range(t.size)]),
+        "marker_lost_frames": raw.get("marker_lost_frames", np.zeros(t.size)),
+        "distance_valid": raw.get("distance_valid", np.ones(t.size)),
+        "safety_status": raw.get("safety_status", np.zeros((t.size, 6))),
+        "tau_cmd": raw.get("joint_torque_command", np.zeros((t.size, 7))),
+        "q_cmd": raw.get("joint_position_command", np.zeros((t.size, 7))),
     }
 
 
@@ -130,6 +216,9 @@ def RunScenario(
     figures: bool = True,
     progress: bool = True,
     duration_s: float | None = None,
+    controller: str = "smooth",
+    distance: str = "geometric",
+    faults=(),
 ) -> tuple[dict, dict]:
     """Simulates the scenario and writes its outputs.
 
@@ -144,71 +233,138 @@ def RunScenario(
         progress: Print a progress bar on stderr.
         duration_s: Simulated time; default the path's duration plus
             ``settle_time_s``.
+        controller: The controller's name (see :func:`BuildClosedLoop`).
+        distance: The source of D_wall, "geometric" or "camera" (see
+            :func:`BuildClosedLoop`); a camera run also writes
+            ``camera_calibration.yaml``.
+        faults: Faults to inject (grinding.faults.Fault, see :func:`BuildClosedLoop`).
 
     Returns:
         (metrics, log).
     """
     if replay and meshcat is None and out_dir is not None:
         meshcat = Meshcat()
-    loop = BuildClosedLoop(scenario, meshcat)
+    loop = BuildClosedLoop(scenario, meshcat, controller, distance, faults)
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
     InitializeStationContext(loop.station, context, scenario)
-    noise = loop.controller.GetSubsystemByName("distance_noise")
-    noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
-                           RandomGenerator(scenario.ft_sensor.seed + 1))
+    if loop.controller.HasSubsystemNamed("distance_noise"):
+        noise = loop.controller.GetSubsystemByName("distance_noise")
+        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
+                               RandomGenerator(scenario.ft_sensor.seed + 1))
     end = loop.path.duration + scenario.settle_time_s if duration_s is None else duration_s
     if meshcat is not None and replay:
         meshcat.StartRecording(set_visualizations_while_recording=False)
-    simulator.Initialize()
     wall_start = time.perf_counter()
     chunk = 0.25
     t = 0.0
     failure = None
+    interrupted = None
+    status = loop.controller.GetOutputPort("safety_status")
     try:
+        simulator.Initialize()
         while t < end - 1e-9:
             t = min(end, t + chunk)
             simulator.AdvanceTo(t)
             if progress:
                 _Progress(t, end, time.perf_counter() - wall_start)
-    except RuntimeError as e:  # a diverging simulation: keep what was logged
-        failure = str(e).splitlines()[0]
+            # After a trip into hold or retract, record the safe state, then stop (a
+            # supervisor that only records, safety.enabled false, lets the run go on).
+            mode, _, trip_time = status.Eval(loop.controller.GetMyContextFromRoot(context))[:3]
+            if scenario.safety.enabled and Mode(int(mode)) in (Mode.RETRACT, Mode.HOLD):
+                end = min(end, max(t, trip_time + scenario.safety.stop_after_s))
+    except KeyboardInterrupt as e:  # write what was logged, then stop
+        failure, interrupted = "interrupted (KeyboardInterrupt)", e
+    except Exception as e:  # noqa: BLE001 (a diverging simulation: keep what was logged)
+        failure = f"{type(e).__name__}: {(str(e).strip().splitlines() or [''])[0]}"
     wall = time.perf_counter() - wall_start
     if progress:
         print(file=sys.stderr)
     sim_time = context.get_time()
     data = loop.logger.FindLog(context)
-    raw = _Unpack(data.data())
-    log = MakeLog(raw, data.sample_times(), scenario)
-    seg_times = loop.path.segment_start_times
-    grinding_start = seg_times[1] if len(seg_times) > 1 else loop.path.duration
-    metrics = ComputeMetrics(log, scenario.task.ramp_time_s, grinding_start,
-                             loop.path.duration, scenario.transition.D_initial_m)
-    finite = all(np.all(np.isfinite(log[k])) for k in ("q", "F_cmd", "p"))
-    metrics.update({
-        "sim_time_s": sim_time, "wall_time_s": wall,
-        "realtime_factor": sim_time / wall if wall > 0 else math.nan,
-        "completed": bool(failure is None and finite and sim_time >= loop.path.duration
-                          and not metrics["contact_lost_in_grinding"]),
-        "failure": failure,
-    })
+    raw = _Unpack(data.data(), loop.logged)
+    try:
+        log = MakeLog(raw, data.sample_times(), scenario)
+        metrics = RunMetrics(log, scenario, loop.path, sim_time, wall, failure)
+    except Exception as e:  # noqa: BLE001 (a log too short for the metrics: keep it raw)
+        log = {"t": data.sample_times(), **raw}
+        metrics = {"sim_time_s": sim_time, "wall_time_s": wall, "completed": False,
+                   "failure": failure or f"metrics: {type(e).__name__}: {e}",
+                   **SafetyMetrics(MakeSafetyLog(raw, data.sample_times()))}
+        figures = False
+    if faults:
+        metrics["faults"] = [f.Describe() for f in faults]
     if out_dir is not None:
         out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out_dir / "log.npz", **log)
-        # Strict JSON: what did not happen (NaN) is null.
-        strict = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                  for k, v in metrics.items()}
-        (out_dir / "metrics.json").write_text(json.dumps(strict, indent=2, allow_nan=False))
-        if figures:
-            from grinding.figures import MakeFigures
-
-            MakeFigures(log, metrics, out_dir)
+        WriteRunOutputs(out_dir, metrics, log, figures)
+        if distance == "camera":  # the calibration the run used, in OpenCV's format
+            WriteCalibration(out_dir / "camera_calibration.yaml",
+                             CameraCalibrationFor(scenario.camera))
         if meshcat is not None and replay:
             meshcat.StopRecording()
             meshcat.PublishRecording()
             (out_dir / "replay.html").write_text(meshcat.StaticHtml())
+    if interrupted is not None:
+        raise interrupted
     return metrics, log
+
+
+def MakeSafetyLog(raw: dict, t: np.ndarray) -> dict:
+    """The log entries SafetyMetrics reads, from the logged signals."""
+    return {"t": t, "safety_status": raw.get("safety_status", np.zeros((t.size, 6))),
+            "tau_cmd": raw.get("joint_torque_command", np.zeros((t.size, 7))),
+            "q_cmd": raw.get("joint_position_command", np.zeros((t.size, 7)))}
+
+
+def RunMetrics(log: dict, scenario: Scenario, path, sim_time: float, wall: float,
+               failure: str | None) -> dict:
+    """The metrics of a run's log, with its timing and completion."""
+    seg_times = path.segment_start_times
+    grinding_start = seg_times[1] if len(seg_times) > 1 else path.duration
+    metrics = ComputeMetrics(log, scenario.task.ramp_time_s, grinding_start,
+                             path.duration, scenario.transition.D_initial_m)
+    finite = all(np.all(np.isfinite(log[k])) for k in ("q", "F_cmd", "p"))
+    metrics.update(SafetyMetrics(log))
+    metrics.update({
+        "sim_time_s": sim_time, "wall_time_s": wall,
+        "realtime_factor": sim_time / wall if wall > 0 else math.nan,
+        "completed": bool(failure is None and finite and sim_time >= path.duration
+                          and not metrics["contact_lost_in_grinding"]
+                          and (metrics["safety_stop"] is None or not scenario.safety.enabled)),
+        "failure": failure,
+    })
+    return metrics
+
+
+def WriteRunOutputs(out_dir: Path, metrics: dict, log: dict, figures: bool = True) -> None:
+    """Writes log.npz, metrics.json (strict JSON: NaN as null) and the figures."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out_dir / "log.npz", **log)
+    _WriteMetrics(out_dir, metrics)
+    if figures:
+        from grinding.figures import MakeFigures
+
+        try:
+            MakeFigures(log, metrics, out_dir)
+        except Exception as e:  # noqa: BLE001 (the log and the metrics are on disk)
+            metrics["figures_failure"] = f"{type(e).__name__}: {e}"
+            _WriteMetrics(out_dir, metrics)
+
+
+def _WriteMetrics(out_dir: Path, metrics: dict) -> None:
+    """metrics.json in strict JSON (NaN and inf as null, also inside lists)."""
+    def strict(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: strict(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [strict(x) for x in v]
+        return v
+
+    (out_dir / "metrics.json").write_text(json.dumps(strict(metrics), indent=2,
+                                                     allow_nan=False))
 
 
 def _Progress(t: float, end: float, wall: float) -> None:

@@ -15,7 +15,11 @@ Outputs (what the arm, its sensors and its controller report):
     joint_torque_measured    the drives' torques, 7 [N.m]
     joint_torque_external    KUKA-style external torque, 7 [N.m]
     ft_wrench_S              F/T sample [tx ty tz fx fy fz] in S [N.m, N]
-    camera_rgb               ImageRgba8U (only if ``camera.enabled``)
+    camera_rgb               ImageRgba8U (only if ``camera.enabled``): the
+                             tool camera's view as it delivers it (lighting,
+                             lens distortion, blur, noise: grinding.camera_sim),
+                             rendered when read; its calibration is
+                             grinding.camera_calibration.SimulatedCameraCalibration
 
 Simulation-only ground truth, for metrics and figures, never wired to the
 controller (the hardware interface has none of them):
@@ -28,16 +32,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.geometry import (
-    ClippingRange,
-    ColorRenderCamera,
-    DepthRange,
-    DepthRenderCamera,
-    MakeRenderEngineVtk,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
-    RenderCameraCore,
-    RenderEngineVtkParams,
     Role,
 )
 from pydrake.math import RigidTransform
@@ -46,8 +43,9 @@ from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain, RandomSource
-from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
 
+from grinding.camera_distance import CameraPose_TC
+from grinding.camera_sim import AddCamera
 from grinding.cell_model import (
     ARM_JOINTS,
     AddArmAndTool,
@@ -59,8 +57,6 @@ from grinding.ft_sensor import ForceTorqueSensor
 from grinding.kuka_driver import EmulatedKukaDriver
 from grinding.process_force import GrindingProcess
 from grinding.scenario import Scenario, ScenarioError
-
-RENDERER = "vtk"
 
 
 class ExternalTorqueEstimate(LeafSystem):
@@ -108,24 +104,20 @@ def _CameraPose_BC(scenario: Scenario, X_BT: RigidTransform) -> RigidTransform:
 
     The camera looks along Tz (Drake's camera frame: Cz forward), with Cx = Tx.
     """
-    c = scenario.camera
-    X_TC = RigidTransform([c.lateral_offset_m[0], c.lateral_offset_m[1], -c.d_m])
-    return X_BT @ X_TC
+    return X_BT @ CameraPose_TC(scenario.camera)
 
 
-def CameraIntrinsics(scenario: Scenario) -> CameraInfo:
-    """The simulated camera's pinhole intrinsics (square pixels, centred)."""
-    c = scenario.camera
-    return CameraInfo(c.width, c.height, np.radians(c.fov_y_deg))
-
-
-def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
+def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
+                        faults=()) -> Diagram:
     """Builds the simulated grinding cell.
 
     Args:
         scenario: A validated scenario.
         meshcat: If given, a MeshcatVisualizer (illustration) and a
             ContactVisualizer are added.
+        faults: grinding.faults.Fault objects; those of the cell (wall bump,
+            hole, spindle stall) act on the tool through GrindingProcess's
+            ``fault`` input, fed by a FaultSchedule ("fault_schedule").
 
     Returns:
         The station diagram, named "grinding_station", with the ports listed in
@@ -169,9 +161,20 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None) -> D
     builder.ExportOutput(plant.get_state_output_port(arm), "plant_state")
 
     # Grinding process force and contact truth.
+    cell_faults = [f for f in faults if f.layer == "station"]
+    stiffness = None
+    if cell_faults:
+        from grinding.baseline_laws import ContactCompliance
+
+        stiffness = 1.0 / ContactCompliance(scenario)
     process = builder.AddNamedSystem("grinding_process", GrindingProcess(
         plant, handles.tool_body, handles.tool_frame, handles.disc_geometry, X_WP,
-        scenario.tool))
+        scenario.tool, wall_stiffness_N_per_m=stiffness))
+    if cell_faults:
+        from grinding.faults import FaultSchedule
+
+        schedule = builder.AddNamedSystem("fault_schedule", FaultSchedule(cell_faults))
+        builder.Connect(schedule.get_output_port(), process.GetInputPort("fault"))
     builder.Connect(plant.get_contact_results_output_port(),
                     process.GetInputPort("contact_results"))
     builder.Connect(plant.get_body_poses_output_port(), process.GetInputPort("body_poses"))
@@ -206,20 +209,13 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None) -> D
     builder.Connect(noise_gain.get_output_port(), sensor.GetInputPort("noise"))
     builder.ExportOutput(sensor.GetOutputPort("wrench_S"), "ft_wrench_S")
 
-    # The tool-mounted camera.
+    # The tool-mounted camera: rendered when read (the distance block samples
+    # it at camera.rate_hz), with its lighting, lens, blur and noise.
     if scenario.camera.enabled:
-        scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
-        core = RenderCameraCore(RENDERER, CameraIntrinsics(scenario),
-                                ClippingRange(0.01, 5.0), RigidTransform())
         X_BC = _CameraPose_BC(scenario, handles.tool_frame.GetFixedPoseInBodyFrame())
-        rgbd = RgbdSensor(
-            plant.GetBodyFrameIdOrThrow(handles.tool_body.index()), X_BC,
-            ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(0.02, 4.5)),
-        )
-        camera = builder.AddNamedSystem(
-            "camera", RgbdSensorDiscrete(rgbd, 1.0 / scenario.camera.rate_hz, False))
-        builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
-        builder.ExportOutput(camera.color_image_output_port(), "camera_rgb")
+        optics = AddCamera(builder, scene_graph, scenario.camera,
+                           plant.GetBodyFrameIdOrThrow(handles.tool_body.index()), X_BC)
+        builder.ExportOutput(optics.GetOutputPort("rgba"), "camera_rgb")
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(

@@ -252,7 +252,7 @@ def AddMarkerVisual(plant: MultibodyPlant, scenario: Scenario, X_WP: RigidTransf
     marker = scenario.wall.marker
     texture = EnsureMarkerTexture(marker)
     outer = marker.side_m / (1.0 - 2.0 * marker.texture_margin_fraction)
-    thickness = 0.001
+    thickness = marker.thickness_m
     # The texture's image x runs along Px and its rows run down (-Py).
     X_PM = RigidTransform([marker.position_m[0], marker.position_m[1], thickness / 2])
     instance = GeometryInstance(X_WP @ X_PM, Box(outer, outer, thickness), "aruco_marker")

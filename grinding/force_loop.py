@@ -224,17 +224,26 @@ class MovingAverageFilter(LeafSystem):
         self.DeclareStateOutputPort("F_filtered", self._mean)
 
     def _update(self, context, discrete_state) -> None:
-        buffer = context.get_discrete_state(self._buffer).get_value()
-        index = context.get_discrete_state(self._index).get_value()[0]
+        # O(1) per sample: the update's state starts as a copy of the current
+        # one, so only the new slot is written and the sum is kept up to
+        # date; it is recomputed exactly each time the ring wraps (no drift).
+        # Equal to MovingAverageStep (tested).
         sample = self._input.Eval(context)
-        if self._size == 1:
-            buffer, index, mean = MovingAverageStep(buffer, int(round(index)), sample[0])
+        if not np.all(np.isfinite(sample)):
+            return  # Skipped: the state, and the mean, hold.
+        n, k = self._n, self._size
+        index = int(round(discrete_state.get_vector(self._index).GetAtIndex(0)))
+        ring = discrete_state.get_mutable_vector(self._buffer).get_mutable_value()
+        mean = discrete_state.get_mutable_vector(self._mean).get_mutable_value()
+        slot = slice(index * k, (index + 1) * k)
+        old = ring[slot].copy()
+        ring[slot] = sample
+        index = (index + 1) % n
+        if index == 0:
+            mean[:] = ring.reshape(n, k).sum(axis=0) / n
         else:
-            buffer, index, mean = MovingAverageStep(
-                buffer.reshape(self._n, self._size), int(round(index)), sample)
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(buffer.ravel())
-        discrete_state.get_mutable_vector(self._index).SetFromVector([index])
-        discrete_state.get_mutable_vector(self._mean).SetFromVector(np.atleast_1d(mean))
+            mean[:] = mean + (sample - old) / n
+        discrete_state.get_mutable_vector(self._index).SetAtIndex(0, index)
 
 
 # Indices in ForceLoop's discrete state.

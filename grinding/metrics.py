@@ -20,6 +20,38 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
 
 
+def WallDistanceMetrics(log: Mapping[str, np.ndarray], transition_start_m: float,
+                        first_contact_s: float) -> dict:
+    """The controller's D_wall against the truth over the approach, and marker losses.
+
+    The approach is where the true distance ``D_wall_true`` lies in [0,
+    D_initial] before the first contact (the whole run if there is none).
+
+    Args:
+        log: With ``t``, ``D_wall`` and ``D_wall_true`` [m]; optional
+            ``marker_lost_frames`` (a running count; 0 if absent).
+        transition_start_m: D_initial [m].
+        first_contact_s: Time of the first contact [s] (NaN: none).
+
+    Returns:
+        ``wall_distance_error_rms_mm``, ``wall_distance_error_max_mm`` (NaN if
+        the approach has no finite sample) and ``marker_lost_frames``.
+    """
+    t = log["t"]
+    truth = np.asarray(log.get("D_wall_true", np.full(t.size, np.nan)), float)
+    approach = (truth >= 0.0) & (truth <= transition_start_m)
+    if math.isfinite(first_contact_s):
+        approach &= t < first_contact_s
+    error = np.asarray(log["D_wall"], float)[approach] - truth[approach]
+    error = error[np.isfinite(error)]
+    lost = np.asarray(log.get("marker_lost_frames", [0.0]), float)
+    return {
+        "wall_distance_error_rms_mm": 1000 * _rms(error),
+        "wall_distance_error_max_mm": 1000 * _nan_max(np.abs(error)),
+        "marker_lost_frames": int(np.nanmax(lost)) if lost.size else 0,
+    }
+
+
 def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
                    grinding_start_s: float, grinding_end_s: float,
                    transition_start_m: float) -> dict:
@@ -59,6 +91,7 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
         m["impact_overshoot_N"] = math.nan
     m["free_space_error_max_mm"] = 1000 * _nan_max(free_error[before])
     m["contact_force_max_N"] = _nan_max(F_contact)
+    m.update(WallDistanceMetrics(log, transition_start_m, first_contact))
 
     start = (t_impact + ramp_time_s + 0.5) if math.isfinite(t_impact) else math.inf
     grinding = (t >= start) & (t <= grinding_end_s)
@@ -84,3 +117,40 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
             m[key] = math.nan
         m["contact_lost_in_grinding"] = True
     return m
+
+
+def SafetyMetrics(log: Mapping[str, np.ndarray]) -> dict:
+    """The safety supervisor's record and the commands' health, from the log.
+
+    Args:
+        log: With ``safety_status`` (N, 6: [mode, reason, trip_time, trips,
+            first_reason, first_trip_time], grinding.safety) and the sent
+            commands ``tau_cmd``, ``q_cmd`` (N, 7); a log without them (a
+            controller without a supervisor) records nothing.
+
+    Returns:
+        ``safety_stop`` (the first trip's reason, None without a trip),
+        ``safety_trip_time_s``, ``safety_trips`` (each trip: reason, mode it
+        led to, time), ``safety_mode_final`` and ``commands_finite`` (no NaN
+        or inf in any position or torque command sent).
+    """
+    from grinding.safety import MODE_NAMES, Mode, ReasonName
+
+    status = np.asarray(log.get("safety_status", np.zeros((0, 6))), float).reshape(-1, 6)
+    trips = []
+    count = 0.0
+    for row in status:
+        if np.isfinite(row[3]) and row[3] > count:
+            count = row[3]
+            trips.append({"reason": ReasonName(row[1]), "mode": MODE_NAMES[Mode(int(row[0]))],
+                          "time_s": float(row[2])})
+    final = status[-1] if status.size else None
+    first = ReasonName(final[4]) if final is not None else None
+    commands = [np.asarray(log[k], float) for k in ("tau_cmd", "q_cmd") if k in log]
+    return {
+        "safety_stop": first,
+        "safety_trip_time_s": float(final[5]) if first is not None else math.nan,
+        "safety_trips": trips,
+        "safety_mode_final": MODE_NAMES[Mode(int(final[0]))] if final is not None else None,
+        "commands_finite": bool(all(np.all(np.isfinite(c)) for c in commands)),
+    }

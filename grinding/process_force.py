@@ -85,12 +85,23 @@ class GrindingProcess(LeafSystem):
     ``contact_force_W`` is the wall's total force on the disc (contact only,
     the process force excluded), ``contact_centroid_W`` the force-weighted
     centroid of the contact (the disc centre when there is no contact).
+
+    Optional ``fault`` input (2; declared with ``wall_stiffness_N_per_m``,
+    fed by grinding.faults.FaultSchedule): [the wall face's displacement
+    toward the tool delta [m] (negative: a recess), process-force factor]. The
+    displaced face changes the contact's normal force by
+    ``grinding.faults.DisplacedWallForce`` (k delta in contact; a recess
+    deeper than the disc's depth takes it all), applied along the wall normal
+    at the centroid (a recess scales the in-plane part, friction, with it);
+    the factor scales the tangential force (a stalling spindle). The
+    tangential force and ``contact_force_W`` are then those of the resulting
+    contact force. Unconnected, nothing changes.
     ``disc_position_W`` is the disc face's centre (To) and ``tool_axis_W`` is
     Tz. All are simulation ground truth for metrics, never controller inputs.
     """
 
     def __init__(self, plant, tool_body, tool_frame, disc_geometry, X_WP: RigidTransform,
-                 scenario_tool):
+                 scenario_tool, wall_stiffness_N_per_m: float | None = None):
         super().__init__()
         self._disc = disc_geometry
         self._tool_index = tool_body.index()
@@ -110,9 +121,14 @@ class GrindingProcess(LeafSystem):
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", Value([RigidTransform()] * plant.num_bodies())
         )
+        self._p_WP = X_WP.translation().copy()
+        self._radius = scenario_tool.disc_diameter_m / 2
+        self._k_wall = wall_stiffness_N_per_m
+        self._fault = (None if wall_stiffness_N_per_m is None
+                       else self.DeclareVectorInputPort("fault", 2))
         cache = self.DeclareCacheEntry(
             "process",
-            ValueProducer(allocate=Value(np.zeros(15)).Clone, calc=self._calc_process),
+            ValueProducer(allocate=Value(np.zeros(18)).Clone, calc=self._calc_process),
             prerequisites_of_calc={self.all_input_ports_ticket()},
         )
         self._cache = cache
@@ -172,9 +188,25 @@ class GrindingProcess(LeafSystem):
         N = float(F_contact @ self._n_W)
         R_WT = X_WT.rotation().matrix()
         z_W = R_WT[:, 2]
-        f = TangentialProcessForce(
+        extra, scale = np.zeros(3), 1.0
+        if self._fault is not None and self._fault.HasValue(context):
+            from grinding.faults import DisplacedWallForce
+            from grinding.force_sensing import DiscWallDistance
+
+            shift, scale = self._fault.Eval(context)
+            if shift != 0.0:
+                gap = DiscWallDistance(p_WT, z_W, self._radius, self._p_WP, self._n_W)
+                dN = DisplacedWallForce(N, gap, shift, self._k_wall)
+                # The normal force changes by dN; under a recess the in-plane
+                # part (friction) shrinks in proportion.
+                ratio = (N + dN) / N if N > 0.0 and dN < 0.0 else 1.0
+                in_plane = F_contact - self._n_W * N
+                extra = self._n_W * dN + (ratio - 1.0) * in_plane
+            F_contact = F_contact + extra
+            N = float(F_contact @ self._n_W)
+        f = scale * TangentialProcessForce(
             N, self._spin_sign * z_W, self._n_W, R_WT @ self._lever_T, self._c)
-        value.set_value(np.concatenate([F_contact, centroid, f, p_WT, z_W]))
+        value.set_value(np.concatenate([F_contact, centroid, f, p_WT, z_W, extra]))
 
     def _calc_applied(self, context, output) -> None:
         data = self._cache.Eval(context)
@@ -182,5 +214,5 @@ class GrindingProcess(LeafSystem):
         force = ExternallyAppliedSpatialForce()
         force.body_index = self._tool_index
         force.p_BoBq_B = X_WB.inverse().multiply(data[3:6])
-        force.F_Bq_W = SpatialForce(np.zeros(3), data[6:9])
+        force.F_Bq_W = SpatialForce(np.zeros(3), data[6:9] + data[15:18])
         output.set_value([force])

@@ -152,6 +152,37 @@ class CameraSpec:
     lateral_offset_m: list[float] = field(default_factory=lambda: [0.0, -0.11])
     # Whether the station renders images at all (off for fast runs).
     enabled: bool = True
+    # OpenCV calibration file (cv2.FileStorage YAML/XML: camera_matrix,
+    # distortion_coefficients, image_width, image_height) of the camera the
+    # controller uses, relative to models/ or absolute; "" takes the simulated
+    # camera's own (grinding.camera_calibration).
+    calibration_file: str = ""
+    # The simulated camera's imperfections (grinding.camera_sim): lens
+    # distortion [k1 k2 p1 p2 k3], render supersampling (N x N render pixels
+    # averaged into one: the sensor's pixel area), optical blur (Gaussian
+    # sigma [px]), sensor noise (std of 8-bit grey levels, seeded) and the
+    # lighting ("workshop": an off-axis work lamp and a dim ring light;
+    # "headlight": Drake's default, uniform).
+    distortion_coefficients: list[float] = field(
+        default_factory=lambda: [-0.06, 0.02, 0.0, 0.0, 0.0])
+    supersampling: int = 1
+    blur_sigma_px: float = 0.6
+    image_noise_std: float = 3.0
+    noise_seed: int = 11
+    lighting: str = "workshop"
+    # A distance older than this [s] (no good frame since) counts as lost:
+    # before contact it stops the approach, unless D_wall is already below
+    # lost_marker_near_wall_m [m], where the distance goes on from the arm's
+    # motion and the F/T contact force latches the contact.
+    max_measurement_age_s: float = 0.15
+    lost_marker_near_wall_m: float = 0.005
+    # How the marker's corners are refined (grinding.camera_distance):
+    # "edges" (lines fitted to sub-pixel edge points), "subpix" (OpenCV's
+    # cornerSubPix) or "none".
+    corner_refinement: str = "edges"
+    # The wall's offset is averaged over about this many good frames (the
+    # wall does not move; 1: each frame replaces the last).
+    frames_averaged: int = 4
 
 
 @dataclass
@@ -168,6 +199,9 @@ class MarkerConfig:
     texture_file: str = "textures/aruco_4x4_50_id7.png"
     # Fraction of the texture's width that the white margin takes on each side.
     texture_margin_fraction: float = 0.125
+    # Thickness of the marker's plate [m]: its face stands this far proud of
+    # the wall face.
+    thickness_m: float = 0.001
 
 
 @dataclass
@@ -280,6 +314,141 @@ class ControlConfig:
 
 
 @dataclass
+class BaselinesConfig:
+    """Gains of the baseline controllers (``grinding-sim --controller``, ``grinding-bench``).
+
+    Each baseline shares the cell, the path, F_final and the ramp w, the F/T
+    filter and the contact threshold (``transition.contact_force_N``) with the
+    paper's controller; ``hard-switch`` also shares all its gains and has none
+    here. The tuning rules behind the defaults are in ``grinding.baseline_laws``
+    and benchmarks/README.md.
+    """
+
+    # impedance: constant Cartesian stiffness K [N/m] and damping D [N.s/m] of
+    # the wrist centre. Default K = K_Pr x Lambda, D = K_Dr x Lambda with
+    # Lambda = 12 kg (the task-space inertia at the initial pose, mean
+    # eigenvalue): the free-space tracking of Eq. 8 with Table 1's gains. The
+    # virtual setpoint goes task.force_N / K behind the wall face.
+    impedance_stiffness_N_per_m: float = 12000.0
+    impedance_damping_Ns_per_m: float = 720.0
+    # admittance: virtual mass M [kg] and damping D [N.s/m] along the wall
+    # normal (M x'' + D x' = F_filtered - F_d); the positioning joints'
+    # stiffness [N.m/rad] and KUKA normalised damping [-] while they track
+    # the joint setpoints; the damped least-squares IK's damping [m]. Default
+    # D: force-loop time constant D / k = 0.1 s (k = 57 kN/m, the stiff arm
+    # in series with the wall), the lowest of a factor-2 scan that settles
+    # without losing contact (half of it limit-cycles through the 0.1 s lag of
+    # the force filter); M / D = 10 ms.
+    admittance_mass_kg: float = 50.0
+    admittance_damping_Ns_per_m: float = 5500.0
+    position_stiffness_Nm_per_rad: float = 3000.0
+    position_damping: float = 0.7
+    ik_damping_m: float = 0.001
+
+
+@dataclass
+class HardwareConfig:
+    """The hardware interface: LCM, and the bridge to the KUKA FRI 1.x.
+
+    ``interface: lcm`` runs the controller on the LCM station
+    (``diagrams.lcm_station``), which a ``grinding-fri-bridge`` connects to
+    the KUKA controller (KRC); the bridge's impedance is the one the
+    controller commands (``grinding.wrist_impedance``).
+    """
+
+    # "simulation" (the simulated cell) or "lcm" (a real arm, through LCM).
+    interface: str = "simulation"
+    # LCM URL shared by the controller and the bridge; memq://null keeps
+    # every message in the process (tests, loopback).
+    lcm_url: str = "memq://null"
+    # Channels: joint commands (lcmt_iiwa_command), status (lcmt_iiwa_status),
+    # the F/T wrench (lcmt_force_torque) and camera images (lcmt_image).
+    command_channel: str = "LWR_COMMAND"
+    status_channel: str = "LWR_STATUS"
+    ft_channel: str = "LWR_FT"
+    camera_channel: str = "LWR_CAMERA"
+    # The UDP port the bridge listens on for the KRC's measurement packets
+    # (KUKA's default 49938) and the FRI cycle [s] (1-100 ms; the paper 2 ms).
+    fri_port: int = 49938
+    fri_cycle_s: float = 0.002
+    # Where the bridge takes the F/T wrench from: "krl" (the KRC forwards it
+    # in the packet's KRL reals 1-6: fx fy fz tx ty tz) or "lcm" (an F/T
+    # driver publishes ft_channel itself; the bridge only checks it).
+    ft_source: str = "krl"
+    # How long the bridge waits for the command answering a measurement
+    # before it replies with the latest one, as a fraction of the FRI cycle.
+    command_wait_fraction: float = 0.5
+    # Safety: the bridge holds (measured position, zero additive torque)
+    # after this many FRI cycles without a fresh command or measurement.
+    max_missed_cycles: int = 5
+    # Largest F/T force magnitude allowed [N]; margin inside the joint
+    # position limits [deg]; largest additive torques, joints 1..7 [N.m].
+    max_contact_force_N: float = 200.0
+    joint_limit_margin_deg: float = 2.0
+    max_additive_torque_Nm: list[float] = field(
+        default_factory=lambda: [176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0]
+    )
+    # Joint stiffness [N.m/rad] and normalised damping [-] of the safe hold,
+    # joints 1..7 (the positioning joints have none while commanded).
+    hold_stiffness_Nm_per_rad: list[float] = field(
+        default_factory=lambda: [1000.0, 1000.0, 1000.0, 1000.0, 300.0, 100.0, 100.0]
+    )
+    hold_damping: float = 0.7
+
+
+@dataclass
+class SafetyConfig:
+    """The safety supervisor at the end of the controller (``grinding.safety``).
+
+    Checked every control tick. A trip records its reason and time; the run
+    then ends with ``completed: false`` and ``safety_stop`` in metrics.json.
+    The hold's joint impedance is the FRI bridge's safe hold
+    (``hardware.hold_stiffness_Nm_per_rad``, ``hardware.hold_damping``).
+    """
+
+    # true: a trip acts on the commands; false: the supervisor only records
+    # its trips (a benchmark of a deliberately unsafe law).
+    enabled: bool = True
+    # F_max = max_force_ratio x task.force_N [-]: the raw normal force above
+    # it on 2 of the last 3 ticks retracts the disc along the wall normal by
+    # retract_distance_m [m], with the force command at zero.
+    max_force_ratio: float = 1.5
+    retract_distance_m: float = 0.02
+    # While grinding (from t_impact + task.ramp_time_s on), the same median
+    # above F_d + force_error_ratio x task.force_N [-] retracts too: the
+    # force loop has lost hold of the force (a bump, an unstable loop) before
+    # it reaches F_max. 0 turns the check off.
+    force_error_ratio: float = 0.3
+    # Contact lost while grinding (from t_impact + task.ramp_time_s on): the
+    # raw normal force below contact_loss_ratio x task.force_N [-] for
+    # contact_loss_time_s [s] stops the path and re-approaches through the
+    # smooth transition; during the re-approach the disc more than
+    # max_penetration_m [m] beyond the wall face without contact holds.
+    contact_loss_ratio: float = 0.25
+    contact_loss_time_s: float = 0.05
+    max_penetration_m: float = 0.01
+    # Joint limits that hold: the measured position within this margin of
+    # the position limits [deg]; the measured speed above this fraction of
+    # the velocity limits [-]; the commanded additive torque at or above
+    # this fraction of the torque limits [-].
+    joint_limit_margin_deg: float = 1.0
+    velocity_limit_fraction: float = 0.9
+    torque_limit_fraction: float = 0.99
+    # An F/T reading repeated bit for bit for this long [s] is frozen (a live
+    # sensor's noise never repeats): retract. 0 turns the check off.
+    ft_stale_time_s: float = 0.02
+    # The measured normal force that far [N] from the force the arm is
+    # commanded to press (F_cmd) for ft_mismatch_time_s [s], in contact,
+    # means the F/T reading is wrong (a drifting bias, a frozen sample):
+    # retract. 0 turns the check off.
+    ft_mismatch_N: float = 30.0
+    ft_mismatch_time_s: float = 0.2
+    # How long a run goes on after a trip into hold or retract [s] (the safe
+    # state is recorded, then the run ends).
+    stop_after_s: float = 0.5
+
+
+@dataclass
 class Scenario:
     """One grinding run: the cell, the sensors, the task and the controller."""
 
@@ -293,6 +462,9 @@ class Scenario:
     transition: TransitionConfig = field(default_factory=TransitionConfig)
     gains: GainsConfig = field(default_factory=GainsConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
+    baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
+    hardware: HardwareConfig = field(default_factory=HardwareConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     # The plant's time step [s] and contact solver (Drake's own config).
     plant: MultibodyPlantConfig = field(
         default_factory=lambda: MultibodyPlantConfig(
@@ -541,6 +713,21 @@ def validate(s: Scenario) -> None:
     _require(0 < c.fov_y_deg < 170, "camera.fov_y_deg", f"must be in (0, 170), got {c.fov_y_deg}")
     _positive(c.d_m, "camera.d_m")
     _finite_list(c.lateral_offset_m, 2, "camera.lateral_offset_m")
+    _finite_list(c.distortion_coefficients, 5, "camera.distortion_coefficients")
+    _require(1 <= c.supersampling <= 4, "camera.supersampling",
+             f"must be 1..4, got {c.supersampling}")
+    _non_negative(c.blur_sigma_px, "camera.blur_sigma_px")
+    _non_negative(c.image_noise_std, "camera.image_noise_std")
+    _require(c.lighting in ("workshop", "headlight"), "camera.lighting",
+             f"must be 'workshop' or 'headlight', got '{c.lighting}'")
+    _positive(c.max_measurement_age_s, "camera.max_measurement_age_s")
+    _require(c.max_measurement_age_s >= 1.0 / c.rate_hz, "camera.max_measurement_age_s",
+             f"must be at least one frame period (1 / camera.rate_hz = {1.0 / c.rate_hz} s)")
+    _non_negative(c.lost_marker_near_wall_m, "camera.lost_marker_near_wall_m")
+    _require(c.corner_refinement in ("edges", "subpix", "none"), "camera.corner_refinement",
+             f"must be 'edges', 'subpix' or 'none', got '{c.corner_refinement}'")
+    _require(c.frames_averaged >= 1, "camera.frames_averaged",
+             f"must be >= 1, got {c.frames_averaged}")
 
     w = s.wall
     for name in ("distance_m", "hydroelastic_modulus_Pa", "relaxation_time_s"):
@@ -567,6 +754,7 @@ def validate(s: Scenario) -> None:
     )
     m = w.marker
     _positive(m.side_m, "wall.marker.side_m")
+    _positive(m.thickness_m, "wall.marker.thickness_m")
     _finite_list(m.position_m, 2, "wall.marker.position_m")
     _require(0 <= m.texture_margin_fraction < 0.5, "wall.marker.texture_margin_fraction",
              "must be in [0, 0.5)")
@@ -640,3 +828,100 @@ def validate(s: Scenario) -> None:
         f"the control period {control_period} s must be a multiple of it",
     )
     _non_negative(s.settle_time_s, "settle_time_s")
+    _validate_baselines(s)
+    _validate_hardware(s)
+    _validate_safety(s)
+
+
+def _validate_baselines(s: Scenario) -> None:
+    """Checks the baseline controllers' gains (the section is used only by them)."""
+    b = s.baselines
+    for name in ("impedance_stiffness_N_per_m", "admittance_mass_kg",
+                 "position_stiffness_Nm_per_rad"):
+        _positive(getattr(b, name), f"baselines.{name}")
+    for name in ("impedance_damping_Ns_per_m", "admittance_damping_Ns_per_m",
+                 "position_damping", "ik_damping_m"):
+        _non_negative(getattr(b, name), f"baselines.{name}")
+    dt = 1.0 / s.control.rate_hz
+    _require(
+        b.admittance_damping_Ns_per_m * dt / b.admittance_mass_kg < 2.0,
+        "baselines.admittance_mass_kg",
+        f"{b.admittance_mass_kg} kg is too light for the damping at the control rate "
+        f"(needs > admittance_damping_Ns_per_m / (2 control.rate_hz) = "
+        f"{b.admittance_damping_Ns_per_m * dt / 2:.3g} kg)",
+    )
+
+def _validate_safety(s: Scenario) -> None:
+    """Checks the safety supervisor's limits."""
+    f = s.safety
+    _require(math.isfinite(f.max_force_ratio) and f.max_force_ratio > 1.0,
+             "safety.max_force_ratio",
+             f"must be > 1 (F_max above F_final), got {f.max_force_ratio}")
+    _require(math.isfinite(f.contact_loss_ratio) and 0.0 < f.contact_loss_ratio < 1.0,
+             "safety.contact_loss_ratio", f"must be in (0, 1), got {f.contact_loss_ratio}")
+    for name in ("retract_distance_m", "contact_loss_time_s", "max_penetration_m"):
+        _positive(getattr(f, name), f"safety.{name}")
+    for name in ("force_error_ratio", "joint_limit_margin_deg", "ft_stale_time_s",
+                 "ft_mismatch_N", "ft_mismatch_time_s", "stop_after_s"):
+        _non_negative(getattr(f, name), f"safety.{name}")
+    for name in ("velocity_limit_fraction", "torque_limit_fraction"):
+        value = getattr(f, name)
+        _require(math.isfinite(value) and 0.0 < value <= 1.0, f"safety.{name}",
+                 f"must be in (0, 1], got {value}")
+    period = 1.0 / s.control.rate_hz
+    _require(f.contact_loss_time_s >= period, "safety.contact_loss_time_s",
+             f"must be at least one control period ({period} s)")
+
+
+def _validate_hardware(s: Scenario) -> None:
+    """Checks the hardware section; the timing only where the LCM interface is used."""
+    h = s.hardware
+    _require(
+        h.interface in ("simulation", "lcm"), "hardware.interface",
+        f"must be 'simulation' or 'lcm', got '{h.interface}'",
+    )
+    _require(bool(h.lcm_url.strip()), "hardware.lcm_url", "must not be empty")
+    for name in ("command_channel", "status_channel", "ft_channel", "camera_channel"):
+        _require(bool(getattr(h, name).strip()), f"hardware.{name}", "must not be empty")
+    _require(1 <= h.fri_port <= 65535, "hardware.fri_port", f"must be 1..65535, got {h.fri_port}")
+    _require(
+        math.isfinite(h.fri_cycle_s) and 0.001 - 1e-12 <= h.fri_cycle_s <= 0.1 + 1e-12,
+        "hardware.fri_cycle_s", f"FRI cycles are 1-100 ms, got {h.fri_cycle_s} s",
+    )
+    _require(
+        h.ft_source in ("krl", "lcm"), "hardware.ft_source",
+        f"must be 'krl' or 'lcm', got '{h.ft_source}'",
+    )
+    _require(
+        math.isfinite(h.command_wait_fraction) and 0 <= h.command_wait_fraction < 1,
+        "hardware.command_wait_fraction", f"must be in [0, 1), got {h.command_wait_fraction}",
+    )
+    _require(h.max_missed_cycles >= 1, "hardware.max_missed_cycles", "must be >= 1")
+    _positive(h.max_contact_force_N, "hardware.max_contact_force_N")
+    _non_negative(h.joint_limit_margin_deg, "hardware.joint_limit_margin_deg")
+    for name in ("max_additive_torque_Nm", "hold_stiffness_Nm_per_rad"):
+        values = getattr(h, name)
+        _finite_list(values, 7, f"hardware.{name}")
+        for i, v in enumerate(values):
+            _positive(v, f"hardware.{name}[{i}]")
+    _non_negative(h.hold_damping, "hardware.hold_damping")
+    if h.interface != "lcm":
+        return
+    # The controller is clocked by the status messages: each control tick
+    # must fall on an FRI cycle, and the simulated KRC steps its plant in
+    # whole time steps.
+    control_period = 1.0 / s.control.rate_hz
+    ratio = control_period / h.fri_cycle_s
+    _require(
+        abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1, "hardware.fri_cycle_s",
+        f"the control period {control_period} s must be a multiple of it ({h.fri_cycle_s} s)",
+    )
+    _require(
+        h.max_missed_cycles >= round(ratio), "hardware.max_missed_cycles",
+        f"must be >= {round(ratio)}, the FRI cycles per control period",
+    )
+    steps = h.fri_cycle_s / s.plant.time_step
+    _require(
+        abs(steps - round(steps)) < 1e-6, "hardware.fri_cycle_s",
+        f"must be a multiple of plant.time_step ({s.plant.time_step} s)",
+    )

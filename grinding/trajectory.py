@@ -325,9 +325,22 @@ class TrajectoryGenerator(LeafSystem):
     the sample at t = 0; the default state is that sample too, so a context
     that is never initialized reads the start of the path.
 
+    Optional ``hold`` input (1; declared with ``hold_input=True``): when
+    connected, the path runs on its own clock tau instead of t: tau advances
+    at a rate s in [0, 1], and s ramps (linearly, over ``hold_ramp_s``) to 0
+    while hold > 0.5 and back to 1 otherwise, so the reference slows to a
+    stop and restarts with no step in velocity: r_d = r(tau), r_d_dot =
+    s r'(tau), r_d_ddot = s^2 r''(tau) + s' r'(tau) (e.g. the approach pauses
+    while the camera has lost the marker). A fifth state group holds [tau,
+    s, t of the last update]; the initialization update sets [0, 1, t] (no
+    hold at start). Undeclared or unconnected, the block samples
+    path.eval(t) exactly as described above.
+
     .. pydrake_system::
 
         name: TrajectoryGenerator
+        input_ports:
+        - hold (optional)
         output_ports:
         - r_d
         - r_d_dot
@@ -340,18 +353,25 @@ class TrajectoryGenerator(LeafSystem):
     of ``PathTrajectory.segment_at`` as a float.
     """
 
-    def __init__(self, path: PathTrajectory, rate_hz: float):
+    def __init__(self, path: PathTrajectory, rate_hz: float, hold_input: bool = False,
+                 hold_ramp_s: float = 0.2):
         """
         Args:
             path: The trajectory to sample.
             rate_hz: Update rate [Hz] (500 Hz in the paper), > 0.
+            hold_input: Declare the ``hold`` input port (pausable clock).
+            hold_ramp_s: Time for the clock rate s to go from 1 to 0 (or back)
+                when the ``hold`` input is connected [s], > 0.
 
         Raises:
-            ValueError: rate_hz is not positive.
+            ValueError: rate_hz or hold_ramp_s is not positive.
         """
         super().__init__()
         self._path = path
         self._period = 1.0 / _check_positive("rate_hz", rate_hz)
+        self._hold_ramp = _check_positive("hold_ramp_s", hold_ramp_s)
+        self._hold = self.DeclareVectorInputPort("hold", 1) if hold_input else None
+        self._clock = self.DeclareDiscreteState([0.0, 1.0, 0.0]) if hold_input else None
         r0, v0, a0 = path.eval(0.0)
         self._groups = [
             self.DeclareDiscreteState(r0),
@@ -360,7 +380,7 @@ class TrajectoryGenerator(LeafSystem):
             self.DeclareDiscreteState([float(path.segment_at(0.0))]),
         ]
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         for name, group in zip(
             ("r_d", "r_d_dot", "r_d_ddot", "segment"), self._groups, strict=True
         ):
@@ -374,9 +394,45 @@ class TrajectoryGenerator(LeafSystem):
         """The update period [s]."""
         return self._period
 
+    def _initialize(self, context, discrete_state) -> None:
+        if self._clock is not None:
+            discrete_state.get_mutable_vector(self._clock).SetFromVector(
+                [0.0, 1.0, context.get_time()])
+        self._sample(context.get_time(), 1.0, 0.0, discrete_state)
+
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
-        r, v, a = self._path.eval(t)
-        values = (r, v, a, [float(self._path.segment_at(t))])
+        if self._hold is None or not self._hold.HasValue(context):
+            self._sample(t, 1.0, 0.0, discrete_state)
+            return
+        tau, s, t_last = context.get_discrete_state(self._clock).get_value()
+        tau, s, s_dot = HoldClock(tau, s, t - t_last,
+                                  float(self._hold.Eval(context)[0]) > 0.5, self._hold_ramp)
+        discrete_state.get_mutable_vector(self._clock).SetFromVector([tau, s, t])
+        self._sample(tau, s, s_dot, discrete_state)
+
+    def _sample(self, tau: float, s: float, s_dot: float, discrete_state) -> None:
+        r, v, a = self._path.eval(tau)
+        values = (r, s * v, s * s * a + s_dot * v, [float(self._path.segment_at(tau))])
         for group, value in zip(self._groups, values, strict=True):
             discrete_state.get_mutable_vector(group).SetFromVector(value)
+
+
+def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float
+              ) -> tuple[float, float, float]:
+    """One step of a pausable path clock: tau advances at rate s, s ramps to 0 or 1.
+
+    Args:
+        tau: The path's time at the previous step [s].
+        s: Its rate at the previous step, in [0, 1].
+        dt: Time since the previous step [s], >= 0.
+        hold: Whether to slow to a stop (s -> 0) rather than run (s -> 1).
+        ramp_s: Time for s to go from 1 to 0 [s].
+
+    Returns:
+        (tau, s, ds/dt) at this step; tau advances by the trapezoid of s.
+    """
+    rate = (-1.0 if hold else 1.0) / ramp_s
+    s_new = min(1.0, max(0.0, s + rate * dt))
+    s_dot = (s_new - s) / dt if dt > 0 else 0.0
+    return tau + 0.5 * (s + s_new) * dt, s_new, s_dot

@@ -136,6 +136,13 @@ class TransitionSelector(LeafSystem):
     closes the latch. The default (pre-initialization) state is S_f = 0,
     unlatched, t_impact = t_contact = +inf.
 
+    Optional ``reset`` input (declared with ``reset_input=True``): a tick
+    where it is > 0.5 opens the latch (t_impact = t_contact = +inf, S_f =
+    ForceSelection(D_wall) again), so that after a contact loss the disc
+    re-approaches through the smooth transition and the force loop's F_d
+    restarts its ramp at the next latch (the safety supervisor drives it,
+    grinding.safety). Undeclared or unconnected, the latch never opens.
+
     Discrete state (one group): [S_f, latched (0/1), t_impact [s],
     t_contact [s]]. The outputs are computed from the state only: S_f,
     S_v = 1 - S_f (Eq. 10), t_impact, t_contact.
@@ -146,6 +153,7 @@ class TransitionSelector(LeafSystem):
         input_ports:
         - D_wall
         - F_normal
+        - reset (optional)
         output_ports:
         - S_f
         - S_v
@@ -160,6 +168,7 @@ class TransitionSelector(LeafSystem):
         D_initial: float,
         contact_force_N: float,
         rate_hz: float,
+        reset_input: bool = False,
     ):
         """
         Args:
@@ -168,6 +177,7 @@ class TransitionSelector(LeafSystem):
             D_initial: Start of the transition range [m], > D_final.
             contact_force_N: Filtered normal force that means contact [N], > 0.
             rate_hz: Update rate [Hz] (500 Hz in the paper), > 0.
+            reset_input: Declare the ``reset`` input port (see the class doc).
         """
         super().__init__()
         ValidateTransition(S_f_final, D_final, D_initial)
@@ -182,6 +192,7 @@ class TransitionSelector(LeafSystem):
 
         self._D_wall = self.DeclareVectorInputPort("D_wall", 1)
         self._F_normal = self.DeclareVectorInputPort("F_normal", 1)
+        self._reset = self.DeclareVectorInputPort("reset", 1) if reset_input else None
         self._state = self.DeclareDiscreteState(np.array([0.0, 0.0, np.inf, np.inf]))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
@@ -202,6 +213,14 @@ class TransitionSelector(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value().copy()
+        if (self._reset is not None and self._reset.HasValue(context)
+                and float(self._reset.Eval(context)[0]) > 0.5):
+            D_wall = float(self._D_wall.Eval(context)[0])
+            if math.isfinite(D_wall):
+                x[_S_F] = ForceSelection(D_wall, self._S_f_final, self._D_final, self._D_initial)
+            x[_LATCHED], x[_T_IMPACT], x[_T_CONTACT] = 0.0, np.inf, np.inf
+            discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+            return
         F_normal = float(self._F_normal.Eval(context)[0])
         touching = F_normal >= self._contact_force  # NaN: False.
         if touching and math.isinf(x[_T_CONTACT]):
