@@ -27,7 +27,7 @@ never reaches them; the supervisor sees them raw and holds.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common import RandomDistribution
+from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, PassThrough, RandomSource
 
@@ -52,6 +52,19 @@ CAMERA_OUTPUTS = ("D_cam", "distance_valid", "measurement_age_s", "marker_lost_f
 def WristToDiscFace(scenario: Scenario) -> float:
     """Distance from the wrist centre to the disc face along the tool axis [m]."""
     return WRIST_TO_FLANGE_M + scenario.tool.ft_sensor_length_m + scenario.tool.tool_length_m
+
+
+def SeedController(controller: Diagram, root_context, scenario: Scenario) -> None:
+    """Seeds the controller's random sources in ``root_context`` from the scenario.
+
+    The geometric distance's noise (if the controller has one) gets the seed
+    ``ft_sensor.seed + 1``, so a run is repeatable and its noise independent of
+    the F/T sensor's.
+    """
+    if controller.HasSubsystemNamed("distance_noise"):
+        noise = controller.GetSubsystemByName("distance_noise")
+        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(root_context),
+                               RandomGenerator(scenario.ft_sensor.seed + 1))
 
 
 def MakePath(scenario: Scenario) -> PathTrajectory:

@@ -21,14 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.common import RandomGenerator
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from diagrams.baselines import MakeNamedController
-from diagrams.controller import MakeController, MakePath, WristToDiscFace
+from diagrams.controller import MakeController, MakePath, SeedController, WristToDiscFace
 from diagrams.station import InitializeStationContext, MakeGrindingStation
 from grinding.camera_calibration import CameraCalibrationFor, WriteCalibration
 from grinding.cell_model import WallFacePose
@@ -248,10 +247,7 @@ def RunScenario(
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
     InitializeStationContext(loop.station, context, scenario)
-    if loop.controller.HasSubsystemNamed("distance_noise"):
-        noise = loop.controller.GetSubsystemByName("distance_noise")
-        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
-                               RandomGenerator(scenario.ft_sensor.seed + 1))
+    SeedController(loop.controller, context, scenario)
     end = loop.path.duration + scenario.settle_time_s if duration_s is None else duration_s
     if meshcat is not None and replay:
         meshcat.StartRecording(set_visualizations_while_recording=False)

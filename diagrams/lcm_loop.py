@@ -24,13 +24,12 @@ from pathlib import Path
 
 import numpy as np
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from diagrams.baselines import MakeNamedController
-from diagrams.controller import MakePath
+from diagrams.controller import MakePath, SeedController
 from diagrams.grinding_run import (
     COMMANDS,
     LOGGED,
@@ -98,9 +97,7 @@ class LcmControllerLoop:
         self.loop = BuildLcmClosedLoop(scenario, lcm, controller)
         self.simulator = Simulator(self.loop.diagram)
         context = self.simulator.get_mutable_context()
-        noise = self.loop.controller.GetSubsystemByName("distance_noise")
-        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
-                               RandomGenerator(scenario.ft_sensor.seed + 1))
+        SeedController(self.loop.controller, context, scenario)
         self._publisher = self.loop.station.GetSubsystemByName("command_publisher")
         self._publisher_context = self._publisher.GetMyContextFromRoot(context)
         self.end_s = (self.loop.path.duration + scenario.settle_time_s

@@ -42,7 +42,7 @@ from pydrake.systems.framework import LeafSystem
 
 from grinding.cell_model import JointLimits, MakeArmModel, UncompensatedGravity
 from grinding.force_loop import ForceReference
-from grinding.opspace import POSITIONING_JOINTS, OperationalBias, SaturateTorque, TaskSpaceInertia
+from grinding.opspace import POSITIONING_JOINTS, OperationalDynamics, SaturateTorque
 
 # ``grinding-sim --controller NAME``: the paper's, then the baselines.
 CONTROLLER_NAMES = ("smooth", "hard-switch", "impedance", "admittance")
@@ -381,16 +381,7 @@ class CartesianImpedance(LeafSystem):
         plant, pc, idx = self._plant, self._context, self._idx
         plant.SetPositions(pc, q)
         plant.SetVelocities(pc, v)
-        world = plant.world_frame()
-        J = plant.CalcJacobianTranslationalVelocity(
-            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)[:, idx]
-        H = plant.CalcMassMatrix(pc)[np.ix_(idx, idx)]
-        Lambda = TaskSpaceInertia(J, H)
-        c = plant.CalcBiasTerm(pc)[idx]
-        Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
-            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)[:, 0]
-        g = np.zeros(3) if self._tool_gravity is None else self._tool_gravity.tau(plant, pc)[idx]
-        mu = OperationalBias(J, Lambda, c, Jdot_qdot, g)
+        J, _, mu = OperationalDynamics(plant, pc, self._wrist, idx, self._tool_gravity)
         h = CartesianImpedanceForce(self._K, self._D, r, r_dot, P, V, mu)
         tau = np.zeros(7)
         tau[idx] = J.T @ h

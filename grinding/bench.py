@@ -261,9 +261,9 @@ def TimedLoop(scenario: Scenario, controller: str = "smooth", duration_s: float 
         Realtime factors (``_PhaseTiming``), the first contact time and, with a
         ``timer``, the per-period callback times (``TickSamples``).
     """
-    from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
+    from diagrams.controller import SeedController
     from diagrams.grinding_run import BuildClosedLoop
     from diagrams.station import InitializeStationContext
     from grinding.cell_model import WallFacePose
@@ -273,10 +273,7 @@ def TimedLoop(scenario: Scenario, controller: str = "smooth", duration_s: float 
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
     InitializeStationContext(loop.station, context, scenario)
-    if loop.controller.HasSubsystemNamed("distance_noise"):
-        noise = loop.controller.GetSubsystemByName("distance_noise")
-        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
-                               RandomGenerator(scenario.ft_sensor.seed + 1))
+    SeedController(loop.controller, context, scenario)
     n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
     end = loop.path.duration + scenario.settle_time_s if duration_s is None else duration_s
     if timer is not None:

@@ -78,6 +78,32 @@ def SaturateTorque(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
     return np.clip(tau, -limits, limits)
 
 
+def OperationalDynamics(plant, context, frame, idx: np.ndarray, tool_gravity=None):
+    """J, Lambda (Eq. 2) and mu (Eq. 3-5) of a point on the positioning joints.
+
+    Args:
+        plant: The arm's MultibodyPlant; ``context`` holds the measured q, v.
+        frame: The operational point's frame (its origin is the point).
+        idx: The positioning joints' velocity indices.
+        tool_gravity: An ``UncompensatedGravity``, or None when the KUKA
+            controller compensates all gravity.
+
+    Returns:
+        (J, Lambda, mu): the 3 x len(idx) Jacobian, the task-space inertia and
+        the operational bias force.
+    """
+    world = plant.world_frame()
+    J = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)[:, idx]
+    H = plant.CalcMassMatrix(context)[np.ix_(idx, idx)]
+    Lambda = TaskSpaceInertia(J, H)
+    c = plant.CalcBiasTerm(context)[idx]
+    Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
+        context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)[:, 0]
+    g = np.zeros(len(idx)) if tool_gravity is None else tool_gravity.tau(plant, context)[idx]
+    return J, Lambda, OperationalBias(J, Lambda, c, Jdot_qdot, g)
+
+
 class ArmKinematics(LeafSystem):
     """Direct kinematics of the measured arm, for the controller's blocks.
 
@@ -230,17 +256,7 @@ class OperationalSpaceCombiner(LeafSystem):
         q, v = self._q.Eval(context), self._v.Eval(context)
         plant.SetPositions(pc, q)
         plant.SetVelocities(pc, v)
-        world = plant.world_frame()
-        J_full = plant.CalcJacobianTranslationalVelocity(
-            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)
-        J = J_full[:, idx]
-        H = plant.CalcMassMatrix(pc)[np.ix_(idx, idx)]
-        Lambda = TaskSpaceInertia(J, H)
-        c = plant.CalcBiasTerm(pc)[idx]
-        Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
-            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)[:, 0]
-        g = np.zeros(3) if self._tool_gravity is None else self._tool_gravity.tau(plant, pc)[idx]
-        mu = OperationalBias(J, Lambda, c, Jdot_qdot, g)
+        J, Lambda, mu = OperationalDynamics(plant, pc, self._wrist, idx, self._tool_gravity)
         S_f, S_v = SelectionMatrices(float(self._S_f.Eval(context)[0]), self._n_W)
         F_vec = -self._n_W * float(self._F.Eval(context)[0])
         h_c = HybridForce(Lambda, S_v, self._alpha.Eval(context), S_f, F_vec, mu)
