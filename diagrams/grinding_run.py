@@ -82,6 +82,17 @@ class ClosedLoop:
     logged: tuple = LOGGED
 
 
+def AddSignalLogger(builder: DiagramBuilder, systems: dict, logged: tuple, rate_hz: float):
+    """Logs the ``logged`` (subsystem, port, size) signals, muxed, at ``rate_hz``.
+
+    ``systems`` maps the subsystem names of ``logged`` to the systems.
+    """
+    mux = builder.AddNamedSystem("log_mux", Multiplexer([size for _, _, size in logged]))
+    for i, (system, port, _) in enumerate(logged):
+        builder.Connect(systems[system].GetOutputPort(port), mux.get_input_port(i))
+    return LogVectorOutput(mux.get_output_port(), builder, 1.0 / rate_hz)
+
+
 def BuildClosedLoop(scenario: Scenario, meshcat: Meshcat | None = None,
                     controller: str = "smooth", distance: str = "geometric",
                     faults=()) -> ClosedLoop:
@@ -142,12 +153,9 @@ def BuildClosedLoop(scenario: Scenario, meshcat: Meshcat | None = None,
         measurements = {name: layer.GetOutputPort(name) for name in MEASUREMENTS}
     for name, port in measurements.items():
         builder.Connect(port, controller.GetInputPort(name))
-    systems = {"station": station, "controller": controller}
     logged = LoggedSignals(distance)
-    mux = builder.AddNamedSystem("log_mux", Multiplexer([size for _, _, size in logged]))
-    for i, (system, port, _) in enumerate(logged):
-        builder.Connect(systems[system].GetOutputPort(port), mux.get_input_port(i))
-    logger = LogVectorOutput(mux.get_output_port(), builder, 1.0 / scenario.control.rate_hz)
+    logger = AddSignalLogger(builder, {"station": station, "controller": controller}, logged,
+                             scenario.control.rate_hz)
     diagram = builder.Build()
     diagram.set_name("grinding_closed_loop")
     return ClosedLoop(diagram, station, controller, logger, path, logged)

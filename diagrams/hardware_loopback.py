@@ -98,10 +98,9 @@ def RunHardwareLoopback(
         ScenarioError: If the scenario's timing does not suit the LCM
             interface (e.g. the control period is no multiple of the FRI cycle).
     """
-    from pydrake.common.yaml import yaml_dump_typed
     from pydrake.lcm import DrakeLcm
 
-    from grinding.lcm_log import LcmLogRecorder
+    from grinding.lcm_log import StartRunRecording
 
     scenario = copy.deepcopy(scenario)
     scenario.hardware.interface = "lcm"
@@ -109,12 +108,8 @@ def RunHardwareLoopback(
     if replay and meshcat is None and out_dir is not None:
         meshcat = Meshcat()
     lcm = DrakeLcm(scenario.hardware.lcm_url)
-    recorder = None
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "scenario.yaml").write_text(yaml_dump_typed(scenario))
-        recorder = LcmLogRecorder(lcm, out_dir / "lcm.log")
+    out_dir = Path(out_dir) if out_dir is not None else None
+    recorder = StartRunRecording(lcm, out_dir, scenario)
     runner = LcmControllerLoop(scenario, lcm, duration_s, controller)
     end = runner.end_s
     # The bridge's clock is the KRC's simulated time (``krc`` is bound below).

@@ -26,7 +26,6 @@ import numpy as np
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from diagrams.baselines import MakeNamedController
 from diagrams.controller import MakePath, SeedController
@@ -34,6 +33,7 @@ from diagrams.grinding_run import (
     COMMANDS,
     LOGGED,
     MEASUREMENTS,
+    AddSignalLogger,
     ClosedLoop,
     MakeLog,
     RunMetrics,
@@ -62,11 +62,8 @@ def BuildLcmClosedLoop(scenario: Scenario, lcm, controller: str = "smooth") -> C
         builder.Connect(controller.GetOutputPort(name), station.GetInputPort(name))
     for name in MEASUREMENTS:
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
-    systems = {"station": station, "controller": controller}
-    mux = builder.AddNamedSystem("log_mux", Multiplexer([n for _, _, n in LCM_LOGGED]))
-    for i, (system, port, _) in enumerate(LCM_LOGGED):
-        builder.Connect(systems[system].GetOutputPort(port), mux.get_input_port(i))
-    logger = LogVectorOutput(mux.get_output_port(), builder, 1.0 / scenario.control.rate_hz)
+    logger = AddSignalLogger(builder, {"station": station, "controller": controller},
+                             LCM_LOGGED, scenario.control.rate_hz)
     diagram = builder.Build()
     diagram.set_name("grinding_lcm_closed_loop")
     return ClosedLoop(diagram, station, controller, logger, path)
@@ -215,10 +212,9 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
     Returns:
         (metrics, log).
     """
-    from pydrake.common.yaml import yaml_dump_typed
     from pydrake.lcm import DrakeLcm
 
-    from grinding.lcm_log import LcmLogRecorder
+    from grinding.lcm_log import StartRunRecording
     from grinding.scenario import ScenarioError
 
     url = scenario.hardware.lcm_url
@@ -227,12 +223,8 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
             f"scenario field 'hardware.lcm_url': {url} stays inside this process, where no "
             "bridge runs; use a URL the bridge uses too (e.g. udpm://...)")
     lcm = lcm if lcm is not None else DrakeLcm(url)
-    recorder = None
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "scenario.yaml").write_text(yaml_dump_typed(scenario))
-        recorder = LcmLogRecorder(lcm, out_dir / "lcm.log")
+    out_dir = Path(out_dir) if out_dir is not None else None
+    recorder = StartRunRecording(lcm, out_dir, scenario)
     runner = LcmControllerLoop(scenario, lcm, controller=controller)
     failure = None
     start = last = shown = time.monotonic()
