@@ -20,11 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
+    AddCompliantHydroelasticPropertiesForHalfSpace,
     AddContactMaterial,
     AddRigidHydroelasticProperties,
     Box,
     Cylinder,
     GeometryInstance,
+    HalfSpace,
     IllustrationProperties,
     PerceptionProperties,
     ProximityProperties,
@@ -220,7 +222,17 @@ def WallFacePose(wall: WallConfig) -> RigidTransform:
 
 
 def AddWall(plant: MultibodyPlant, scenario: Scenario, with_marker: bool = True):
-    """Adds the wall (welded to the world) and its ArUco marker; returns X_WP."""
+    """Adds the wall (welded to the world) and its ArUco marker; returns X_WP.
+
+    The wall is seen as its box; it collides as the half-space behind its
+    face. A compliant half-space's hydroelastic slab is half the box's
+    thickness: Drake's compliant box has a pressure field linear in depth that
+    peaks at its mid-plane (E depth / (thickness / 2)), which is the slab's
+    field, so the contact is the box's (same force for the same depth,
+    tested) while its surface is cheaper to compute (the disc's faces are
+    clipped by one plane, not by the box's tetrahedra). The disc never
+    reaches the box's edges on a scenario's path.
+    """
     wall = scenario.wall
     X_WP = WallFacePose(wall)
     w, h, thick = wall.size_m
@@ -235,9 +247,11 @@ def AddWall(plant: MultibodyPlant, scenario: Scenario, with_marker: bool = True)
     if wall.hydroelastic == "rigid":
         AddRigidHydroelasticProperties(props)
     else:
-        AddCompliantHydroelasticProperties(thick, wall.hydroelastic_modulus_Pa, props)
+        AddCompliantHydroelasticPropertiesForHalfSpace(
+            thick / 2, wall.hydroelastic_modulus_Pa, props)
     world = plant.world_body()
-    plant.RegisterCollisionGeometry(world, X_WB, box, "wall_collision", props)
+    # HalfSpace's outward normal is its frame's +z: the face's Pz.
+    plant.RegisterCollisionGeometry(world, X_WP, HalfSpace(), "wall_collision", props)
     plant.RegisterVisualGeometry(world, X_WB, box, "wall_visual",
                                  np.array([0.78, 0.76, 0.72, 1.0]))
     if with_marker:

@@ -2,7 +2,8 @@
 
 Each row is one ``grinding-sim`` run (``python -m grinding``, in its own
 process, so a run that dies cannot take the matrix with it) of the default
-scenario (``Paper``) with one fault (``grinding.faults``, at its defaults:
+scenario (``Paper``, at a 1 ms physics step: ``FAULT_PHYSICS``) with one
+fault (``grinding.faults``, at its defaults:
 the sensor and cell faults at 9 s, while grinding; the camera faults during
 the approach, with ``--distance camera``), plus a run without a fault.
 Each run lasts long enough to cover the contact and the grinding where its
@@ -55,6 +56,14 @@ MATRIX = (
     ("command_delay", "command_delay", 12.0, "geometric"),
     ("spindle_stall", "spindle_stall", 12.0, "geometric"),
 )
+# The fault runs' physics step. The emulated KUKA impedance loop runs in the
+# plant's step, so the arm's reaction to a trip (the retract) reaches the
+# contact one step after the command: at the default 2 ms step (one per FRI
+# cycle) that is later than on the arm, whose KRC runs its joint loop faster
+# than the FRI cycle, and the wall bump's force then stays above 1.5 x
+# F_final for 6 ms against the 5 ms bound (4 ms at a 1 ms step). The
+# transients are measured at 1 ms.
+FAULT_PHYSICS = ("plant.time_step=0.001",)
 TRANSIENT_LIMIT_MS = 5.0
 LATENCY_LIMIT_PERIODS = 2
 ROOT = Path(__file__).resolve().parents[1]
@@ -163,7 +172,7 @@ def QuickMatrix(labels) -> tuple[str, list[str], tuple]:
     from grinding.bench import NearWallOverrides
 
     base = load_scenario(name="Short", overrides=["camera.enabled=false"])
-    overrides = NearWallOverrides(base, 0.01) + ["task.dwell_s=1.0"]
+    overrides = NearWallOverrides(base, 0.01) + ["task.dwell_s=1.0", *FAULT_PHYSICS]
     rows = []
     for label, spec, _, distance in MATRIX:
         if label not in labels or distance == "camera":
@@ -303,7 +312,7 @@ def main(argv=None) -> int:
         if args.quick:
             name, overrides, rows = QuickMatrix(selected)
         else:
-            name, overrides = DEFAULT_SCENARIO_NAME, ["camera.enabled=false"]
+            name, overrides = DEFAULT_SCENARIO_NAME, ["camera.enabled=false", *FAULT_PHYSICS]
             rows = tuple(r for r in MATRIX if r[0] in selected)
     except ScenarioError as e:
         p.error(str(e))

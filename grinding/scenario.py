@@ -104,12 +104,15 @@ class ToolConfig:
     # the backing pad and of the wall's smoothing layer is the wall's, see
     # WallConfig) or "compliant" with a modulus [Pa]; Hunt-Crossley
     # dissipation [s/m] (TAMSI/lagged/similar), relaxation time [s] (SAP), mesh
-    # resolution hint [m] and friction with the wall [-].
+    # resolution hint [m] and friction with the wall [-]. At 0.03 m the rigid
+    # face is a polygon of 98 % of the disc's area and the contact surface has
+    # about 40 faces (0.01 m: about 120, for the same force; each face is one
+    # contact constraint of the solver).
     disc_hydroelastic: str = "rigid"
     disc_hydroelastic_modulus_Pa: float = 2.0e6
     disc_dissipation_s_per_m: float = 50.0
     disc_relaxation_time_s: float = 0.002
-    disc_resolution_hint_m: float = 0.01
+    disc_resolution_hint_m: float = 0.03
     disc_friction: float = 0.1
     # Spindle speed [rpm]; the sign gives the sense of rotation about Tz.
     spindle_rpm: float = 11000.0
@@ -218,13 +221,15 @@ class WallConfig:
     pitch_deg: float = 0.0
     # Box size: width (Px), height (Py), thickness (-Pz) [m].
     size_m: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.1])
-    # "rigid" or "compliant" hydroelastic; modulus [Pa] if compliant. Drake's
-    # compliant box has a pressure field linear in the depth (E depth / (half
-    # the thickness)), exact on its coarse mesh, so a flat disc on it feels a
-    # smooth pressure distribution. The default stands for the series
-    # compliance of the disc's backing pad and the smoothing layer on the
-    # concrete: with the 0.1 m thickness, 1 MPa gives about 0.25 MN/m over
-    # the 125 mm disc's face (80 N compress it by about 0.3 mm).
+    # "rigid" or "compliant" hydroelastic; modulus [Pa] if compliant. The
+    # wall collides as the half-space behind its face with a compliant slab of
+    # half the thickness: a pressure field linear in the depth (E depth /
+    # (half the thickness)), as Drake's compliant box has, so a flat disc on
+    # it feels a smooth pressure distribution (grinding.cell_model.AddWall).
+    # The default stands for the series compliance of the disc's backing pad
+    # and the smoothing layer on the concrete: with the 0.1 m thickness, 1 MPa
+    # gives about 0.25 MN/m over the 125 mm disc's face (80 N compress it by
+    # about 0.3 mm).
     hydroelastic: str = "compliant"
     hydroelastic_modulus_Pa: float = 1.0e6
     dissipation_s_per_m: float = 50.0
@@ -465,10 +470,14 @@ class Scenario:
     baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
-    # The plant's time step [s] and contact solver (Drake's own config).
+    # The plant's time step [s] and contact solver (Drake's own config). One
+    # step per 2 ms control period: the F/T sensor still samples at its own
+    # rate, the contact's force is the same as at 1 ms (the closed-loop tests
+    # hold at either) and the emulated driver's explicit joint impedance is
+    # far inside its stability limit (k / M_jj << (2 / time_step)^2).
     plant: MultibodyPlantConfig = field(
         default_factory=lambda: MultibodyPlantConfig(
-            time_step=0.001,
+            time_step=0.002,
             discrete_contact_approximation="sap",
             contact_model="hydroelastic_with_fallback",
             contact_surface_representation="polygon",

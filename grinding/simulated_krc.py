@@ -8,10 +8,10 @@ bridge) and waits for the command packet answering it.
 Lockstep. The KRC waits for the answer before stepping its plant (up to
 ``reply_timeout_s`` of wall time), so the run does not depend on how fast
 the machine is: the same scenario gives the same packets. A command is
-applied from the KRC's next internal tick (``plant.time_step``, 1 ms) after
-the measurement it answers: the direct simulation has the same half-period
-delay at 500 Hz (its plant step at t uses the command held before the
-controller's sample at t).
+applied from the KRC's next internal tick (``plant.time_step``) after the
+measurement it answers: with the default one plant step per 2 ms cycle, one
+cycle after it, a cycle more than in the direct simulation (whose controller
+samples the state its plant step has just made).
 
 What the packets hold: q, the drives' torques, the external torques, the
 KRC's commanded position (KRL's q(0) plus FRI's offset to the setpoint in

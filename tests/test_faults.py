@@ -16,10 +16,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
 from diagrams.grinding_run import RunScenario
-from grinding.bench import NearWallOverrides
 from grinding.camera_distance import CameraPose_TC, WallOffset
 from grinding.cell_model import WallFacePose
-from grinding.fault_matrix import LongestAbove, Markdown, RowFromRun, SafeLatency, Verdicts
+from grinding.fault_matrix import (
+    LongestAbove,
+    Markdown,
+    QuickMatrix,
+    RowFromRun,
+    SafeLatency,
+    Verdicts,
+)
 from grinding.fault_matrix import main as faults_main
 from grinding.faults import (
     FAULT_KINDS,
@@ -242,9 +248,9 @@ def test_longest_above_and_safe_latency():
 
 @pytest.fixture(scope="module")
 def near_wall():
-    base = load_scenario(name="Short", overrides=["camera.enabled=false"])
-    return load_scenario(name="Short", overrides=["camera.enabled=false", "task.dwell_s=1.0",
-                                                  *NearWallOverrides(base, 0.01)])
+    """The quick matrix's scenario (Short, 1 cm from the wall, its physics step)."""
+    name, overrides, _ = QuickMatrix(())
+    return load_scenario(name=name, overrides=["camera.enabled=false", *overrides])
 
 
 def _run(scenario, spec, duration_s):

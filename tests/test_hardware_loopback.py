@@ -101,7 +101,7 @@ def test_cli_hardware_loopback_writes_the_same_files(tmp_path):
 
 def test_cli_hardware_loopback_bad_timing_exits_2(capsys):
     code = sim_main(["--scenario-name", "Short", "--quiet", "--hardware-loopback",
-                     "--set", "control.rate_hz=1000"])
+                     "--set", "control.rate_hz=1000", "--set", "plant.time_step=0.001"])
     assert code == 2
     assert "hardware.fri_cycle_s" in capsys.readouterr().err
 

@@ -189,14 +189,14 @@ def test_bad_hardware_fields_name_themselves(override, field):
 
 
 def test_lcm_timing_is_checked_only_for_the_lcm_interface():
-    load_scenario(overrides=["control.rate_hz=1000"])  # simulation: fine
-    with pytest.raises(ScenarioError, match="multiple of it"):
-        load_scenario(overrides=["control.rate_hz=1000", "hardware.interface=lcm"])
+    fast = ["control.rate_hz=1000", "plant.time_step=0.001"]
+    load_scenario(overrides=fast)  # simulation: fine
+    with pytest.raises(ScenarioError, match="'hardware.fri_cycle_s'.*multiple of it"):
+        load_scenario(overrides=[*fast, "hardware.interface=lcm"])
     with pytest.raises(ScenarioError, match="max_missed_cycles"):
         load_scenario(overrides=["hardware.interface=lcm", "hardware.fri_cycle_s=0.001",
-                                 "hardware.max_missed_cycles=1"])
-    load_scenario(overrides=["hardware.interface=lcm", "hardware.fri_cycle_s=0.001",
-                             "control.rate_hz=1000"])
+                                 "plant.time_step=0.001", "hardware.max_missed_cycles=1"])
+    load_scenario(overrides=["hardware.interface=lcm", "hardware.fri_cycle_s=0.001", *fast])
 
 
 def test_each_status_is_answered_by_the_command_computed_from_it():

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from conftest import contact_pose, quiet_scenario
+from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.analysis import Simulator
 
@@ -220,6 +221,56 @@ def test_pressing_flat_on_the_wall_gives_the_force(solver):
     # the wall (50 ms), the force stays well above zero.
     assert N_contact[10:].min() > 0.5 * F
     assert np.ptp(N_contact[settled]) < 0.01 * F
+
+
+def _ContactForceAt(s, q, wall_as_box: bool) -> tuple[float, float]:
+    """The wall's normal force on the disc at q and the contact's area, in a
+    continuous plant (contact from the state itself), the wall collision as
+    AddWall makes it or as the compliant box of the wall's size."""
+    from pydrake.geometry import AddCompliantHydroelasticProperties, Box, ProximityProperties
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.systems.framework import DiagramBuilder
+
+    from grinding.cell_model import AddArmAndTool, AddWall
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=0.0, contact_model="hydroelastic_with_fallback",
+        contact_surface_representation="polygon"), builder)
+    h = AddArmAndTool(plant, s)
+    if wall_as_box:  # the independent model: Drake's compliant box
+        X_WP = WallFacePose(s.wall)
+        w, height, thick = s.wall.size_m
+        props = ProximityProperties()
+        AddCompliantHydroelasticProperties(thick, s.wall.hydroelastic_modulus_Pa, props)
+        plant.RegisterCollisionGeometry(
+            plant.world_body(), X_WP @ RigidTransform([0, 0, -thick / 2]),
+            Box(w, height, thick), "box", props)
+    else:
+        X_WP = AddWall(plant, s, with_marker=False)
+    plant.Finalize()
+    diagram = builder.Build()
+    pc = plant.GetMyMutableContextFromRoot(diagram.CreateDefaultContext())
+    plant.SetPositions(pc, h.arm, q)
+    results = plant.get_contact_results_output_port().Eval(pc)
+    assert results.num_hydroelastic_contacts() == 1
+    info = results.hydroelastic_contact_info(0)
+    n = X_WP.rotation().matrix()[:, 2]
+    return abs(float(np.asarray(info.F_Ac_W().translational()) @ n)), \
+        info.contact_surface().total_area()
+
+
+def test_half_space_wall_presses_like_the_compliant_box():
+    s = quiet_scenario()
+    x, y = s.task.waypoints_m[0]
+    for depth in (0.1e-3, 0.3e-3, 0.6e-3):
+        q = contact_pose(s, [x, y, -depth])
+        F_half, area = _ContactForceAt(s, q, wall_as_box=False)
+        F_box, _ = _ContactForceAt(s, q, wall_as_box=True)
+        assert F_half > 10.0
+        assert F_half == pytest.approx(F_box, rel=1e-3)
+    # The face's polygon covers nearly the whole disc.
+    assert area == pytest.approx(np.pi * (s.tool.disc_diameter_m / 2) ** 2, rel=0.03)
 
 
 def test_process_force_is_tangential_with_the_scenario_coefficient():
