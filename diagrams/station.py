@@ -42,7 +42,7 @@ from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, MatrixGain, RandomSource
+from pydrake.systems.primitives import MatrixGain, RandomSource
 
 from grinding.camera_distance import CameraPose_TC
 from grinding.camera_sim import AddCamera
@@ -55,8 +55,9 @@ from grinding.cell_model import (
 )
 from grinding.ft_sensor import ForceTorqueSensor
 from grinding.kuka_driver import EmulatedKukaDriver
-from grinding.process_force import GrindingProcess
+from grinding.process_force import CONTACT_TRUTH_LAYOUT, GrindingProcess
 from grinding.scenario import Scenario, ScenarioError
+from grinding.selectors import AddSelectors
 
 
 class ExternalTorqueEstimate(LeafSystem):
@@ -86,7 +87,8 @@ class ExternalTorqueEstimate(LeafSystem):
         self._tau_contact = self.DeclareVectorInputPort("contact_torque", 7)
         self._f = self.DeclareVectorInputPort("process_force_W", 3)
         self._p = self.DeclareVectorInputPort("process_point_W", 3)
-        self.DeclareVectorOutputPort("joint_torque_external", 7, self._calc)
+        self.DeclareVectorOutputPort("joint_torque_external", 7, self._calc,
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, output) -> None:
         model, mc = self._model, self._context
@@ -153,10 +155,14 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
                        ("damping", "joint_damping")):
         builder.ExportInput(driver.GetInputPort(port), name)
 
-    demux = builder.AddNamedSystem("state_demux", Demultiplexer([7, 7]))
-    builder.Connect(plant.get_state_output_port(arm), demux.get_input_port())
-    builder.ExportOutput(demux.get_output_port(0), "joint_position_measured")
-    builder.ExportOutput(demux.get_output_port(1), "joint_velocity_estimated")
+    # q and v as selections of the state (MatrixGain, not Demultiplexer: the
+    # Demultiplexer's outputs depend on time, so everything computed from
+    # them would be computed again at every event, not only at plant steps).
+    for name, select in (("joint_position_measured", np.hstack([np.eye(7), np.zeros((7, 7))])),
+                         ("joint_velocity_estimated", np.hstack([np.zeros((7, 7)), np.eye(7)]))):
+        split = builder.AddNamedSystem(name, MatrixGain(select))
+        builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
+        builder.ExportOutput(split.get_output_port(), name)
     builder.ExportOutput(driver.GetOutputPort("actuation"), "joint_torque_measured")
     builder.ExportOutput(plant.get_state_output_port(arm), "plant_state")
 
@@ -180,18 +186,17 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
     builder.Connect(plant.get_body_poses_output_port(), process.GetInputPort("body_poses"))
     builder.Connect(process.GetOutputPort("applied_spatial_force"),
                     plant.get_applied_spatial_force_input_port())
-    for name in ("contact_force_W", "contact_centroid_W", "process_force_W",
-                 "disc_position_W", "tool_axis_W"):
-        builder.ExportOutput(process.GetOutputPort(name), "true_" + name)
+    truth = AddSelectors(builder, process.GetOutputPort("contact_truth"),
+                         CONTACT_TRUTH_LAYOUT, prefix="true_")
+    for name, port in truth.items():
+        builder.ExportOutput(port, "true_" + name)
 
     external = builder.AddNamedSystem("external_torque", ExternalTorqueEstimate(scenario))
     builder.Connect(plant.get_state_output_port(arm), external.GetInputPort("state"))
     builder.Connect(plant.get_generalized_contact_forces_output_port(arm),
                     external.GetInputPort("contact_torque"))
-    builder.Connect(process.GetOutputPort("process_force_W"),
-                    external.GetInputPort("process_force_W"))
-    builder.Connect(process.GetOutputPort("contact_centroid_W"),
-                    external.GetInputPort("process_point_W"))
+    builder.Connect(truth["process_force_W"], external.GetInputPort("process_force_W"))
+    builder.Connect(truth["contact_centroid_W"], external.GetInputPort("process_point_W"))
     builder.ExportOutput(external.get_output_port(), "joint_torque_external")
 
     # The F/T sensor: the reaction at the sensor-tool weld, sampled, with noise.

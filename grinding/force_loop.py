@@ -229,7 +229,7 @@ class MovingAverageFilter(LeafSystem):
         # date; it is recomputed exactly each time the ring wraps (no drift).
         # Equal to MovingAverageStep (tested).
         sample = self._input.Eval(context)
-        if not np.all(np.isfinite(sample)):
+        if not np.isfinite(sample).all():
             return  # Skipped: the state, and the mean, hold.
         n, k = self._n, self._size
         index = int(round(discrete_state.get_vector(self._index).GetAtIndex(0)))

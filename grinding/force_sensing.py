@@ -66,13 +66,15 @@ class NormalForceEstimate(LeafSystem):
         self._w = self.DeclareVectorInputPort("wrench_S", 6)
         self._R = self.DeclareVectorInputPort("R_WS", 9)
         self._v = self.DeclareVectorInputPort("v_disc_W", 3)
+        force = {self._w.ticket(), self._R.ticket()}
         self.DeclareVectorOutputPort("F_normal", 1, lambda c, o: o.SetAtIndex(0, NormalForce(
-            self._w.Eval(c), self._R.Eval(c).reshape(3, 3), self._m, self._n_W)))
+            self._w.Eval(c), self._R.Eval(c).reshape(3, 3), self._m, self._n_W)),
+            prerequisites_of_calc=force)
         self.DeclareVectorOutputPort("v_normal", 1, lambda c, o: o.SetAtIndex(
-            0, -float(self._v.Eval(c) @ self._n_W)))
+            0, -float(self._v.Eval(c) @ self._n_W)), prerequisites_of_calc={self._v.ticket()})
         self.DeclareVectorOutputPort("F_lateral_W", 3, lambda c, o: o.SetFromVector(
             LateralForce(self._w.Eval(c), self._R.Eval(c).reshape(3, 3), self._m,
-                         self._n_W)))
+                         self._n_W)), prerequisites_of_calc=force)
 
 
 class GeometricWallDistance(LeafSystem):
@@ -105,4 +107,5 @@ class GeometricWallDistance(LeafSystem):
         self._noise = self.DeclareVectorInputPort("noise", 1)
         self.DeclareVectorOutputPort("D_wall", 1, lambda c, o: o.SetAtIndex(0, DiscWallDistance(
             self._p.Eval(c), self._axis.Eval(c), self._R, self._p_WP, self._n_W)
-            + self._std * float(self._noise.Eval(c)[0])))
+            + self._std * float(self._noise.Eval(c)[0])),
+            prerequisites_of_calc={self.all_input_ports_ticket()})

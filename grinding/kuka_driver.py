@@ -90,7 +90,8 @@ class EmulatedKukaDriver(LeafSystem):
         self._tau_ff = self.DeclareVectorInputPort("torque_command", 7)
         self._k = self.DeclareVectorInputPort("stiffness", 7)
         self._zeta = self.DeclareVectorInputPort("damping", 7)
-        self.DeclareVectorOutputPort("actuation", 7, self._calc_actuation)
+        self.DeclareVectorOutputPort("actuation", 7, self._calc_actuation,
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc_actuation(self, context, output: BasicVector) -> None:
         x = self._state.Eval(context)

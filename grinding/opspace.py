@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from grinding.cell_model import JointLimits, MakeArmModel, UncompensatedGravity, WallFacePose
 from grinding.scenario import Scenario
+from grinding.selectors import AddSelectors
+from grinding.vec3 import Inverse3
 
 POSITIONING_JOINTS = (0, 1, 3)  # A1, A2, A3 = joints 1, 2, 4 (0-based)
 WRIST_JOINTS = (4, 5, 6)
@@ -28,6 +30,8 @@ WRIST_BASE_JOINT = "lwr_joint_5"  # its parent frame B (on link 4) is the wrist'
 
 def TaskSpaceInertia(J: np.ndarray, H: np.ndarray) -> np.ndarray:
     """Lambda = (J H^-1 J^T)^-1 (Eq. 2)."""
+    if J.shape == (3, 3):  # the positioning joints: closed-form inverses
+        return Inverse3(J @ Inverse3(H) @ J.T)
     return np.linalg.inv(J @ np.linalg.solve(H, J.T))
 
 
@@ -45,7 +49,8 @@ def OperationalBias(
         g: gravity torque still to be held by the controller (zero when the
             KUKA controller compensates it all).
     """
-    return np.linalg.solve(J.T, c + g) - Lambda @ Jdot_qdot
+    J_inv_T = Inverse3(J).T if J.shape == (3, 3) else np.linalg.inv(J.T)
+    return J_inv_T @ (c + g) - Lambda @ Jdot_qdot
 
 
 def HybridForce(
@@ -95,7 +100,7 @@ def OperationalDynamics(plant, context, frame, idx: np.ndarray, tool_gravity=Non
     world = plant.world_frame()
     J = plant.CalcJacobianTranslationalVelocity(
         context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)[:, idx]
-    H = plant.CalcMassMatrix(context)[np.ix_(idx, idx)]
+    H = plant.CalcMassMatrix(context)[idx][:, idx]
     Lambda = TaskSpaceInertia(J, H)
     c = plant.CalcBiasTerm(context)[idx]
     Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
@@ -104,7 +109,61 @@ def OperationalDynamics(plant, context, frame, idx: np.ndarray, tool_gravity=Non
     return J, Lambda, OperationalBias(J, Lambda, c, Jdot_qdot, g)
 
 
-class ArmKinematics(LeafSystem):
+# The direct kinematics' outputs, in the order of DirectKinematics's vector.
+KINEMATICS_LAYOUT = (("p_wrist_W", 3), ("v_wrist_W", 3), ("p_disc_W", 3), ("v_disc_W", 3),
+                     ("tool_axis_W", 3), ("R_WS", 9), ("R_WB", 9), ("J_w_wrist", 9))
+
+
+class DirectKinematics(LeafSystem):
+    """The outputs of :class:`ArmKinematics` as one vector (KINEMATICS_LAYOUT).
+
+    It has its own plant context, made once; the output is computed when q
+    or v change (prerequisites: the inputs only).
+
+    .. pydrake_system::
+
+        name: DirectKinematics
+        input_ports:
+        - q
+        - v
+        output_ports:
+        - kinematics
+    """
+
+    def __init__(self, scenario: Scenario):
+        super().__init__()
+        self._plant, h = MakeArmModel(scenario)
+        self._context = self._plant.CreateDefaultContext()
+        wrist_base = self._plant.GetJointByName(WRIST_BASE_JOINT, h.arm).frame_on_parent()
+        self._frames = (h.wrist_frame, h.tool_frame, h.sensor_frame, wrist_base)
+        self._wrist_joints = list(WRIST_JOINTS)
+        self._q = self.DeclareVectorInputPort("q", 7)
+        self._v = self.DeclareVectorInputPort("v", 7)
+        self.DeclareVectorOutputPort(
+            "kinematics", sum(size for _, size in KINEMATICS_LAYOUT), self._calc,
+            prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc(self, context, output) -> None:
+        plant, pc = self._plant, self._context
+        plant.SetPositions(pc, self._q.Eval(context))
+        plant.SetVelocities(pc, self._v.Eval(context))
+        world = plant.world_frame()
+        wrist, tool, sensor, wrist_base = self._frames
+        X_WE = plant.CalcRelativeTransform(pc, world, wrist)
+        X_WT = plant.CalcRelativeTransform(pc, world, tool)
+        V_WE = wrist.CalcSpatialVelocityInWorld(pc).translational()
+        V_WT = tool.CalcSpatialVelocityInWorld(pc).translational()
+        R_WS = plant.CalcRelativeTransform(pc, world, sensor).rotation().matrix()
+        R_WB = plant.CalcRelativeTransform(pc, world, wrist_base).rotation().matrix()
+        J_w = plant.CalcJacobianAngularVelocity(
+            pc, JacobianWrtVariable.kV, tool, world, world)[:, self._wrist_joints]
+        output.SetFromVector(np.concatenate([
+            X_WE.translation(), V_WE, X_WT.translation(), V_WT,
+            X_WT.rotation().matrix()[:, 2], R_WS.ravel(), R_WB.ravel(), J_w.ravel(),
+        ]))
+
+
+class ArmKinematics(Diagram):
     """Direct kinematics of the measured arm, for the controller's blocks.
 
     Outputs (world frame): the wrist centre's position and velocity (P_res,
@@ -113,6 +172,9 @@ class ArmKinematics(LeafSystem):
     frame B (joint 5's parent frame, for the wrist's inverse kinematics), both
     row-major (9), and J_w_wrist, the tool's angular-velocity Jacobian with
     respect to the wrist joints 5-7 (3x3, row-major).
+
+    A diagram: :class:`DirectKinematics` computes them all in one Python
+    callback, and MatrixGains (grinding.selectors) hand out the named slices.
 
     .. pydrake_system::
 
@@ -133,54 +195,14 @@ class ArmKinematics(LeafSystem):
 
     def __init__(self, scenario: Scenario):
         super().__init__()
-        self._plant, h = MakeArmModel(scenario)
-        self._context = self._plant.CreateDefaultContext()
-        wrist_base = self._plant.GetJointByName(WRIST_BASE_JOINT, h.arm).frame_on_parent()
-        self._frames = (h.wrist_frame, h.tool_frame, h.sensor_frame, wrist_base)
-        self._q = self.DeclareVectorInputPort("q", 7)
-        self._v = self.DeclareVectorInputPort("v", 7)
-        cache = self.DeclareCacheEntry(
-            "kinematics", _ValueProducer(np.zeros(42), self._calc),
-            prerequisites_of_calc={self.all_input_ports_ticket()},
-        )
-        self._cache = cache
-        sizes = (("p_wrist_W", 3), ("v_wrist_W", 3), ("p_disc_W", 3), ("v_disc_W", 3),
-                 ("tool_axis_W", 3), ("R_WS", 9), ("R_WB", 9), ("J_w_wrist", 9))
-        start = 0
-        for name, size in sizes:
-            self.DeclareVectorOutputPort(
-                name, size,
-                lambda context, out, a=start, b=start + size: out.SetFromVector(
-                    self._cache.Eval(context)[a:b]),
-                prerequisites_of_calc={cache.ticket()},
-            )
-            start += size
-
-    def _calc(self, context, value) -> None:
-        plant, pc = self._plant, self._context
-        plant.SetPositions(pc, self._q.Eval(context))
-        plant.SetVelocities(pc, self._v.Eval(context))
-        world = plant.world_frame()
-        wrist, tool, sensor, wrist_base = self._frames
-        X_WE = plant.CalcRelativeTransform(pc, world, wrist)
-        X_WT = plant.CalcRelativeTransform(pc, world, tool)
-        V_WE = wrist.CalcSpatialVelocityInWorld(pc).translational()
-        V_WT = tool.CalcSpatialVelocityInWorld(pc).translational()
-        R_WS = plant.CalcRelativeTransform(pc, world, sensor).rotation().matrix()
-        R_WB = plant.CalcRelativeTransform(pc, world, wrist_base).rotation().matrix()
-        J_w = plant.CalcJacobianAngularVelocity(
-            pc, JacobianWrtVariable.kV, tool, world, world)[:, list(WRIST_JOINTS)]
-        value.set_value(np.concatenate([
-            X_WE.translation(), V_WE, X_WT.translation(), V_WT,
-            X_WT.rotation().matrix()[:, 2], R_WS.ravel(), R_WB.ravel(), J_w.ravel(),
-        ]))
-
-
-def _ValueProducer(example, calc):
-    from pydrake.common.value import Value
-    from pydrake.systems.framework import ValueProducer
-
-    return ValueProducer(allocate=Value(example).Clone, calc=calc)
+        builder = DiagramBuilder()
+        leaf = builder.AddNamedSystem("direct_kinematics", DirectKinematics(scenario))
+        for name in ("q", "v"):
+            builder.ExportInput(leaf.GetInputPort(name), name)
+        for name, port in AddSelectors(builder, leaf.get_output_port(),
+                                       KINEMATICS_LAYOUT).items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)
 
 
 class PositionLoopSystem(LeafSystem):
@@ -204,7 +226,8 @@ class PositionLoopSystem(LeafSystem):
         self._K_Pr, self._K_Dr = float(K_Pr), float(K_Dr)
         self._ports = [self.DeclareVectorInputPort(n, 3)
                        for n in ("r_d", "r_d_dot", "r_d_ddot", "P_res", "V_res")]
-        self.DeclareVectorOutputPort("alpha_v", 3, self._calc)
+        self.DeclareVectorOutputPort("alpha_v", 3, self._calc,
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, out) -> None:
         r, rd, rdd, p, v = (port.Eval(context) for port in self._ports)
@@ -249,7 +272,8 @@ class OperationalSpaceCombiner(LeafSystem):
         self._alpha = self.DeclareVectorInputPort("alpha_v", 3)
         self._S_f = self.DeclareVectorInputPort("S_f", 1)
         self._F = self.DeclareVectorInputPort("F_cmd", 1)
-        self.DeclareVectorOutputPort("tau", 7, self._calc)
+        self.DeclareVectorOutputPort("tau", 7, self._calc,
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, out) -> None:
         plant, pc, idx = self._plant, self._context, self._idx

@@ -33,6 +33,8 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from grinding.vec3 import Cross
+
 
 def TangentialProcessForce(
     normal_force_N: float,
@@ -54,12 +56,17 @@ def TangentialProcessForce(
         return np.zeros(3)
     r = np.asarray(lever_W, float)
     r = r - n_W * float(r @ n_W)
-    t = np.cross(spin_axis_W, r)
+    t = Cross(spin_axis_W, r)
     t = t - n_W * float(t @ n_W)
     norm = float(np.linalg.norm(t))
     if norm < 1e-9:
         return np.zeros(3)
     return -coefficient * normal_force_N * t / norm
+
+
+# The vectors of GrindingProcess's contact_truth output, in order.
+CONTACT_TRUTH_LAYOUT = (("contact_force_W", 3), ("contact_centroid_W", 3),
+                        ("process_force_W", 3), ("disc_position_W", 3), ("tool_axis_W", 3))
 
 
 class GrindingProcess(LeafSystem):
@@ -76,15 +83,14 @@ class GrindingProcess(LeafSystem):
         - body_poses
         output_ports:
         - applied_spatial_force
-        - contact_force_W
-        - contact_centroid_W
-        - process_force_W
-        - disc_position_W
-        - tool_axis_W
+        - contact_truth
 
-    ``contact_force_W`` is the wall's total force on the disc (contact only,
-    the process force excluded), ``contact_centroid_W`` the force-weighted
-    centroid of the contact (the disc centre when there is no contact).
+    ``contact_truth`` holds, in the order of CONTACT_TRUTH_LAYOUT (3 each, W;
+    grinding.selectors.AddSelectors names them): ``contact_force_W``, the
+    wall's total force on the disc (contact only, the process force
+    excluded), ``contact_centroid_W``, the force-weighted centroid of the
+    contact (the disc centre when there is no contact), ``process_force_W``,
+    ``disc_position_W`` and ``tool_axis_W`` (below).
 
     Optional ``fault`` input (2; declared with ``wall_stiffness_N_per_m``,
     fed by grinding.faults.FaultSchedule): [the wall face's displacement
@@ -136,13 +142,12 @@ class GrindingProcess(LeafSystem):
             "applied_spatial_force", lambda: Value([ExternallyAppliedSpatialForce()]),
             self._calc_applied, prerequisites_of_calc={cache.ticket()},
         )
-        for i, name in enumerate(("contact_force_W", "contact_centroid_W",
-                                  "process_force_W", "disc_position_W", "tool_axis_W")):
-            self.DeclareVectorOutputPort(
-                name, 3, lambda context, out, i=i: out.SetFromVector(
-                    self._cache.Eval(context)[3 * i:3 * i + 3]),
-                prerequisites_of_calc={cache.ticket()},
-            )
+        self.DeclareVectorOutputPort(
+            "contact_truth", 3 * len(CONTACT_TRUTH_LAYOUT),
+            lambda context, out: out.SetFromVector(
+                self._cache.Eval(context)[:3 * len(CONTACT_TRUTH_LAYOUT)]),
+            prerequisites_of_calc={cache.ticket()},
+        )
 
     def _disc_forces(self, results: ContactResults):
         """Yields (force of the wall on the disc, its point) for each disc contact.

@@ -59,9 +59,10 @@ systems call them.
 
 from __future__ import annotations
 
+import copy
 import enum
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -219,27 +220,31 @@ class SupervisorState:
 
     def ToVector(self) -> np.ndarray:
         """The state as one vector (the layout of :meth:`FromVector`)."""
-        return np.concatenate([np.atleast_1d(np.asarray(getattr(self, f.name), float))
-                               for f in fields(self)])
+        x = np.empty(STATE_SIZE)
+        for name, start, size in _LAYOUT:
+            x[start:start + size] = getattr(self, name)
+        return x
 
     @classmethod
     def FromVector(cls, x: np.ndarray) -> SupervisorState:
         """The inverse of :meth:`ToVector`."""
         x = np.asarray(x, float)
-        values, i = {}, 0
-        for f, n in zip(fields(cls), _SIZES, strict=True):
-            values[f.name] = float(x[i]) if n == 1 else x[i:i + n].copy()
-            i += n
-        return cls(**values)
+        return cls(**{name: float(x[start]) if size == 1 else x[start:start + size].copy()
+                      for name, start, size in _LAYOUT})
 
 
 _SIZES = tuple(np.atleast_1d(np.asarray(getattr(SupervisorState(), f.name))).size
                for f in fields(SupervisorState))
 STATE_SIZE = sum(_SIZES)
+# (field, start, size) in the state vector, in the dataclass's field order.
+_LAYOUT = tuple((f.name, int(sum(_SIZES[:i])), n)
+                for i, (f, n) in enumerate(zip(fields(SupervisorState), _SIZES, strict=True)))
+_START = {name: start for name, start, _ in _LAYOUT}
 
 
 def _finite(*arrays) -> bool:
-    return all(bool(np.all(np.isfinite(np.asarray(a, float)))) for a in arrays)
+    """Whether every element of the 1-D arrays is finite."""
+    return bool(np.isfinite(np.concatenate(arrays)).all())
 
 
 def Median3(values: np.ndarray) -> float:
@@ -247,9 +252,10 @@ def Median3(values: np.ndarray) -> float:
 
     NaN entries (no sample yet) are left out; with fewer than two samples it is NaN.
     """
-    values = np.asarray(values, float)
-    finite = values[np.isfinite(values)]
-    return float(np.median(finite)) if finite.size >= 2 else math.nan
+    finite = sorted(float(v) for v in values if math.isfinite(v))
+    if len(finite) < 2:
+        return math.nan
+    return finite[1] if len(finite) == 3 else 0.5 * (finite[0] + finite[1])
 
 
 def Grinding(u: SupervisorInputs, lim: SafetyLimits) -> bool:
@@ -364,8 +370,7 @@ def SupervisorStep(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits
         The new state (``q_target`` is the last valid q on a trip into
         ``hold`` or ``retract``: the caller adds the retract offset).
     """
-    x = replace(x, F_hist=x.F_hist.copy(), ft_last=x.ft_last.copy(), q_valid=x.q_valid.copy(),
-                v_valid=x.v_valid.copy(), q_target=x.q_target.copy())
+    x = copy.copy(x)  # the arrays below are replaced, never written in place
     t = u.t
     if _finite(u.q, u.v):
         x.q_valid, x.v_valid = np.array(u.q, float), np.array(u.v, float)
@@ -493,16 +498,21 @@ class FiniteGuard(LeafSystem):
         self._last = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        self.DeclareVectorOutputPort("y", size, self._calc)
+        # The output depends on u alone: the held value only changes (by an
+        # update) while u is finite, and then y is u. So the guard's own
+        # updates do not invalidate y and what is computed from it (a state
+        # set by hand while u is not finite shows once u changes).
+        self.DeclareVectorOutputPort("y", size, self._calc,
+                                     prerequisites_of_calc={self._u.ticket()})
 
     def _update(self, context, discrete_state) -> None:
         u = self._u.Eval(context)
-        if np.all(np.isfinite(u)):
+        if np.isfinite(u).all():
             discrete_state.get_mutable_vector(self._last).SetFromVector(u)
 
     def _calc(self, context, output: BasicVector) -> None:
         u = self._u.Eval(context)
-        output.SetFromVector(u if np.all(np.isfinite(u))
+        output.SetFromVector(u if np.isfinite(u).all()
                              else context.get_discrete_state(self._last).get_value())
 
 
@@ -613,7 +623,7 @@ class SafetySupervisor(LeafSystem):
                                      prerequisites_of_calc={xd, self._approach_stop.ticket()})
         self.DeclareVectorOutputPort(
             "reset_transition", 1,
-            lambda c, o: o.SetAtIndex(0, self._x(c).reset), prerequisites_of_calc={xd})
+            lambda c, o: o.SetAtIndex(0, self._field(c, "reset")), prerequisites_of_calc={xd})
 
     def limits(self) -> SafetyLimits:
         """The limits checked."""
@@ -626,6 +636,10 @@ class SafetySupervisor(LeafSystem):
 
     def _x(self, context) -> SupervisorState:
         return SupervisorState.FromVector(context.get_discrete_state(self._state).get_value())
+
+    def _field(self, context, name: str) -> float:
+        """One scalar field of the state, read without building the dataclass."""
+        return float(context.get_discrete_state(self._state).GetAtIndex(_START[name]))
 
     def _inputs(self, context) -> SupervisorInputs:
         q, v, wrench = (p.Eval(context) for p in self._meas)
@@ -672,4 +686,4 @@ class SafetySupervisor(LeafSystem):
     def _calc_hold(self, context, output: BasicVector) -> None:
         camera = (float(self._approach_stop.Eval(context)[0])
                   if self._approach_stop.HasValue(context) else 0.0)
-        output.SetAtIndex(0, max(self._x(context).hold_path, camera))
+        output.SetAtIndex(0, max(self._field(context, "hold_path"), camera))

@@ -41,6 +41,7 @@ from pydrake.systems.framework import LeafSystem
 from grinding.cell_model import MakeArmModel, WallFacePose
 from grinding.opspace import WRIST_JOINTS
 from grinding.scenario import Scenario
+from grinding.vec3 import Cross
 
 FLANGE_LINK = "lwr_link_7"
 
@@ -150,7 +151,8 @@ class WristImpedance(LeafSystem):
         self._R_WL7_desired = DesiredToolOrientation(scenario) @ R_L7T.T
         self._q = self.DeclareVectorInputPort("q", 7)
         self._R_WB = self.DeclareVectorInputPort("R_WB", 9)
-        self.DeclareVectorOutputPort("position_command", 7, self._calc_setpoint)
+        self.DeclareVectorOutputPort("position_command", 7, self._calc_setpoint,
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
         self.DeclareVectorOutputPort(
             "stiffness", 7, lambda context, out: out.SetFromVector(k),
             prerequisites_of_calc={self.nothing_ticket()})
@@ -182,7 +184,7 @@ def WristMomentTorques(
     Returns:
         tau for joints 5-7 [N.m].
     """
-    M = -np.cross(np.asarray(p_disc_W) - np.asarray(p_wrist_W), np.asarray(F_lateral_W))
+    M = -Cross(np.asarray(p_disc_W) - np.asarray(p_wrist_W), F_lateral_W)
     return np.asarray(J_w_wrist).reshape(3, 3).T @ M
 
 
@@ -210,7 +212,8 @@ class WristMomentCompensation(LeafSystem):
         self._ports = [self.DeclareVectorInputPort(name, size) for name, size in (
             ("F_lateral_W", 3), ("p_wrist_W", 3), ("p_disc_W", 3), ("J_w_wrist", 9))]
         self._wrist = np.array(WRIST_JOINTS)
-        self.DeclareVectorOutputPort("tau", 7, self._calc)
+        self.DeclareVectorOutputPort("tau", 7, self._calc,
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, out) -> None:
         tau = np.zeros(7)
