@@ -37,15 +37,17 @@ that its table is well formed.
      callbacks of other subsystems) is summed per 2 ms control period,
      between the contact solver's steps; p50 and p99 over all periods and over
      the periods in contact. The same for the station's Python blocks. The
-     controller alone (inputs fixed and changed every 1 ms, no plant between
-     ticks: hot caches) gives the isolated figures;
+     controller alone (inputs fixed, changed at the plant's step and the F/T
+     at its rate, no plant between ticks: hot caches) gives the isolated
+     figures;
    - how the realtime factor scales with the path length (the Short stroke,
      the first two waypoints, the whole path) and with the camera: D_wall
      from the camera (``--distance camera``, ``camera.rate_hz`` 10, 30, 60 Hz:
      the station renders each frame the controller samples, the controller
      detects the marker), and the tick time with the camera distance;
    - each block's own callback time per control period (the same wrapping,
-     keyed by block).
+     keyed by block), and pydrake's floor per Python callback
+     (:func:`CallbackFloor`).
 3. Where the time goes: a cProfile summary of the default run's first 12 s
    (approach, contact, force ramp), top functions by self time and by
    cumulative time, and the self time per module.
@@ -606,7 +608,11 @@ def TickTimes(scenario: Scenario, controller: str, duration_s: float,
 
 def IsolatedTicks(scenario: Scenario, controller: str, loop, loop_context,
                   duration_s: float = 1.0) -> dict:
-    """The controller alone, inputs fixed (from the loop's last state) and nudged each 1 ms."""
+    """The controller alone, its inputs from the loop's last state, nudged as the cell's change.
+
+    q and v change at each plant step (``plant.time_step``), the F/T sample
+    at the sensor's rate.
+    """
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
@@ -623,9 +629,14 @@ def IsolatedTicks(scenario: Scenario, controller: str, loop, loop_context,
     noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context), RandomGenerator(1))
     rng = np.random.default_rng(0)
 
-    def nudge(ctx):  # new measurements every step, as the plant would give
+    plant_step = scenario.plant.time_step
+
+    def nudge(ctx):  # new measurements when the cell would give them
+        t = ctx.get_time()
+        stepped = abs(t / plant_step - round(t / plant_step)) < 1e-6
         for name, port in ports.items():
-            port.FixValue(ctx, values[name] + 1e-7 * rng.standard_normal(values[name].size))
+            if stepped or name == "ft_wrench_S":
+                port.FixValue(ctx, values[name] + 1e-7 * rng.standard_normal(values[name].size))
 
     simulator = Simulator(dut, context)
     simulator.set_monitor(timer.Monitor(1.0 / scenario.control.rate_hz, nudge))
@@ -657,6 +668,48 @@ def WrapperOverhead(n: int = 20000) -> float:
     for _ in range(n):
         wrapped()
     return (time.perf_counter() - start - bare) / n * 1e6
+
+
+def CallbackFloor(blocks: int = 10, duration_s: float = 2.0, period_s: float = 0.002) -> float:
+    """pydrake's cost of one minimal Python callback inside a running Simulator [us].
+
+    A chain of ``blocks`` LeafSystems, each with a periodic discrete update
+    that reads one 7-vector input and writes its 7-vector state, and a vector
+    output computed from its state (prerequisites declared), run for
+    ``duration_s``: wall time / (2 ``blocks`` callbacks per period). It is the
+    floor of a tick made of Python blocks: their callbacks per period times it.
+    """
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    class Minimal(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._u = self.DeclareVectorInputPort("u", 7)
+            self._x = self.DeclareDiscreteState(7)
+            self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+            self.DeclareVectorOutputPort("y", 7, self._calc,
+                                         prerequisites_of_calc={self.xd_ticket()})
+
+        def _update(self, context, discrete_state):
+            discrete_state.get_mutable_vector(self._x).SetFromVector(self._u.Eval(context))
+
+        def _calc(self, context, output):
+            output.SetFromVector(context.get_discrete_state(self._x).get_value())
+
+    builder = DiagramBuilder()
+    previous = builder.AddSystem(ConstantVectorSource(np.ones(7))).get_output_port()
+    for _ in range(blocks):
+        block = builder.AddSystem(Minimal())
+        builder.Connect(previous, block.get_input_port())
+        previous = block.get_output_port()
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration_s)
+    wall = time.perf_counter() - start
+    return 1e6 * wall / (round(duration_s / period_s) * 2 * blocks)
 
 
 # ---------------------------------------------------------------------------
@@ -757,6 +810,7 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
     echo("cost: controller tick inside the loop")
     ticks = TickTimes(paper, "smooth", d_window)
     ticks["wrapper_overhead_us_per_callback"] = WrapperOverhead()
+    ticks["pydrake_floor_us_per_callback"] = CallbackFloor()
     cost["ticks"] = ticks
     echo(f"  tick p50 {ticks['controller']['p50_us']:.0f} us, p99 "
          f"{ticks['controller']['p99_us']:.0f} us (isolated p50 "
@@ -1015,7 +1069,12 @@ def Markdown(results: dict) -> str:
         f"{ticks['callbacks_per_period']:.0f} timed controller callbacks "
         f"per period, {ticks['wrapper_overhead_us_per_callback']:.2f} us each (included in the "
         "tick figures); the instrumented run's realtime factor was "
-        f"{ticks['realtime_factor_instrumented']:.2f}.", "",
+        f"{ticks['realtime_factor_instrumented']:.2f}. pydrake's floor: "
+        f"{ticks['pydrake_floor_us_per_callback']:.1f} us per minimal Python callback in a "
+        "running Simulator (`CallbackFloor`: one input read and one vector written), so "
+        f"the controller's {ticks['callbacks_per_period']:.0f} callbacks per period cost at "
+        f"least {ticks['callbacks_per_period'] * ticks['pydrake_floor_us_per_callback']:.0f} "
+        "us whatever they compute.", "",
         "Scaling with the path length (smooth controller, camera off; physics alone as above):",
         "", "| path | length [m] | sim [s] | realtime factor | in contact | overhead ratio |",
         "|---|---|---|---|---|---|"]

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 
 def ValidateTransition(S_f_final: float, D_final: float, D_initial: float) -> None:
@@ -143,9 +143,10 @@ class TransitionSelector(LeafSystem):
     restarts its ramp at the next latch (the safety supervisor drives it,
     grinding.safety). Undeclared or unconnected, the latch never opens.
 
-    Discrete state (one group): [S_f, latched (0/1), t_impact [s],
-    t_contact [s]]. The outputs are computed from the state only: S_f,
-    S_v = 1 - S_f (Eq. 10), t_impact, t_contact.
+    Discrete state: group 0 [S_f, latched (0/1), t_impact [s], t_contact
+    [s]], and groups 1-4 the outputs S_f, S_v = 1 - S_f (Eq. 10), t_impact,
+    t_contact, which each update writes from group 0 (state output ports: no
+    Python callback per output evaluation).
 
     .. pydrake_system::
 
@@ -193,23 +194,24 @@ class TransitionSelector(LeafSystem):
         self._D_wall = self.DeclareVectorInputPort("D_wall", 1)
         self._F_normal = self.DeclareVectorInputPort("F_normal", 1)
         self._reset = self.DeclareVectorInputPort("reset", 1) if reset_input else None
-        self._state = self.DeclareDiscreteState(np.array([0.0, 0.0, np.inf, np.inf]))
+        x0 = np.array([0.0, 0.0, np.inf, np.inf])
+        self._state = self.DeclareDiscreteState(x0)
+        self._outputs = [self.DeclareDiscreteState([value]) for value in self._Outputs(x0)]
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        for name, group in zip(("S_f", "S_v", "t_impact", "t_contact"), self._outputs,
+                               strict=True):
+            self.DeclareStateOutputPort(name, group)
 
-        ticket = {self.xd_ticket()}
-        self.DeclareVectorOutputPort(
-            "S_f", 1, self._calc_S_f, prerequisites_of_calc=ticket
-        )
-        self.DeclareVectorOutputPort(
-            "S_v", 1, self._calc_S_v, prerequisites_of_calc=ticket
-        )
-        self.DeclareVectorOutputPort(
-            "t_impact", 1, self._calc_t_impact, prerequisites_of_calc=ticket
-        )
-        self.DeclareVectorOutputPort(
-            "t_contact", 1, self._calc_t_contact, prerequisites_of_calc=ticket
-        )
+    @staticmethod
+    def _Outputs(x: np.ndarray) -> tuple[float, float, float, float]:
+        """(S_f, S_v, t_impact, t_contact) of the state group 0."""
+        return x[_S_F], VelocitySelection(x[_S_F]), x[_T_IMPACT], x[_T_CONTACT]
+
+    def _store(self, discrete_state, x: np.ndarray) -> None:
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+        for group, value in zip(self._outputs, self._Outputs(x), strict=True):
+            discrete_state.get_mutable_vector(group).SetAtIndex(0, value)
 
     def _update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value().copy()
@@ -219,7 +221,7 @@ class TransitionSelector(LeafSystem):
             if math.isfinite(D_wall):
                 x[_S_F] = ForceSelection(D_wall, self._S_f_final, self._D_final, self._D_initial)
             x[_LATCHED], x[_T_IMPACT], x[_T_CONTACT] = 0.0, np.inf, np.inf
-            discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+            self._store(discrete_state, x)
             return
         F_normal = float(self._F_normal.Eval(context)[0])
         touching = F_normal >= self._contact_force  # NaN: False.
@@ -236,19 +238,4 @@ class TransitionSelector(LeafSystem):
                 x[_S_F] = 1.0
                 x[_LATCHED] = 1.0
                 x[_T_IMPACT] = context.get_time()
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-
-    def _x(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._state).get_value()
-
-    def _calc_S_f(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._x(context)[_S_F])
-
-    def _calc_S_v(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, VelocitySelection(self._x(context)[_S_F]))
-
-    def _calc_t_impact(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._x(context)[_T_IMPACT])
-
-    def _calc_t_contact(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._x(context)[_T_CONTACT])
+        self._store(discrete_state, x)

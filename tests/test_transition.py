@@ -177,7 +177,7 @@ def test_selector_follows_distance():
         assert S_f == pytest.approx(_Sf(D), rel=1e-12)
         assert S_v == pytest.approx(1.0 - _Sf(D), rel=1e-12)
         assert t_impact == math.inf
-        assert context.get_discrete_state_vector().GetAtIndex(1) == 0.0
+        assert context.get_discrete_state(0).GetAtIndex(1) == 0.0  # not latched
 
 
 def test_selector_latches_on_distance():
