@@ -52,7 +52,7 @@ def Loopback(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
     """The loopback's per-cycle figures at one control rate and FRI cycle."""
     s = load_scenario(name="Short", overrides=[
         "camera.enabled=false", f"control.rate_hz={rate_hz}",
-        f"hardware.fri_cycle_s={cycle_s}"])
+        f"hardware.fri_cycle_s={cycle_s}", f"plant.time_step={min(cycle_s, 0.002)}"])
     m, _ = RunHardwareLoopback(s, None, replay=False, figures=False, progress=False,
                                duration_s=duration_s)
     return {

@@ -15,6 +15,7 @@ only collision geometry of the robot side: contact in the cell is disc-wall.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -204,6 +205,21 @@ def AddTool(
         tool_body=tool_body, sensor_body=sensor_body, ft_weld=ft_weld,
         disc_geometry=disc_geometry,
     )
+
+
+class _DeformableHalfSpaceNotice(logging.Filter):
+    """Drops Drake's notice that deformable contact ignores rigid half-spaces.
+
+    SceneGraph prints it when a context is made for a scene with a half-space
+    collision geometry (the wall, see :func:`AddWall`); the cell has no
+    deformable body, so it never applies. Every other message passes.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "half spaces are not currently supported for deformable" not in record.getMessage()
+
+
+logging.getLogger("drake").addFilter(_DeformableHalfSpaceNotice())
 
 
 # The wall face's axes before tilt: Pz = -Wx (toward the robot), Py = Wz (up),

@@ -104,15 +104,17 @@ class ToolConfig:
     # the backing pad and of the wall's smoothing layer is the wall's, see
     # WallConfig) or "compliant" with a modulus [Pa]; Hunt-Crossley
     # dissipation [s/m] (TAMSI/lagged/similar), relaxation time [s] (SAP), mesh
-    # resolution hint [m] and friction with the wall [-]. At 0.03 m the rigid
-    # face is a polygon of 98 % of the disc's area and the contact surface has
-    # about 40 faces (0.01 m: about 120, for the same force; each face is one
-    # contact constraint of the solver).
+    # resolution hint [m] and friction with the wall [-]. At 0.015 m the rigid
+    # face is a polygon within 0.2 % of the disc's area and the contact surface
+    # has about 80 faces (each one contact constraint of the solver; 0.01 m:
+    # about 120). Coarser is cheaper but not the same disc: at 0.03 m (98 % of
+    # the area, 40 faces) the contact costs half as much, and the 10 ms
+    # command-delay fault's force stays above 1.5 x F_final for 8 ms, not 4.
     disc_hydroelastic: str = "rigid"
     disc_hydroelastic_modulus_Pa: float = 2.0e6
     disc_dissipation_s_per_m: float = 50.0
     disc_relaxation_time_s: float = 0.002
-    disc_resolution_hint_m: float = 0.03
+    disc_resolution_hint_m: float = 0.015
     disc_friction: float = 0.1
     # Spindle speed [rpm]; the sign gives the sense of rotation about Tz.
     spindle_rpm: float = 11000.0

@@ -263,14 +263,16 @@ def _ContactForceAt(s, q, wall_as_box: bool) -> tuple[float, float]:
 def test_half_space_wall_presses_like_the_compliant_box():
     s = quiet_scenario()
     x, y = s.task.waypoints_m[0]
+    areas = {}
     for depth in (0.1e-3, 0.3e-3, 0.6e-3):
         q = contact_pose(s, [x, y, -depth])
-        F_half, area = _ContactForceAt(s, q, wall_as_box=False)
+        F_half, areas[depth] = _ContactForceAt(s, q, wall_as_box=False)
         F_box, _ = _ContactForceAt(s, q, wall_as_box=True)
         assert F_half > 10.0
         assert F_half == pytest.approx(F_box, rel=1e-3)
-    # The face's polygon covers nearly the whole disc.
-    assert area == pytest.approx(np.pi * (s.tool.disc_diameter_m / 2) ** 2, rel=0.03)
+    # At the working depth (80 N: about 0.3 mm) the face's polygon covers
+    # the disc's face.
+    assert areas[0.3e-3] == pytest.approx(np.pi * (s.tool.disc_diameter_m / 2) ** 2, rel=0.01)
 
 
 def test_process_force_is_tangential_with_the_scenario_coefficient():
@@ -316,3 +318,20 @@ def test_camera_sees_the_marker():
     # The detector is not fooled by a wall without the marker.
     blank = np.full_like(rgb, 200)
     assert DetectMarkerIds(blank, s.wall.marker.dictionary) == []
+
+
+def test_only_drakes_deformable_half_space_notice_is_dropped():
+    import logging
+
+    from grinding.cell_model import _DeformableHalfSpaceNotice
+
+    def record(message):
+        return logging.LogRecord("drake", logging.WARNING, __file__, 0, message, None, None)
+
+    notice = ("Rigid (non-deformable) half spaces are not currently supported for deformable "
+              "contact; registration is allowed, but no contact data will be reported.")
+    assert any(isinstance(f, _DeformableHalfSpaceNotice)
+               for f in logging.getLogger("drake").filters)
+    assert not _DeformableHalfSpaceNotice().filter(record(notice))
+    assert _DeformableHalfSpaceNotice().filter(record("half spaces elsewhere"))
+    assert _DeformableHalfSpaceNotice().filter(record("any other warning"))
