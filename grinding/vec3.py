@@ -20,14 +20,21 @@ def Inverse3(A) -> np.ndarray:
     """The inverse of a 3x3 matrix by its adjugate (``numpy.linalg.inv`` costs
     several times more on one 3x3 matrix).
 
+    A is first scaled by its largest entry, so that the determinant neither
+    underflows nor overflows whatever A's scale.
+
     Raises:
         numpy.linalg.LinAlgError: A is singular (zero determinant).
     """
-    (a, b, c), (d, e, f), (g, h, i) = np.asarray(A, float).tolist()
+    A = np.asarray(A, float)
+    scale = float(np.abs(A).max())
+    if not scale > 0.0:
+        raise np.linalg.LinAlgError("singular 3x3 matrix")
+    (a, b, c), (d, e, f), (g, h, i) = (A / scale).tolist()
     co = (e * i - f * h, f * g - d * i, d * h - e * g)
     det = a * co[0] + b * co[1] + c * co[2]
     if det == 0.0:
         raise np.linalg.LinAlgError("singular 3x3 matrix")
     return np.array([[co[0], c * h - b * i, b * f - c * e],
                      [co[1], a * i - c * g, c * d - a * f],
-                     [co[2], b * g - a * h, a * e - b * d]]) / det
+                     [co[2], b * g - a * h, a * e - b * d]]) / (det * scale)
