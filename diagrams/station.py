@@ -155,14 +155,12 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
                        ("damping", "joint_damping")):
         builder.ExportInput(driver.GetInputPort(port), name)
 
-    # q and v as selections of the state (MatrixGain, not Demultiplexer: the
-    # Demultiplexer's outputs depend on time, so everything computed from
-    # them would be computed again at every event, not only at plant steps).
-    for name, select in (("joint_position_measured", np.hstack([np.eye(7), np.zeros((7, 7))])),
-                         ("joint_velocity_estimated", np.hstack([np.zeros((7, 7)), np.eye(7)]))):
-        split = builder.AddNamedSystem(name, MatrixGain(select))
-        builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
-        builder.ExportOutput(split.get_output_port(), name)
+    # q and v as selections of the state (MatrixGains, not a Demultiplexer:
+    # its outputs depend on time, so everything computed from them would be
+    # computed again at every event, not only at plant steps).
+    for name, port in AddSelectors(builder, plant.get_state_output_port(arm), (
+            ("joint_position_measured", 7), ("joint_velocity_estimated", 7))).items():
+        builder.ExportOutput(port, name)
     builder.ExportOutput(driver.GetOutputPort("actuation"), "joint_torque_measured")
     builder.ExportOutput(plant.get_state_output_port(arm), "plant_state")
 
