@@ -246,8 +246,9 @@ def AddWall(plant: MultibodyPlant, scenario: Scenario, with_marker: bool = True)
     peaks at its mid-plane (E depth / (thickness / 2)), which is the slab's
     field, so the contact is the box's (same force for the same depth,
     tested) while its surface is cheaper to compute (the disc's faces are
-    clipped by one plane, not by the box's tetrahedra). The disc never
-    reaches the box's edges on a scenario's path.
+    clipped by one plane, not by the box's tetrahedra). The half-space has no
+    edges, the box has: a scenario's waypoints keep the disc on the face
+    (validated), so the path never reaches them.
     """
     wall = scenario.wall
     X_WP = WallFacePose(wall)
