@@ -13,7 +13,6 @@ controller's model, between the controller and the station.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -38,7 +37,7 @@ from grinding.faults import (
     MeasurementFaults,
 )
 from grinding.force_sensing import DiscWallDistance
-from grinding.metrics import ComputeMetrics, SafetyMetrics
+from grinding.metrics import ComputeMetrics, SafetyMetrics, WriteStrictJson
 from grinding.safety import Mode
 from grinding.scenario import Scenario, ScenarioError
 
@@ -93,6 +92,17 @@ def AddSignalLogger(builder: DiagramBuilder, systems: dict, logged: tuple, rate_
     return LogVectorOutput(mux.get_output_port(), builder, 1.0 / rate_hz)
 
 
+def _ConnectThrough(builder: DiagramBuilder, source, sink, names, layer=None) -> None:
+    """Connects the ports ``names`` of ``source`` to those of ``sink``, through
+    ``layer`` (a system with the same port names in and out) if given."""
+    for name in names:
+        if layer is None:
+            builder.Connect(source.GetOutputPort(name), sink.GetInputPort(name))
+        else:
+            builder.Connect(source.GetOutputPort(name), layer.GetInputPort(name))
+            builder.Connect(layer.GetOutputPort(name), sink.GetInputPort(name))
+
+
 def BuildClosedLoop(scenario: Scenario, meshcat: Meshcat | None = None,
                     controller: str = "smooth", distance: str = "geometric",
                     faults=()) -> ClosedLoop:
@@ -134,25 +144,14 @@ def BuildClosedLoop(scenario: Scenario, meshcat: Meshcat | None = None,
     else:
         controller = builder.AddNamedSystem(
             "controller", MakeNamedController(controller, believed, path))
-    commands = {name: controller.GetOutputPort(name) for name in COMMANDS}
     delay = next((f for f in faults if f.layer == "command"), None)
-    if delay is not None:
-        layer = builder.AddNamedSystem("command_fault", CommandDelay(
-            delay, scenario.control.rate_hz))
-        for name, port in commands.items():
-            builder.Connect(port, layer.GetInputPort(name))
-        commands = {name: layer.GetOutputPort(name) for name in COMMANDS}
-    for name, port in commands.items():
-        builder.Connect(port, station.GetInputPort(name))
-    measurements = {name: station.GetOutputPort(name) for name in MEASUREMENTS}
-    if any(f.layer == "measurement" for f in faults):
-        layer = builder.AddNamedSystem("measurement_fault", MeasurementFaults(
-            faults, scenario.ft_sensor.rate_hz))
-        for name, port in measurements.items():
-            builder.Connect(port, layer.GetInputPort(name))
-        measurements = {name: layer.GetOutputPort(name) for name in MEASUREMENTS}
-    for name, port in measurements.items():
-        builder.Connect(port, controller.GetInputPort(name))
+    command_layer = (None if delay is None else builder.AddNamedSystem(
+        "command_fault", CommandDelay(delay, scenario.control.rate_hz)))
+    measurement_layer = (builder.AddNamedSystem("measurement_fault", MeasurementFaults(
+        faults, scenario.ft_sensor.rate_hz)) if any(f.layer == "measurement" for f in faults)
+        else None)
+    _ConnectThrough(builder, controller, station, COMMANDS, command_layer)
+    _ConnectThrough(builder, station, controller, MEASUREMENTS, measurement_layer)
     logged = LoggedSignals(distance)
     logger = AddSignalLogger(builder, {"station": station, "controller": controller}, logged,
                              scenario.control.rate_hz)
@@ -358,17 +357,7 @@ def WriteRunOutputs(out_dir: Path, metrics: dict, log: dict, figures: bool = Tru
 
 def _WriteMetrics(out_dir: Path, metrics: dict) -> None:
     """metrics.json in strict JSON (NaN and inf as null, also inside lists)."""
-    def strict(v):
-        if isinstance(v, float) and not math.isfinite(v):
-            return None
-        if isinstance(v, dict):
-            return {k: strict(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [strict(x) for x in v]
-        return v
-
-    (out_dir / "metrics.json").write_text(json.dumps(strict(metrics), indent=2,
-                                                     allow_nan=False))
+    WriteStrictJson(out_dir / "metrics.json", metrics)
 
 
 def _Progress(t: float, end: float, wall: float) -> None:

@@ -16,7 +16,6 @@ for the command when both share one process (memq).
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -41,6 +40,7 @@ from diagrams.grinding_run import (
 )
 from diagrams.lcm_station import MakeLcmStation
 from grinding.cell_model import WallFacePose
+from grinding.metrics import WriteStrictJson
 from grinding.scenario import Scenario
 
 # What the LCM side can log: the controller's signals and the measured ones.
@@ -186,9 +186,7 @@ def WriteMetrics(out_dir: Path, metrics: dict) -> None:
     """Writes metrics.json alone (strict JSON: NaN as null), for a run with no log."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    strict = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-              for k, v in metrics.items()}
-    (out_dir / "metrics.json").write_text(json.dumps(strict, indent=2, allow_nan=False))
+    WriteStrictJson(out_dir / "metrics.json", metrics)
 
 
 def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,

@@ -72,6 +72,7 @@ from pathlib import Path
 import numpy as np
 
 from grinding.baseline_laws import CONTROLLER_NAMES
+from grinding.metrics import WriteStrictJson
 from grinding.paths import models_dir
 from grinding.scenario import Scenario, ScenarioError, load_scenario
 
@@ -924,19 +925,6 @@ def _fmt(value, digits: int = 1) -> str:
     return str(value)
 
 
-def _Strict(value):
-    """JSON-safe: NaN and inf as null, numpy scalars as Python numbers."""
-    if isinstance(value, dict):
-        return {k: _Strict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_Strict(v) for v in value]
-    if isinstance(value, (np.floating, np.integer)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 QUALITY_COLUMNS = (
     ("controller", "controller", None), ("approach_speed_mm_s", "approach [mm/s]", 0),
     ("contact_speed_mm_s", "at contact [mm/s]", 1),
@@ -1123,8 +1111,7 @@ def WriteResults(results: dict, out_dir: Path) -> None:
     """results.json, results.md and impact_vs_speed.png into ``out_dir``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "results.json").write_text(
-        json.dumps(_Strict(results), indent=1, allow_nan=False) + "\n")
+    WriteStrictJson(out_dir / "results.json", results, indent=1)
     ImpactPlot(results["quality"], out_dir / "impact_vs_speed.png")
     (out_dir / "results.md").write_text(Markdown(results))
 

@@ -40,6 +40,7 @@ import numpy as np
 
 from grinding.cli import OneLineParser
 from grinding.faults import FAULT_KINDS, ParseFault
+from grinding.metrics import WriteStrictJson
 from grinding.scenario import DEFAULT_SCENARIO_NAME, ScenarioError, load_scenario
 
 # (label, --fault spec or None, simulated duration [s], distance source).
@@ -326,23 +327,10 @@ def main(argv=None) -> int:
     args.report.parent.mkdir(parents=True, exist_ok=True)
     args.report.write_text(Markdown(results, name, overrides, command,
                                     QUICK_TIMING if args.quick else FULL_TIMING))
-    args.report.with_suffix(".json").write_text(json.dumps(
-        _Strict({"scenario": name, "overrides": overrides, "rows": results}), indent=2,
-        allow_nan=False))
+    WriteStrictJson(args.report.with_suffix(".json"),
+                    {"scenario": name, "overrides": overrides, "rows": results})
     print(f"wrote {args.report} and {args.report.with_suffix('.json')}", file=sys.stderr)
     return 0 if all(ok for _, ok in Verdicts(results)) else 1
-
-
-def _Strict(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _Strict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_Strict(v) for v in value]
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value
 
 
 if __name__ == "__main__":

@@ -2,12 +2,33 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 
 CONTACT_THRESHOLD_N = 0.5  # raw contact force that counts as touching
+
+
+def StrictJson(value):
+    """``value`` made strict-JSON-safe: NaN and inf as null (at any depth),
+    numpy scalars as Python numbers."""
+    if isinstance(value, dict):
+        return {k: StrictJson(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [StrictJson(v) for v in value]
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def WriteStrictJson(path: Path, value, indent: int = 2) -> None:
+    """Writes ``StrictJson(value)`` to ``path`` (json.dumps with allow_nan=False)."""
+    Path(path).write_text(json.dumps(StrictJson(value), indent=indent, allow_nan=False) + "\n")
 
 
 def _nan_max(x) -> float:

@@ -210,3 +210,17 @@ def test_inverse3_is_numpys_where_well_conditioned(A):
 def test_inverse3_of_a_singular_matrix_raises():
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
         Inverse3(np.ones((3, 3)))
+
+
+def test_strict_json_nulls_non_finite_values_at_any_depth(tmp_path):
+    import json
+
+    from grinding.metrics import StrictJson, WriteStrictJson
+
+    value = {"a": math.nan, "b": [1.0, math.inf, {"c": -math.inf}], "d": np.float64(2.5),
+             "e": np.int64(3), "f": np.bool_(True), "g": (np.nan, "x")}
+    expected = {"a": None, "b": [1.0, None, {"c": None}], "d": 2.5, "e": 3, "f": True,
+                "g": [None, "x"]}
+    assert StrictJson(value) == expected
+    WriteStrictJson(tmp_path / "v.json", value)
+    assert json.loads((tmp_path / "v.json").read_text()) == expected
