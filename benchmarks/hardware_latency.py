@@ -36,16 +36,11 @@ import numpy as np
 from drake import lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 
-from diagrams.hardware_loopback import RunHardwareLoopback
+from diagrams.hardware_loopback import P50P99, RunHardwareLoopback
 from grinding import fri_packets as fri
 from grinding.fri_bridge import BridgeConfig, FriBridgeCore, FriBridgeUdp
 from grinding.lcm_messages import MakeCommand
 from grinding.scenario import load_scenario
-
-
-def _p(values) -> tuple[float, float]:
-    p50, p99 = np.percentile(np.asarray(values, float), [50, 99])
-    return float(p50), float(p99)
 
 
 def Loopback(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
@@ -101,7 +96,7 @@ def BridgeAlone(packets: int) -> dict:
                 start = time.perf_counter()
                 core.OnMeasurement(_Measurement(k, q))
                 times.append(time.perf_counter() - start)
-            out["core_reply_s"] = _p(times)
+            out["core_reply_s"] = P50P99(times)
             continue
         udp = FriBridgeUdp(core, "127.0.0.1", 0, silence_timeout_s=1.0)
         stop = threading.Event()
@@ -122,8 +117,8 @@ def BridgeAlone(packets: int) -> dict:
         thread.join(timeout=5)
         udp.Close()
         krc.close()
-        out["udp_round_trip_s"] = _p(times)
-        out["udp_bridge_reply_s"] = _p(core.stats.latencies_s)
+        out["udp_round_trip_s"] = P50P99(times)
+        out["udp_bridge_reply_s"] = P50P99(core.stats.latencies_s)
     return out
 
 

@@ -70,7 +70,8 @@ def CompareMetrics(direct: dict, loopback: dict, rel: float = 0.10,
     return out
 
 
-def _Percentiles(values: list[float]) -> tuple[float, float]:
+def P50P99(values: list[float]) -> tuple[float, float]:
+    """The 50th and 99th percentiles of ``values`` (NaN, NaN if empty)."""
     if not values:
         return math.nan, math.nan
     p50, p99 = np.percentile(np.asarray(values), [50, 99])
@@ -161,9 +162,9 @@ def RunHardwareLoopback(
         log = {}
         metrics = {"sim_time_s": krc.time_s, "wall_time_s": wall, "completed": False,
                    "failure": failure or "nothing was logged"}
-    latency = _Percentiles(core.stats.latencies_s)
-    tick = _Percentiles(runner.tick_s)
-    round_trip = _Percentiles(krc.reply_latencies_s)
+    latency = P50P99(core.stats.latencies_s)
+    tick = P50P99(runner.tick_s)
+    round_trip = P50P99(krc.reply_latencies_s)
     metrics.update({
         "hardware_loopback": True,
         "fri_cycle_s": scenario.hardware.fri_cycle_s,
