@@ -108,7 +108,7 @@ def VelocitySelection(S_f: float) -> float:
     return 1.0 - float(S_f)
 
 
-# Indices in TransitionSelector's discrete state.
+# TransitionSelector's discrete state groups.
 _S_F, _LATCHED, _T_IMPACT, _T_CONTACT = 0, 1, 2, 3
 
 
@@ -143,10 +143,10 @@ class TransitionSelector(LeafSystem):
     restarts its ramp at the next latch (the safety supervisor drives it,
     grinding.safety). Undeclared or unconnected, the latch never opens.
 
-    Discrete state: group 0 [S_f, latched (0/1), t_impact [s], t_contact
-    [s]], and groups 1-4 the outputs S_f, S_v = 1 - S_f (Eq. 10), t_impact,
-    t_contact, which each update writes from group 0 (state output ports: no
-    Python callback per output evaluation).
+    Discrete state, four groups of one element: S_f, latched (0/1),
+    t_impact [s], t_contact [s]. S_f, t_impact and t_contact are output
+    as state (no Python callback per evaluation); S_v = 1 - S_f (Eq. 10) is
+    computed from S_f.
 
     .. pydrake_system::
 
@@ -194,27 +194,25 @@ class TransitionSelector(LeafSystem):
         self._D_wall = self.DeclareVectorInputPort("D_wall", 1)
         self._F_normal = self.DeclareVectorInputPort("F_normal", 1)
         self._reset = self.DeclareVectorInputPort("reset", 1) if reset_input else None
-        x0 = np.array([0.0, 0.0, np.inf, np.inf])
-        self._state = self.DeclareDiscreteState(x0)
-        self._outputs = [self.DeclareDiscreteState([value]) for value in self._Outputs(x0)]
+        # One group per element of [S_f, latched, t_impact, t_contact] (the
+        # indices below), so S_f, t_impact and t_contact are state outputs.
+        self._groups = [self.DeclareDiscreteState([x]) for x in (0.0, 0.0, np.inf, np.inf)]
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        for name, group in zip(("S_f", "S_v", "t_impact", "t_contact"), self._outputs,
-                               strict=True):
-            self.DeclareStateOutputPort(name, group)
-
-    @staticmethod
-    def _Outputs(x: np.ndarray) -> tuple[float, float, float, float]:
-        """(S_f, S_v, t_impact, t_contact) of the state group 0."""
-        return x[_S_F], VelocitySelection(x[_S_F]), x[_T_IMPACT], x[_T_CONTACT]
+        self.DeclareStateOutputPort("S_f", self._groups[_S_F])
+        self.DeclareVectorOutputPort(
+            "S_v", 1, lambda context, out: out.SetAtIndex(0, VelocitySelection(
+                context.get_discrete_state(self._groups[_S_F]).GetAtIndex(0))),
+            prerequisites_of_calc={self.discrete_state_ticket(self._groups[_S_F])})
+        self.DeclareStateOutputPort("t_impact", self._groups[_T_IMPACT])
+        self.DeclareStateOutputPort("t_contact", self._groups[_T_CONTACT])
 
     def _store(self, discrete_state, x: np.ndarray) -> None:
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-        for group, value in zip(self._outputs, self._Outputs(x), strict=True):
+        for group, value in zip(self._groups, x, strict=True):
             discrete_state.get_mutable_vector(group).SetAtIndex(0, value)
 
     def _update(self, context, discrete_state) -> None:
-        x = context.get_discrete_state(self._state).get_value().copy()
+        x = np.array([context.get_discrete_state(g).GetAtIndex(0) for g in self._groups])
         if (self._reset is not None and self._reset.HasValue(context)
                 and float(self._reset.Eval(context)[0]) > 0.5):
             D_wall = float(self._D_wall.Eval(context)[0])

@@ -177,7 +177,7 @@ def test_selector_follows_distance():
         assert S_f == pytest.approx(_Sf(D), rel=1e-12)
         assert S_v == pytest.approx(1.0 - _Sf(D), rel=1e-12)
         assert t_impact == math.inf
-        assert context.get_discrete_state(0).GetAtIndex(1) == 0.0  # not latched
+        assert context.get_discrete_state(1).GetAtIndex(0) == 0.0  # not latched
 
 
 def test_selector_latches_on_distance():
@@ -265,7 +265,8 @@ def test_selector_unique_periodic_update_uses_tick_time():
     dut.GetInputPort("D_wall").FixValue(context, [0.0001])
     dut.GetInputPort("F_normal").FixValue(context, [0.0])
     context.SetTime(1.234)
-    x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    x = [update.get_vector(i).GetAtIndex(0) for i in range(update.num_groups())]
     np.testing.assert_array_equal(x, [1.0, 1.0, 1.234, math.inf])
 
 
