@@ -9,7 +9,7 @@ law that differs, so the comparison isolates that law:
 
 - the same measurement front end: ArmKinematics, TrajectoryGenerator (the same
   path), GeometricWallDistance (logged; only the smooth transition uses it),
-  NormalForceEstimate and the MovingAverageFilter;
+  NormalForceEstimate and the WallForceFilter (the moving average);
 - the same contact signal and threshold as the smooth transition: the filtered
   normal force against ``transition.contact_force_N`` (:class:`ContactSwitch`);
 - the same wrist: WristImpedance (Eq. 14) on joints 5-7, E1 held stiff, and
@@ -64,8 +64,12 @@ from grinding.baseline_laws import (
     WallClampedReference,
 )
 from grinding.cell_model import WallFacePose
-from grinding.force_loop import ForceLoop, MovingAverageFilter
-from grinding.force_sensing import GeometricWallDistance, NormalForceEstimate
+from grinding.force_loop import ForceLoop
+from grinding.force_sensing import (
+    GeometricWallDistance,
+    NormalForceEstimate,
+    WallForceFilter,
+)
 from grinding.opspace import (
     POSITIONING_JOINTS,
     ArmKinematics,
@@ -107,9 +111,9 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory)
     builder.Connect(f.ft.get_output_port(), f.force.GetInputPort("wrench_S"))
     builder.Connect(f.kin.GetOutputPort("R_WS"), f.force.GetInputPort("R_WS"))
     builder.Connect(f.kin.GetOutputPort("v_disc_W"), f.force.GetInputPort("v_disc_W"))
-    f.filt = builder.AddNamedSystem("force_filter", MovingAverageFilter(
-        scenario.gains.filter_samples, scenario.ft_sensor.rate_hz))
-    builder.Connect(f.force.GetOutputPort("F_normal"), f.filt.GetInputPort("F_measured"))
+    f.filt = builder.AddNamedSystem("force_filter", WallForceFilter(
+        scenario, scenario.gains.filter_samples, scenario.ft_sensor.rate_hz))
+    builder.Connect(f.force.GetOutputPort("F_wall_W"), f.filt.GetInputPort("F_wall_W"))
 
     # The contact signal and threshold of the smooth transition's latch.
     f.switch = builder.AddNamedSystem("contact_switch", ContactSwitch(
@@ -121,11 +125,8 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory)
     builder.Connect(f.kin.GetOutputPort("R_WB"), f.wrist.GetInputPort("R_WB"))
     f.wrist_tau = None
     if scenario.gains.wrist_moment_compensation:  # the wrist's additive torques, as smooth's
-        lateral = builder.AddNamedSystem("lateral_force_filter", MovingAverageFilter(
-            scenario.gains.filter_samples, scenario.ft_sensor.rate_hz, size=3))
-        builder.Connect(f.force.GetOutputPort("F_lateral_W"), lateral.GetInputPort("F_measured"))
         moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation())
-        builder.Connect(lateral.GetOutputPort("F_filtered"), moment.GetInputPort("F_lateral_W"))
+        builder.Connect(f.filt.GetOutputPort("F_lateral_W"), moment.GetInputPort("F_lateral_W"))
         for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
             builder.Connect(f.kin.GetOutputPort(name), moment.GetInputPort(name))
         f.wrist_tau = moment.GetOutputPort("tau")

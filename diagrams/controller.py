@@ -17,9 +17,10 @@ Outputs for logs and figures (controller-internal signals):
 
 Blocks: TrajectoryGenerator -> PositionLoopSystem (Eq. 8) ->
 OperationalSpaceCombiner (Eq. 1-6) <- TransitionSelector (Eq. 9-12) <-
-GeometricWallDistance or CameraWallDistance; ForceLoop (Eq. 7, 13) <- MovingAverageFilter <-
-NormalForceEstimate; WristImpedance (Eq. 14); SafetySupervisor (grinding.safety) last:
-the laws' commands and the raw measurements in, the commands sent out. The laws
+GeometricWallDistance or CameraWallDistance; ForceLoop (Eq. 7, 13) <- WallForceFilter
+(the moving average of the wall force, normal and lateral) <- NormalForceEstimate;
+WristImpedance (Eq. 14); SafetySupervisor (grinding.safety) last: the laws'
+commands and the raw measurements in, the commands sent out. The laws
 see the measurements through FiniteGuards (the last finite value), so a NaN
 never reaches them; the supervisor sees them raw and holds.
 """
@@ -34,8 +35,12 @@ from pydrake.systems.primitives import Adder, PassThrough, RandomSource
 from grinding.camera_calibration import CameraCalibrationFor
 from grinding.camera_distance import CameraWallDistance
 from grinding.cell_model import WRIST_TO_FLANGE_M, MakeArmModel, WallFacePose
-from grinding.force_loop import ForceLoop, MovingAverageFilter
-from grinding.force_sensing import GeometricWallDistance, NormalForceEstimate
+from grinding.force_loop import ForceLoop
+from grinding.force_sensing import (
+    GeometricWallDistance,
+    NormalForceEstimate,
+    WallForceFilter,
+)
 from grinding.opspace import ArmKinematics, OperationalSpaceCombiner, PositionLoopSystem
 from grinding.safety import COMMAND_PORTS, FiniteGuard, SafetySupervisor
 from grinding.scenario import Scenario, ScenarioError
@@ -215,9 +220,9 @@ def MakeController(scenario: Scenario, path: PathTrajectory | None = None,
         for port in CAMERA_OUTPUTS:
             builder.ExportOutput(dist.GetOutputPort(port), port)
 
-    filt = builder.AddNamedSystem(
-        "force_filter", MovingAverageFilter(g.filter_samples, scenario.ft_sensor.rate_hz))
-    builder.Connect(force.GetOutputPort("F_normal"), filt.GetInputPort("F_measured"))
+    filt = builder.AddNamedSystem("force_filter", WallForceFilter(
+        scenario, g.filter_samples, scenario.ft_sensor.rate_hz))
+    builder.Connect(force.GetOutputPort("F_wall_W"), filt.GetInputPort("F_wall_W"))
     builder.Connect(filt.GetOutputPort("F_filtered"), selector.GetInputPort("F_normal"))
     loop = builder.AddNamedSystem("force_loop", ForceLoop(
         task.force_N, task.ramp_time_s, task.initial_force_N, g.K_PF,
@@ -241,11 +246,8 @@ def MakeController(scenario: Scenario, path: PathTrajectory | None = None,
 
     tau = combiner.GetOutputPort("tau")
     if g.wrist_moment_compensation:
-        lateral = builder.AddNamedSystem("lateral_force_filter", MovingAverageFilter(
-            g.filter_samples, scenario.ft_sensor.rate_hz, size=3))
-        builder.Connect(force.GetOutputPort("F_lateral_W"), lateral.GetInputPort("F_measured"))
         moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation())
-        builder.Connect(lateral.GetOutputPort("F_filtered"), moment.GetInputPort("F_lateral_W"))
+        builder.Connect(filt.GetOutputPort("F_lateral_W"), moment.GetInputPort("F_lateral_W"))
         for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
             builder.Connect(kin.GetOutputPort(name), moment.GetInputPort(name))
         total = builder.AddNamedSystem("tau_total", Adder(2, 7))

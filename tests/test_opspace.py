@@ -6,6 +6,7 @@ import pytest
 from conftest import quiet_scenario
 from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+from pydrake.systems.analysis import Simulator
 
 from grinding.cell_model import JointLimits, MakeArmModel, WallFacePose
 from grinding.force_sensing import (
@@ -13,6 +14,7 @@ from grinding.force_sensing import (
     LateralForce,
     NormalForce,
     NormalForceEstimate,
+    WallForceFilter,
 )
 from grinding.opspace import (
     POSITIONING_JOINTS,
@@ -574,10 +576,36 @@ def test_normal_force_estimate_block(scenario, rng):
     n = np.array([-1.0, 0.0, 0.0])  # The Paper wall faces the robot along -Wx.
     m = scenario.tool.spindle_mass_kg + scenario.tool.disc_mass_kg
     R_WS = _rotation(rng).matrix()
-    dut.GetInputPort("wrench_S").FixValue(ctx, _sensor_wrench(R_WS, 30.0 * n, m))
+    lateral = np.array([0.0, 4.0, -3.0])  # In the wall's plane: the process's drag.
+    dut.GetInputPort("wrench_S").FixValue(ctx, _sensor_wrench(R_WS, 30.0 * n + lateral, m))
     dut.GetInputPort("R_WS").FixValue(ctx, R_WS.ravel())  # Row-major, as ArmKinematics.
     # Moving toward the wall (along -n = +Wx) at 2 cm/s, and sliding along it.
     dut.GetInputPort("v_disc_W").FixValue(ctx, -0.02 * n + np.array([0.0, 0.1, -0.05]))
     assert dut.GetOutputPort("F_normal").Eval(ctx)[0] == pytest.approx(30.0, abs=1e-9)
     assert dut.GetOutputPort("v_normal").Eval(ctx)[0] == pytest.approx(0.02)
-    np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(ctx), 0.0, atol=1e-9)
+    np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(ctx), lateral, atol=1e-9)
+    np.testing.assert_allclose(dut.GetOutputPort("F_wall_W").Eval(ctx), 30.0 * n + lateral,
+                               atol=1e-9)
+
+
+def test_wall_force_filter_is_the_normal_and_lateral_averages(scenario, rng):
+    """One filter of F_wall_W, projected = the mean of the last n projected samples."""
+    n_samples, rate = 5, 1000.0
+    dut = WallForceFilter(scenario, n_samples, rate)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    n = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
+    normals, laterals = [0.0] * n_samples, [np.zeros(3)] * n_samples
+    for i in range(17):
+        F = rng.normal(scale=20.0, size=3)
+        if i == 8:
+            F[1] = np.nan  # Skipped whole: the outputs hold.
+        else:
+            normals.append(float(F @ n))
+            laterals.append(F - float(F @ n) * n)
+        dut.GetInputPort("F_wall_W").FixValue(context, F)
+        simulator.AdvanceTo((i + 0.5) / rate)
+        assert dut.GetOutputPort("F_filtered").Eval(context)[0] == pytest.approx(
+            np.mean(normals[-n_samples:]), abs=1e-9)
+        np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(context),
+                                   np.mean(laterals[-n_samples:], axis=0), atol=1e-9)
