@@ -29,9 +29,14 @@ WRIST_BASE_JOINT = "lwr_joint_5"  # its parent frame B (on link 4) is the wrist'
 
 
 def TaskSpaceInertia(J: np.ndarray, H: np.ndarray) -> np.ndarray:
-    """Lambda = (J H^-1 J^T)^-1 (Eq. 2)."""
-    if J.shape == (3, 3):  # the positioning joints: closed-form inverses
-        return Inverse3(J @ Inverse3(H) @ J.T)
+    """Lambda = (J H^-1 J^T)^-1 (Eq. 2).
+
+    For a square J (the positioning joints) this is J^-T H J^-1: one
+    closed-form 3x3 inverse.
+    """
+    if J.shape == (3, 3):
+        J_inv = Inverse3(J)
+        return J_inv.T @ H @ J_inv
     return np.linalg.inv(J @ np.linalg.solve(H, J.T))
 
 
@@ -80,7 +85,7 @@ def PositionLoop(
 
 def SaturateTorque(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
     """tau clipped to +-limits, each joint on its own."""
-    return np.clip(tau, -limits, limits)
+    return np.minimum(np.maximum(tau, -limits), limits)  # np.clip's overhead is larger
 
 
 def OperationalDynamics(plant, context, frame, idx: np.ndarray, tool_gravity=None):
@@ -137,6 +142,9 @@ class DirectKinematics(LeafSystem):
         wrist_base = self._plant.GetJointByName(WRIST_BASE_JOINT, h.arm).frame_on_parent()
         self._frames = (h.wrist_frame, h.tool_frame, h.sensor_frame, wrist_base)
         self._wrist_joints = list(WRIST_JOINTS)
+        # The sensor S is welded to the tool T: R_WS = R_WT R_TS, R_TS fixed.
+        self._R_TS = self._plant.CalcRelativeTransform(
+            self._context, h.tool_frame, h.sensor_frame).rotation().matrix()
         self._q = self.DeclareVectorInputPort("q", 7)
         self._v = self.DeclareVectorInputPort("v", 7)
         self.DeclareVectorOutputPort(
@@ -148,18 +156,18 @@ class DirectKinematics(LeafSystem):
         plant.SetPositions(pc, self._q.Eval(context))
         plant.SetVelocities(pc, self._v.Eval(context))
         world = plant.world_frame()
-        wrist, tool, sensor, wrist_base = self._frames
+        wrist, tool, _, wrist_base = self._frames
         X_WE = plant.CalcRelativeTransform(pc, world, wrist)
         X_WT = plant.CalcRelativeTransform(pc, world, tool)
         V_WE = wrist.CalcSpatialVelocityInWorld(pc).translational()
         V_WT = tool.CalcSpatialVelocityInWorld(pc).translational()
-        R_WS = plant.CalcRelativeTransform(pc, world, sensor).rotation().matrix()
+        R_WT = X_WT.rotation().matrix()
         R_WB = plant.CalcRelativeTransform(pc, world, wrist_base).rotation().matrix()
         J_w = plant.CalcJacobianAngularVelocity(
             pc, JacobianWrtVariable.kV, tool, world, world)[:, self._wrist_joints]
         output.SetFromVector(np.concatenate([
             X_WE.translation(), V_WE, X_WT.translation(), V_WT,
-            X_WT.rotation().matrix()[:, 2], R_WS.ravel(), R_WB.ravel(), J_w.ravel(),
+            R_WT[:, 2], (R_WT @ self._R_TS).ravel(), R_WB.ravel(), J_w.ravel(),
         ]))
 
 

@@ -59,7 +59,6 @@ systems call them.
 
 from __future__ import annotations
 
-import copy
 import enum
 import math
 from dataclasses import dataclass, field, fields
@@ -220,17 +219,29 @@ class SupervisorState:
 
     def ToVector(self) -> np.ndarray:
         """The state as one vector (the layout of :meth:`FromVector`)."""
-        x = np.empty(STATE_SIZE)
-        for name, start, size in _LAYOUT:
-            x[start:start + size] = getattr(self, name)
-        return x
+        values = []
+        for name, _, size in _LAYOUT:  # Python lists: far cheaper than numpy for ~50 values
+            if size == 1:
+                values.append(getattr(self, name))
+            else:
+                values.extend(np.asarray(getattr(self, name), float).tolist())
+        return np.array(values, float)
 
     @classmethod
     def FromVector(cls, x: np.ndarray) -> SupervisorState:
         """The inverse of :meth:`ToVector`."""
-        x = np.asarray(x, float)
-        return cls(**{name: float(x[start]) if size == 1 else x[start:start + size].copy()
-                      for name, start, size in _LAYOUT})
+        x = np.array(x, float)  # a copy: the arrays below are views of it
+        values = x.tolist()
+        state = object.__new__(cls)  # every field is set below: no defaults needed
+        state.__dict__.update({name: values[start] if size == 1 else x[start:start + size]
+                               for name, start, size in _LAYOUT})
+        return state
+
+    def Copy(self) -> SupervisorState:
+        """A shallow copy (its arrays shared: they are replaced, never written in place)."""
+        state = object.__new__(type(self))
+        state.__dict__.update(self.__dict__)
+        return state
 
 
 _SIZES = tuple(np.atleast_1d(np.asarray(getattr(SupervisorState(), f.name))).size
@@ -244,7 +255,14 @@ _START = {name: start for name, start, _ in _LAYOUT}
 
 def _finite(*arrays) -> bool:
     """Whether every element of the 1-D arrays is finite."""
-    return bool(np.isfinite(np.concatenate(arrays)).all())
+    # On Python floats: for a few short vectors several times cheaper than numpy's.
+    return all(all(map(math.isfinite, np.asarray(a, float).tolist())) for a in arrays)
+
+
+def _outside(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Whether an element of x is below its lower or above its upper bound."""
+    return any(v < lo or v > hi for v, lo, hi in zip(
+        np.asarray(x, float).tolist(), lower.tolist(), upper.tolist(), strict=True))
 
 
 def Median3(values: np.ndarray) -> float:
@@ -252,7 +270,7 @@ def Median3(values: np.ndarray) -> float:
 
     NaN entries (no sample yet) are left out; with fewer than two samples it is NaN.
     """
-    finite = sorted(float(v) for v in values if math.isfinite(v))
+    finite = sorted(v for v in np.asarray(values, float).tolist() if math.isfinite(v))
     if len(finite) < 2:
         return math.nan
     return finite[1] if len(finite) == 3 else 0.5 * (finite[0] + finite[1])
@@ -279,11 +297,12 @@ def HardFault(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits,
     raw = (u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd) if commands else ()
     if not _finite(u.q, u.v, u.wrench, *raw):
         return Reason.NON_FINITE
-    if np.any(u.q < lim.q_lower) or np.any(u.q > lim.q_upper):
+    if _outside(u.q, lim.q_lower, lim.q_upper):
         return Reason.JOINT_POSITION
-    if np.any(np.abs(u.v) > lim.v_max):
+    if _outside(u.v, -lim.v_max, lim.v_max):
         return Reason.JOINT_VELOCITY
-    if commands and np.any(np.abs(u.tau_cmd) >= lim.tau_max):
+    if commands and any(abs(tau) >= limit for tau, limit in zip(
+            np.asarray(u.tau_cmd, float).tolist(), lim.tau_max.tolist(), strict=True)):
         return Reason.JOINT_TORQUE
     F = Median3(x.F_hist)
     if F > lim.F_max:
@@ -370,7 +389,7 @@ def SupervisorStep(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits
         The new state (``q_target`` is the last valid q on a trip into
         ``hold`` or ``retract``: the caller adds the retract offset).
     """
-    x = copy.copy(x)  # the arrays below are replaced, never written in place
+    x = x.Copy()  # the arrays below are replaced, never written in place
     t = u.t
     if _finite(u.q, u.v):
         x.q_valid, x.v_valid = np.array(u.q, float), np.array(u.v, float)
@@ -378,7 +397,7 @@ def SupervisorStep(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits
         x.F_hist = np.array([x.F_hist[1], x.F_hist[2], u.F_normal])
     in_contact = math.isfinite(u.t_contact)
     wrench = np.asarray(u.wrench, float)
-    if not (_finite(wrench) and np.array_equal(wrench, x.ft_last)):
+    if not (_finite(wrench) and wrench.tolist() == np.asarray(x.ft_last, float).tolist()):
         x.same_since, x.ft_last = t, wrench.copy()
     x.low_since = (min(x.low_since, t) if Median3(x.F_hist) < lim.F_contact_loss
                    else math.inf)

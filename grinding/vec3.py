@@ -6,6 +6,8 @@ call on two 3-vectors; the control and process blocks call it every tick.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -17,24 +19,27 @@ def Cross(a, b) -> np.ndarray:
 
 
 def Inverse3(A) -> np.ndarray:
-    """The inverse of a 3x3 matrix by its adjugate (``numpy.linalg.inv`` costs
-    several times more on one 3x3 matrix).
+    """The inverse of a 3x3 matrix by its adjugate, on Python floats
+    (``numpy.linalg.inv`` costs several times more on one 3x3 matrix).
 
     A is first scaled by its largest entry, so that the determinant neither
     underflows nor overflows whatever A's scale.
 
     Raises:
-        numpy.linalg.LinAlgError: A is singular (zero determinant).
+        numpy.linalg.LinAlgError: A is singular (zero determinant) or not finite.
     """
-    A = np.asarray(A, float)
-    scale = float(np.abs(A).max())
-    if not scale > 0.0:
+    flat = np.asarray(A, float).ravel().tolist()
+    if len(flat) != 9:
+        raise ValueError(f"Inverse3 needs a 3x3 matrix, got {np.shape(A)}")
+    scale = max(map(abs, flat))
+    if not (scale > 0.0 and math.isfinite(scale)):
         raise np.linalg.LinAlgError("singular 3x3 matrix")
-    (a, b, c), (d, e, f), (g, h, i) = (A / scale).tolist()
-    co = (e * i - f * h, f * g - d * i, d * h - e * g)
-    det = a * co[0] + b * co[1] + c * co[2]
-    if det == 0.0:
+    a, b, c, d, e, f, g, h, i = (v / scale for v in flat)
+    co0, co1, co2 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co0 + b * co1 + c * co2
+    if det == 0.0 or not math.isfinite(det):  # NaN in A ends here
         raise np.linalg.LinAlgError("singular 3x3 matrix")
-    return np.array([[co[0], c * h - b * i, b * f - c * e],
-                     [co[1], a * i - c * g, c * d - a * f],
-                     [co[2], b * g - a * h, a * e - b * d]]) / (det * scale)
+    k = 1.0 / (det * scale)
+    return np.array([[co0 * k, (c * h - b * i) * k, (b * f - c * e) * k],
+                     [co1 * k, (a * i - c * g) * k, (c * d - a * f) * k],
+                     [co2 * k, (b * g - a * h) * k, (a * e - b * d) * k]])

@@ -68,28 +68,26 @@ def SphericalWristAngles(R_BL7: np.ndarray, q_near: np.ndarray) -> np.ndarray:
         q_near: current joints 5-7 [rad], to choose the branch.
 
     Returns:
-        (q5, q6, q7) [rad].
+        (q5, q6, q7) [rad]; NaN if R_BL7 or q_near is not finite.
     """
-    R = np.asarray(R_BL7, float)
-    q_near = np.asarray(q_near, float)
-    sin_b = math.hypot(R[0, 2], R[1, 2])
-    best, best_cost = None, math.inf
+    # On Python floats: numpy's per-element overhead dominates at this size.
+    (r00, _, r02), (r10, _, r12), (r20, r21, r22) = np.asarray(R_BL7, float).tolist()
+    n5, n6, n7 = np.asarray(q_near, float).tolist()
+    sin_b = math.hypot(r02, r12)
     if sin_b < 1e-9:  # q6 = 0 (or pi): only the sum (or difference) is known.
-        beta = 0.0 if R[2, 2] > 0 else math.pi
-        total = math.atan2(R[1, 0], R[0, 0]) if R[2, 2] > 0 else math.atan2(-R[1, 0], -R[0, 0])
-        q5 = q_near[0]
-        q7 = (total - q5) if R[2, 2] > 0 else (q5 - total)
-        return np.array([q5, _Wrap(-beta, q_near[1]), _Wrap(q7, q_near[2])])
+        beta = 0.0 if r22 > 0 else math.pi
+        total = math.atan2(r10, r00) if r22 > 0 else math.atan2(-r10, -r00)
+        q7 = (total - n5) if r22 > 0 else (n5 - total)
+        return np.array([n5, _Wrap(-beta, n6), _Wrap(q7, n7)])
+    best, best_cost = None, math.inf
     for s in (1.0, -1.0):
-        beta = math.atan2(s * sin_b, R[2, 2])
-        alpha = math.atan2(s * R[1, 2], s * R[0, 2])
-        gamma = math.atan2(s * R[2, 1], -s * R[2, 0])
-        q = np.array([_Wrap(alpha, q_near[0]), _Wrap(-beta, q_near[1]),
-                      _Wrap(gamma, q_near[2])])
-        cost = float(np.sum((q - q_near) ** 2))
+        q = (_Wrap(math.atan2(s * r12, s * r02), n5),
+             _Wrap(-math.atan2(s * sin_b, r22), n6),
+             _Wrap(math.atan2(s * r21, -s * r20), n7))
+        cost = (q[0] - n5) ** 2 + (q[1] - n6) ** 2 + (q[2] - n7) ** 2
         if cost < best_cost:
             best, best_cost = q, cost
-    return best
+    return np.full(3, math.nan) if best is None else np.array(best)  # None: R_BL7 had a NaN
 
 
 def DesiredToolOrientation(scenario: Scenario) -> np.ndarray:

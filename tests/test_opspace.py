@@ -396,6 +396,8 @@ def test_arm_kinematics_wrist_outputs(model, scenario, rng):
     world = plant.world_frame()
     R_WB = plant.CalcRelativeTransform(context, world, B).rotation().matrix()
     np.testing.assert_allclose(dut.GetOutputPort("R_WB").Eval(ctx), R_WB.ravel(), atol=1e-12)
+    R_WS = plant.CalcRelativeTransform(context, world, handles.sensor_frame).rotation().matrix()
+    np.testing.assert_allclose(dut.GetOutputPort("R_WS").Eval(ctx), R_WS.ravel(), atol=1e-12)
     # J_w by finite differences of the tool's orientation over joints 5-7.
     R_WT = plant.CalcRelativeTransform(context, world, handles.tool_frame).rotation().matrix()
     J = np.zeros((3, 3))
@@ -450,6 +452,14 @@ def test_spherical_wrist_angles_at_the_singularity(model, scenario):
     got = SphericalWristAngles(R_BL7, np.array([0.1, 0.05, -0.2]))
     assert got[0] == pytest.approx(0.1) and got[1] == pytest.approx(0.0, abs=1e-12)
     assert got[0] + got[2] == pytest.approx(0.4 - 0.9)
+
+
+def test_spherical_wrist_angles_of_a_nan_rotation_are_nan():
+    """NaN in, NaN out (the supervisor then holds), never a None or a branch at random."""
+    R = np.eye(3)
+    R[0, 2] = np.nan
+    assert np.isnan(SphericalWristAngles(R, np.zeros(3))).all()
+    assert np.isnan(SphericalWristAngles(np.eye(3), np.full(3, np.nan))).all()
 
 
 def test_wrist_impedance(model, scenario, rng):
