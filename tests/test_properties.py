@@ -207,9 +207,16 @@ def test_inverse3_is_numpys_where_well_conditioned(A):
                                atol=1e-9 * np.abs(np.linalg.inv(A)).max())
 
 
-def test_inverse3_of_a_singular_matrix_raises():
+def test_inverse3_of_a_singular_or_non_finite_matrix_raises():
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
         Inverse3(np.ones((3, 3)))
+    for bad in (np.nan, np.inf):
+        A = np.eye(3)
+        A[1, 2] = bad
+        with pytest.raises(np.linalg.LinAlgError, match="singular"):
+            Inverse3(A)
+    with pytest.raises(ValueError, match="3x3"):
+        Inverse3(np.eye(2))
 
 
 def test_strict_json_nulls_non_finite_values_at_any_depth(tmp_path):
