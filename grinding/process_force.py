@@ -26,6 +26,8 @@ direction, so the wall's friction barely resists the tool's feed motion.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
@@ -58,7 +60,7 @@ def TangentialProcessForce(
     r = r - n_W * float(r @ n_W)
     t = Cross(spin_axis_W, r)
     t = t - n_W * float(t @ n_W)
-    norm = float(np.linalg.norm(t))
+    norm = math.sqrt(float(t @ t))  # np.linalg.norm's overhead is several times this
     if norm < 1e-9:
         return np.zeros(3)
     return -coefficient * normal_force_N * t / norm
@@ -134,7 +136,7 @@ class GrindingProcess(LeafSystem):
                        else self.DeclareVectorInputPort("fault", 2))
         cache = self.DeclareCacheEntry(
             "process",
-            ValueProducer(allocate=Value(np.zeros(18)).Clone, calc=self._calc_process),
+            ValueProducer(allocate=Value(np.zeros(21)).Clone, calc=self._calc_process),
             prerequisites_of_calc={self.all_input_ports_ticket()},
         )
         self._cache = cache
@@ -211,13 +213,13 @@ class GrindingProcess(LeafSystem):
             N = float(F_contact @ self._n_W)
         f = scale * TangentialProcessForce(
             N, self._spin_sign * z_W, self._n_W, R_WT @ self._lever_T, self._c)
-        value.set_value(np.concatenate([F_contact, centroid, f, p_WT, z_W, extra]))
+        p_BoBq_B = X_WB.inverse().multiply(centroid)  # the point of the applied force
+        value.set_value(np.concatenate([F_contact, centroid, f, p_WT, z_W, extra, p_BoBq_B]))
 
     def _calc_applied(self, context, output) -> None:
         data = self._cache.Eval(context)
-        X_WB = self._poses.Eval(context)[self._tool_index]
         force = ExternallyAppliedSpatialForce()
         force.body_index = self._tool_index
-        force.p_BoBq_B = X_WB.inverse().multiply(data[3:6])
+        force.p_BoBq_B = data[18:21]
         force.F_Bq_W = SpatialForce(np.zeros(3), data[6:9] + data[15:18])
         output.set_value([force])
