@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 
 def ForceReference(
@@ -246,10 +246,6 @@ class MovingAverageFilter(LeafSystem):
         discrete_state.get_mutable_vector(self._index).SetAtIndex(0, index)
 
 
-# Indices in ForceLoop's discrete state.
-_F_D, _F_CMD = 0, 1
-
-
 class ForceLoop(LeafSystem):
     """The force loop: F_d (Eq. 13) and F_cmd (Eq. 7 with damping D_f).
 
@@ -269,7 +265,8 @@ class ForceLoop(LeafSystem):
     holds the previous outputs. The default (pre-initialization) state is
     F_d = F_cmd = 0.
 
-    Discrete state (one group): [F_d, F_cmd] [N].
+    Discrete state, two one-element groups: F_d (group 0) and F_cmd (group 1)
+    [N], output as they are (state output ports).
 
     .. pydrake_system::
 
@@ -328,17 +325,12 @@ class ForceLoop(LeafSystem):
         self._t_contact = self.DeclareVectorInputPort("t_contact", 1)
         self._F_filtered = self.DeclareVectorInputPort("F_filtered", 1)
         self._v_normal = self.DeclareVectorInputPort("v_normal", 1)
-        self._state = self.DeclareDiscreteState(2)
+        self._F_d = self.DeclareDiscreteState(1)
+        self._F_cmd = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
-
-        ticket = {self.xd_ticket()}
-        self.DeclareVectorOutputPort(
-            "F_d", 1, self._calc_F_d, prerequisites_of_calc=ticket
-        )
-        self.DeclareVectorOutputPort(
-            "F_cmd", 1, self._calc_F_cmd, prerequisites_of_calc=ticket
-        )
+        self.DeclareStateOutputPort("F_d", self._F_d)
+        self.DeclareStateOutputPort("F_cmd", self._F_cmd)
 
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
@@ -361,13 +353,5 @@ class ForceLoop(LeafSystem):
             F_cmd = ForceCommand(F_d, F_res, self._K_PF, self._D_f, v_n, F_ref)
         else:  # No feedback before the disc touches.
             F_cmd = ForceCommand(F_d, 0.0, self._K_PF, self._D_f, v_n, 0.0)
-        discrete_state.get_mutable_vector(self._state).SetFromVector([F_d, F_cmd])
-
-    def _x(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._state).get_value()
-
-    def _calc_F_d(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._x(context)[_F_D])
-
-    def _calc_F_cmd(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._x(context)[_F_CMD])
+        discrete_state.get_mutable_vector(self._F_d).SetAtIndex(0, F_d)
+        discrete_state.get_mutable_vector(self._F_cmd).SetAtIndex(0, F_cmd)

@@ -301,6 +301,17 @@ def test_vector_filter_is_the_scalar_filter_per_element():
 # --- ForceLoop ---------------------------------------------------------------
 
 
+def _Tick(dut, context) -> np.ndarray:
+    """[F_d, F_cmd] after one periodic update from ``context``."""
+    x = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    return np.array([x.get_vector(0).GetAtIndex(0), x.get_vector(1).GetAtIndex(0)])
+
+
+def _SetState(context, x) -> None:
+    context.SetDiscreteState(0, [x[0]])
+    context.SetDiscreteState(1, [x[1]])
+
+
 def _MakeLoop(feedback="eq7"):
     dut = ForceLoop(F_FINAL_N, W_S, F_0_N, K_PF, D_F, LOOP_HZ, WINDOW_S, feedback)
     context = dut.CreateDefaultContext()
@@ -343,14 +354,14 @@ def test_loop_eq7_matches_pure_functions(t_tick, t_impact, F_res, v_n):
     dut, context = _MakeLoop("eq7")
     _Fix(dut, context, t_impact, F_res, v_n)
     context.SetTime(t_tick)
-    x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    x = _Tick(dut, context)
     F_d = ForceReference(t_tick, t_impact, F_FINAL_N, W_S, F_0_N)
     F_cmd = ForceCommand(F_d, F_res, K_PF, D_F, v_n)
     np.testing.assert_allclose(x, [F_d, F_cmd], rtol=1e-12, atol=1e-12)
     # By hand, independently of the pure functions.
     if t_tick <= t_impact:
         assert F_cmd == pytest.approx(-K_PF * F_res - D_F * v_n)
-    context.SetDiscreteState(x)
+    _SetState(context, x)
     assert dut.GetOutputPort("F_d").Eval(context)[0] == pytest.approx(F_d)
     assert dut.GetOutputPort("F_cmd").Eval(context)[0] == pytest.approx(F_cmd)
 
@@ -370,7 +381,7 @@ def test_loop_matched_gates_feedback_until_contact(t_tick, t_impact, t_contact, 
     dut, context = _MakeLoop("matched")
     _Fix(dut, context, t_impact, F_res, v_n, t_contact)
     context.SetTime(t_tick)
-    F_d_out, F_cmd = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    F_d_out, F_cmd = _Tick(dut, context)
     F_d = ForceReference(t_tick, t_impact, F_FINAL_N, W_S, F_0_N)
     assert F_d_out == pytest.approx(F_d, abs=1e-12)
     if t_tick <= t_contact:
@@ -396,7 +407,7 @@ def test_loop_matched_ramp_without_spurious_error():
         dut, context = _MakeLoop(feedback)
         _Fix(dut, context, t_impact, F_res, 0.0, t_contact)
         context.SetTime(t)
-        F_cmd = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[1]
+        F_cmd = _Tick(dut, context)[1]
         assert F_cmd == pytest.approx(F_d + extra, abs=1e-6)
 
 
@@ -426,11 +437,11 @@ def test_loop_holds_on_nan_input():
         dut, context = _MakeLoop(feedback)
         _Fix(dut, context, 0.0, 50.0, 0.0, 0.1)
         context.SetTime(0.5)
-        x = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
-        context.SetDiscreteState(x)
+        x = _Tick(dut, context)
+        _SetState(context, x)
         _Fix(dut, context, 0.0, math.nan, 0.0, 0.1)
         context.SetTime(0.6)
-        held = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+        held = _Tick(dut, context)
         np.testing.assert_array_equal(held, x)
 
 
