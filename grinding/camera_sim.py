@@ -59,12 +59,11 @@ def RenderParams(camera: CameraSpec) -> RenderEngineVtkParams:
 
 
 def AveragePixels(image: np.ndarray, n: int) -> np.ndarray:
-    """Averages n x n pixel blocks (the sensor's pixel area); float32 result."""
+    """Averages n x n pixel blocks (the sensor's pixel area), rounded to the image's type."""
     if n == 1:
-        return image.astype(np.float32)
+        return image
     h, w = image.shape[0] // n, image.shape[1] // n
-    return cv2.resize(image[: h * n, : w * n], (w, h), interpolation=cv2.INTER_AREA
-                      ).astype(np.float32)
+    return cv2.resize(image[: h * n, : w * n], (w, h), interpolation=cv2.INTER_AREA)
 
 
 def LensDistortionMaps(calibration: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
@@ -90,6 +89,12 @@ def DegradeImage(rgb: np.ndarray, supersampling: int, maps, blur_sigma_px: float
                  noise_std: float, seed: int) -> np.ndarray:
     """An ideal render (ss*h, ss*w, 3) as the camera delivers it: (h, w, 3) uint8.
 
+    Pixel area, lens and blur work on 8-bit images (OpenCV's fixed-point
+    paths, several times cheaper than float): each rounds to a grey level,
+    an error of std 0.3 levels, well under the sensor noise (3 levels by
+    default). The noise is added in float and the sum saturated and rounded
+    to 8 bits once.
+
     Args:
         rgb: The render, uint8.
         supersampling: Its scale factor N.
@@ -109,8 +114,8 @@ def DegradeImage(rgb: np.ndarray, supersampling: int, maps, blur_sigma_px: float
         noise = np.empty(image.shape, np.float32)
         cv2.setRNGSeed(int(seed))
         cv2.randn(noise.reshape(image.shape[0], -1), 0.0, float(noise_std))
-        image += noise
-    return np.clip(image + 0.5, 0, 255).astype(np.uint8)
+        image = cv2.add(image, noise, dtype=cv2.CV_8U)  # saturated, rounded
+    return image.copy() if image is rgb else image  # never the caller's array
 
 
 class SimulatedCameraOptics(LeafSystem):

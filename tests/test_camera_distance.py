@@ -39,7 +39,7 @@ from grinding.camera_distance import (
     MarkerObjectPoints,
     MeasureWallPlane,
 )
-from grinding.camera_sim import CameraRig, LensDistortionMaps, ToolPoseOnWall
+from grinding.camera_sim import CameraRig, DegradeImage, LensDistortionMaps, ToolPoseOnWall
 from grinding.cli import main
 from grinding.force_sensing import DiscWallDistance
 from grinding.scenario import ScenarioError
@@ -243,6 +243,38 @@ def test_edge_points_locate_a_synthetic_blurred_edge():
     assert np.abs(pts @ normal - c).max() < 0.03
 
 
+def test_degrade_image_pixel_area_blur_and_noise():
+    """DegradeImage against numpy: block means, the blur, the noise's statistics."""
+    rng = np.random.default_rng(4)
+    render = rng.integers(0, 256, size=(96, 128, 3), dtype=np.uint8)
+    # Ideal optics: the image itself, never the caller's array.
+    out = DegradeImage(render, 1, None, 0.0, 0.0, seed=1)
+    np.testing.assert_array_equal(out, render)
+    assert out is not render
+    # Pixel area: 2 x 2 block means (to the nearest grey level).
+    means = render.reshape(48, 2, 64, 2, 3).astype(float).mean(axis=(1, 3))
+    area = DegradeImage(render, 2, None, 0.0, 0.0, seed=1)
+    assert area.shape == (48, 64, 3) and area.dtype == np.uint8
+    assert np.abs(area - means).max() <= 0.5 + 1e-9
+    # Blur: a Gaussian kernel by hand, away from the borders.
+    flat = np.full((64, 64, 3), 100, np.uint8)
+    flat[32, 32] = 200
+    blurred = DegradeImage(flat, 1, None, 1.0, 0.0, seed=1).astype(float)
+    x = np.arange(-4, 5)
+    g = np.exp(-x**2 / 2.0)
+    g /= g.sum()
+    np.testing.assert_allclose(blurred[28:37, 28:37, 0], 100 + 100 * np.outer(g, g), atol=0.51)
+    # Noise: zero mean, the std asked for, saturated at 0 and 255, repeatable by seed.
+    grey = np.full((240, 320, 3), 128, np.uint8)
+    noisy = DegradeImage(grey, 1, None, 0.0, 3.0, seed=7).astype(float)
+    assert abs(noisy.mean() - 128.0) < 0.05
+    assert abs(noisy.std() - math.sqrt(9.0 + 1.0 / 12.0)) < 0.05  # + the rounding's
+    np.testing.assert_array_equal(DegradeImage(grey, 1, None, 0.0, 3.0, seed=7), noisy)
+    assert not np.array_equal(DegradeImage(grey, 1, None, 0.0, 3.0, seed=8), noisy)
+    edges = DegradeImage(np.array([[[0, 255, 1]]] * 400, np.uint8), 1, None, 0.0, 3.0, 2)
+    assert edges[..., 0].min() == 0 and edges[..., 1].max() == 255 and edges.dtype == np.uint8
+
+
 # ---------------------------------------------------------------------------
 # Detection and distance on rendered frames.
 
@@ -289,8 +321,9 @@ def test_frame_without_the_marker(rig):
 
 @pytest.mark.parametrize("occluder, detected", [
     # A dark box over one corner: ArUco still finds a quad (with a wrong
-    # corner, 25 mm off in D_wall), and the edge fit rejects it.
-    (((-0.035, 0.135, 0.005), (0.02, 0.02, 0.002)), True),
+    # corner, about 23 mm off in D_wall; found in every one of 5 noise
+    # frames, a 20 mm box only in some), and the edge fit rejects it.
+    (((-0.035, 0.135, 0.005), (0.018, 0.018, 0.002)), True),
     # A strip across one side: ArUco finds nothing.
     (((-0.06, 0.135, 0.005), (0.004, 0.03, 0.002)), False),
 ])
