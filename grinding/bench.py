@@ -29,7 +29,9 @@ that its table is well formed.
      pressing the disc on the wall with a constant joint torque J^T F_final
      (contact), positioning joints at 1000 N.m/rad. Its realtime factor
      weighted by the full run's phase durations gives the ratio full loop /
-     physics alone (the controller's overhead), also per phase;
+     physics alone (the controller's overhead), also per phase. These runs,
+     and the camera's 30 Hz run, are each repeated ``COST_REPEATS`` times and
+     the fastest is kept (:func:`_Fastest`);
    - the controller's tick time inside the running loop: while the closed
      loop runs, every Python callback of the controller's LeafSystems (output
      calculations, cache entries, discrete updates: wrapped with
@@ -79,6 +81,8 @@ from grinding.scenario import Scenario, ScenarioError, load_scenario
 SETTLE_BAND_N = 2.0
 SWEEP_SPEEDS_MM_S = (5.0, 15.0, 50.0, 100.0)
 CONTACT_N = 0.5  # true contact force that counts as touching (as grinding.metrics)
+# The realtime-factor runs of the targets are repeated and the fastest kept (_Fastest).
+COST_REPEATS = 2
 QUALITY_KEYS = ("impact_overshoot_N", "contact_force_max_N", "settling_time_s",
                 "force_error_rms_N", "path_error_max_mm", "free_space_error_max_mm",
                 "contact_speed_mm_s", "S_f_max_step", "completed", "safety_stop")
@@ -300,6 +304,20 @@ def TimedLoop(scenario: Scenario, controller: str = "smooth", duration_s: float 
         out["loop"] = loop
         out["context"] = context
     return out
+
+
+def _Fastest(measure, repeats: int) -> dict:
+    """The run with the highest realtime factor of ``repeats`` calls of ``measure()``.
+
+    Other work on a shared machine only ever slows a run down (the same code
+    measured minutes apart varies by 10-20 % here), so the fastest run is the
+    closest to what the code itself costs, as timeit's minimum is. Every
+    run's factor is kept in the result's ``realtime_factors_of_repeats``.
+    """
+    runs = [measure() for _ in range(max(1, int(repeats)))]
+    best = max(runs, key=lambda r: r["realtime_factor"])
+    best["realtime_factors_of_repeats"] = [r["realtime_factor"] for r in runs]
+    return best
 
 
 def _WallPathLength(scenario: Scenario) -> float:
@@ -797,10 +815,11 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
     d_full = 1.0 if quick else None  # the whole default run
     d_window = 0.5 if quick else 12.0
     d_phys = (0.25, 0.5) if quick else (2.0, 5.0)
-    echo("cost: the default scenario (Paper, geometric distance)")
-    full = TimedLoop(paper, "smooth", d_full)
-    phys_free = PhysicsAlone(paper, d_phys[0], in_contact=False)
-    phys_contact = PhysicsAlone(paper, d_phys[1], in_contact=True)
+    repeats = 1 if quick else COST_REPEATS
+    echo(f"cost: the default scenario (Paper, geometric distance), the fastest of {repeats}")
+    full = _Fastest(lambda: TimedLoop(paper, "smooth", d_full), repeats)
+    phys_free = _Fastest(lambda: PhysicsAlone(paper, d_phys[0], in_contact=False), repeats)
+    phys_contact = _Fastest(lambda: PhysicsAlone(paper, d_phys[1], in_contact=True), repeats)
     cost = {"default": full, "physics_free": phys_free, "physics_contact": phys_contact}
     cost.update(OverheadRatio(full, phys_free, phys_contact))
     echo(f"  realtime factor {full['realtime_factor']:.2f} (free "
@@ -845,7 +864,8 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
     for rate in ((30.0,) if quick else (10.0, 30.0, 60.0)):
         scenario = load_scenario(overrides=["camera.enabled=true", f"camera.rate_hz={rate}"])
         whole = rate == 30.0 and not quick  # the default camera: the whole run (target)
-        run = TimedLoop(scenario, "smooth", None if whole else d_window, distance="camera")
+        run = _Fastest(lambda s=scenario, w=whole: TimedLoop(
+            s, "smooth", None if w else d_window, distance="camera"), repeats if whole else 1)
         cameras.append({"camera_rate_hz": rate, "distance": "camera",
                         **{k: run[k] for k in ("sim_time_s", "realtime_factor",
                                                "realtime_factor_free",
@@ -1009,7 +1029,11 @@ def Markdown(results: dict) -> str:
             (_fmt(r.get(c), 1) + "x") if r.get(c) is not None and math.isfinite(r.get(c))
             else "—" for c in CONTROLLER_NAMES[1:]) + " |")
     out += ["", "![impact overshoot against approach speed](impact_vs_speed.png)", "",
-            "## 2. Cost", "", "Default scenario (`Paper`, geometric distance, camera off), "
+            "## 2. Cost", "", "The realtime factors of the targets (this run, the physics "
+            "alone, the camera at 30 Hz) are each the fastest of "
+            f"{len(cost['default'].get('realtime_factors_of_repeats', [0]))} runs (`_Fastest`: "
+            "other work on the cores only slows a run; `results.json` has every run's).", "",
+            "Default scenario (`Paper`, geometric distance, camera off), "
             "the closed loop as `grinding-sim` builds it:", "",
             "| | sim [s] | wall [s] | realtime factor | CPU-time realtime factor |",
             "|---|---|---|---|---|"]

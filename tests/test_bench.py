@@ -21,9 +21,24 @@ from grinding.bench import (
     ContactQuality,
     OverheadRatio,
     SweepOverrides,
+    _Fastest,
     main,
 )
 from grinding.trajectory import SmoothTrapezoid
+
+
+def test_fastest_keeps_the_fastest_run_and_every_factor():
+    factors = iter([0.8, 1.3, 1.1])
+    calls = []
+
+    def measure():
+        calls.append(1)
+        return {"realtime_factor": next(factors), "run": len(calls)}
+
+    best = _Fastest(measure, 3)
+    assert len(calls) == 3 and best["run"] == 2
+    assert best["realtime_factors_of_repeats"] == [0.8, 1.3, 1.1]
+    assert _Fastest(lambda: {"realtime_factor": 0.5}, 0)["realtime_factors_of_repeats"] == [0.5]
 
 
 def test_braking_distance_matches_the_profile():
