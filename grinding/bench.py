@@ -869,7 +869,8 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
         cameras.append({"camera_rate_hz": rate, "distance": "camera",
                         **{k: run[k] for k in ("sim_time_s", "realtime_factor",
                                                "realtime_factor_free",
-                                               "realtime_factor_contact")},
+                                               "realtime_factor_contact",
+                                               "realtime_factors_of_repeats")},
                         "overhead_ratio": OverheadRatio(run, phys_free,
                                                         phys_contact)["overhead_ratio"]})
         echo(f"  camera {rate:.0f} Hz: realtime factor {run['realtime_factor']:.2f} over "
