@@ -28,20 +28,22 @@ WRIST_JOINTS = (4, 5, 6)
 WRIST_BASE_JOINT = "lwr_joint_5"  # its parent frame B (on link 4) is the wrist's base
 
 
-def TaskSpaceInertia(J: np.ndarray, H: np.ndarray) -> np.ndarray:
+def TaskSpaceInertia(J: np.ndarray, H: np.ndarray, J_inv: np.ndarray | None = None
+                     ) -> np.ndarray:
     """Lambda = (J H^-1 J^T)^-1 (Eq. 2).
 
     For a square J (the positioning joints) this is J^-T H J^-1: one
-    closed-form 3x3 inverse.
+    closed-form 3x3 inverse, or none when ``J_inv`` (J^-1) is given.
     """
     if J.shape == (3, 3):
-        J_inv = Inverse3(J)
+        J_inv = Inverse3(J) if J_inv is None else J_inv
         return J_inv.T @ H @ J_inv
     return np.linalg.inv(J @ np.linalg.solve(H, J.T))
 
 
 def OperationalBias(
-    J: np.ndarray, Lambda: np.ndarray, c: np.ndarray, Jdot_qdot: np.ndarray, g: np.ndarray
+    J: np.ndarray, Lambda: np.ndarray, c: np.ndarray, Jdot_qdot: np.ndarray, g: np.ndarray,
+    J_inv: np.ndarray | None = None,
 ) -> np.ndarray:
     """mu = Gamma qdot + eta (Eq. 3-5): J^-T c - Lambda Jdot qdot + J^-T g.
 
@@ -53,9 +55,11 @@ def OperationalBias(
         Jdot_qdot: the operational point's bias acceleration [m/s^2].
         g: gravity torque still to be held by the controller (zero when the
             KUKA controller compensates it all).
+        J_inv: J^-1, if already computed (as for TaskSpaceInertia).
     """
-    J_inv_T = Inverse3(J).T if J.shape == (3, 3) else np.linalg.inv(J.T)
-    return J_inv_T @ (c + g) - Lambda @ Jdot_qdot
+    if J_inv is None:
+        J_inv = Inverse3(J) if J.shape == (3, 3) else np.linalg.inv(J)
+    return J_inv.T @ (c + g) - Lambda @ Jdot_qdot
 
 
 def HybridForce(
@@ -106,12 +110,13 @@ def OperationalDynamics(plant, context, frame, idx: np.ndarray, tool_gravity=Non
     J = plant.CalcJacobianTranslationalVelocity(
         context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)[:, idx]
     H = plant.CalcMassMatrix(context)[idx][:, idx]
-    Lambda = TaskSpaceInertia(J, H)
+    J_inv = Inverse3(J) if J.shape == (3, 3) else None  # shared by Lambda and mu
+    Lambda = TaskSpaceInertia(J, H, J_inv)
     c = plant.CalcBiasTerm(context)[idx]
     Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
         context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)[:, 0]
     g = np.zeros(len(idx)) if tool_gravity is None else tool_gravity.tau(plant, context)[idx]
-    return J, Lambda, OperationalBias(J, Lambda, c, Jdot_qdot, g)
+    return J, Lambda, OperationalBias(J, Lambda, c, Jdot_qdot, g, J_inv)
 
 
 # The direct kinematics' outputs, in the order of DirectKinematics's vector.
@@ -140,7 +145,7 @@ class DirectKinematics(LeafSystem):
         self._plant, h = MakeArmModel(scenario)
         self._context = self._plant.CreateDefaultContext()
         wrist_base = self._plant.GetJointByName(WRIST_BASE_JOINT, h.arm).frame_on_parent()
-        self._frames = (h.wrist_frame, h.tool_frame, h.sensor_frame, wrist_base)
+        self._frames = (h.wrist_frame, h.tool_frame, wrist_base)
         self._wrist_joints = list(WRIST_JOINTS)
         # The sensor S is welded to the tool T: R_WS = R_WT R_TS, R_TS fixed.
         self._R_TS = self._plant.CalcRelativeTransform(
@@ -156,7 +161,7 @@ class DirectKinematics(LeafSystem):
         plant.SetPositions(pc, self._q.Eval(context))
         plant.SetVelocities(pc, self._v.Eval(context))
         world = plant.world_frame()
-        wrist, tool, _, wrist_base = self._frames
+        wrist, tool, wrist_base = self._frames
         X_WE = plant.CalcRelativeTransform(pc, world, wrist)
         X_WT = plant.CalcRelativeTransform(pc, world, tool)
         V_WE = wrist.CalcSpatialVelocityInWorld(pc).translational()

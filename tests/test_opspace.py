@@ -124,6 +124,23 @@ def test_drake_jacobian_matches_finite_difference(scenario, model):
     np.testing.assert_allclose(J[:, IDX], fd_jacobian(plant, handles, context, q), atol=1e-8)
 
 
+def test_a_shared_jacobian_inverse_gives_the_same_lambda_and_mu(rng):
+    """OperationalDynamics passes one J^-1 to both: the results are those without it."""
+    J = rng.normal(size=(3, 3)) + 2.0 * np.eye(3)
+    A = rng.normal(size=(3, 3))
+    H = A @ A.T + np.eye(3)
+    c, Jdot_qdot, g = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+    J_inv = np.linalg.inv(J)
+    Lambda = TaskSpaceInertia(J, H)
+    np.testing.assert_allclose(Lambda, np.linalg.inv(J @ np.linalg.solve(H, J.T)), rtol=1e-9)
+    np.testing.assert_allclose(TaskSpaceInertia(J, H, J_inv), Lambda, rtol=1e-9)
+    mu = OperationalBias(J, Lambda, c, Jdot_qdot, g)
+    np.testing.assert_allclose(OperationalBias(J, Lambda, c, Jdot_qdot, g, J_inv), mu,
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(mu, np.linalg.solve(J.T, c + g) - Lambda @ Jdot_qdot,
+                               rtol=1e-9, atol=1e-12)
+
+
 def test_task_space_inertia_maps_force_to_acceleration(scenario, model, rng):
     plant, handles, context = model
     q = q0_of(scenario)
