@@ -344,7 +344,7 @@ def WriteRunOutputs(out_dir: Path, metrics: dict, log: dict, figures: bool = Tru
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out_dir / "log.npz", **log)
-    _WriteMetrics(out_dir, metrics)
+    WriteStrictJson(out_dir / "metrics.json", metrics)  # NaN and inf as null
     if figures:
         from grinding.figures import MakeFigures
 
@@ -352,12 +352,7 @@ def WriteRunOutputs(out_dir: Path, metrics: dict, log: dict, figures: bool = Tru
             MakeFigures(log, metrics, out_dir)
         except Exception as e:  # noqa: BLE001 (the log and the metrics are on disk)
             metrics["figures_failure"] = f"{type(e).__name__}: {e}"
-            _WriteMetrics(out_dir, metrics)
-
-
-def _WriteMetrics(out_dir: Path, metrics: dict) -> None:
-    """metrics.json in strict JSON (NaN and inf as null, also inside lists)."""
-    WriteStrictJson(out_dir / "metrics.json", metrics)
+            WriteStrictJson(out_dir / "metrics.json", metrics)
 
 
 def _Progress(t: float, end: float, wall: float) -> None:

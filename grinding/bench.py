@@ -310,7 +310,7 @@ def _Fastest(measure, repeats: int) -> dict:
     """The run with the highest realtime factor of ``repeats`` calls of ``measure()``.
 
     Other work on a shared machine only ever slows a run down (the same code
-    measured minutes apart varies by 10-20 % here), so the fastest run is the
+    measured minutes apart varied by 10-50 % here), so the fastest run is the
     closest to what the code itself costs, as timeit's minimum is. Every
     run's factor is kept in the result's ``realtime_factors_of_repeats``.
     """

@@ -76,6 +76,23 @@ def ReadLcmLog(path: str | os.PathLike) -> Iterator[tuple[int, str, bytes]]:
         log.close()
 
 
+
+def StartRunRecording(drake_lcm, out_dir: Path | None, scenario) -> LcmLogRecorder | None:
+    """Starts a run's record in ``out_dir``: its scenario.yaml and lcm.log.
+
+    Creates the folder, writes the scenario (``yaml_dump_typed``) and records
+    every message of ``drake_lcm`` to ``out_dir/lcm.log``; None without a folder.
+    """
+    if out_dir is None:
+        return None
+    from pydrake.common.yaml import yaml_dump_typed
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "scenario.yaml").write_text(yaml_dump_typed(scenario))
+    return LcmLogRecorder(drake_lcm, out_dir / "lcm.log")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="grinding-replay", description=(
         "Replay an LCM log through the controller offline and regenerate the figures."))
@@ -131,19 +148,3 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
-
-
-def StartRunRecording(drake_lcm, out_dir: Path | None, scenario) -> LcmLogRecorder | None:
-    """Starts a run's record in ``out_dir``: its scenario.yaml and lcm.log.
-
-    Creates the folder, writes the scenario (``yaml_dump_typed``) and records
-    every message of ``drake_lcm`` to ``out_dir/lcm.log``; None without a folder.
-    """
-    if out_dir is None:
-        return None
-    from pydrake.common.yaml import yaml_dump_typed
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "scenario.yaml").write_text(yaml_dump_typed(scenario))
-    return LcmLogRecorder(drake_lcm, out_dir / "lcm.log")
