@@ -6,8 +6,9 @@
    memq -> bridge -> FRI UDP 127.0.0.1 -> simulated KRC) on the ``Short``
    scenario (camera off, noise on), for ``--duration`` s of simulated time
    (default 8 s: the approach, the impact and the dwell on the wall), at
-   500 Hz control with a 2 ms FRI cycle (the paper) and at 1 kHz with 1 ms.
-   Per FRI cycle (p50, p99):
+   500 Hz control with a 2 ms FRI cycle (the paper) and at 1 kHz with 1 ms,
+   Python's cyclic GC frozen after the setup (``FrozenGc``). Per FRI cycle
+   (p50, p99, and the controller tick's maximum):
    - controller tick: the controller diagram's work for one status
      (``LcmControllerLoop``: advance to the status time, the tick's updates,
      the command publish);
@@ -56,6 +57,7 @@ def Loopback(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
         "misses": m["krc_misses"], "holds": m["bridge_holds"],
         "realtime_factor": m["realtime_factor"],
         "controller_tick_s": (m["controller_tick_p50_s"], m["controller_tick_p99_s"]),
+        "controller_tick_max_s": m["controller_tick_max_s"],
         "bridge_reply_s": (m["bridge_reply_latency_p50_s"], m["bridge_reply_latency_p99_s"]),
         "krc_round_trip_s": (m["krc_round_trip_p50_s"], m["krc_round_trip_p99_s"]),
     }
@@ -138,7 +140,7 @@ def main(argv=None) -> int:
                             Loopback(1000.0, 0.001, args.duration)],
                "bridge_alone": BridgeAlone(args.packets)}
     print(f"Short scenario, {args.duration:g} s simulated, lockstep loopback "
-          "(p50 / p99 per FRI cycle, ms; margin = cycle - p99)")
+          "(p50 / p99 per FRI cycle, ms; margin = cycle - p99, or - max)")
     for r in results["loopback"]:
         cycle_ms = 1000 * r["fri_cycle_s"]
         print(f"\n{r['rate_hz']:.0f} Hz control, {cycle_ms:g} ms FRI cycle: {r['cycles']} cycles, "
@@ -148,6 +150,8 @@ def main(argv=None) -> int:
                            ("krc_round_trip_s", "KRC UDP round trip")):
             margin = cycle_ms - 1000 * r[key][1]
             print(f"  {label:30s} {_ms(r[key])}   margin {margin:+7.3f}")
+        print(f"  {'controller tick max':30s} {1000 * r['controller_tick_max_s']:6.3f}   margin "
+              f"{cycle_ms - 1000 * r['controller_tick_max_s']:+7.3f}")
     b = results["bridge_alone"]
     print(f"\nbridge alone ({args.packets} packets, answered at once):")
     print(f"  {'in process (core)':30s} {_ms(b['core_reply_s'])}")

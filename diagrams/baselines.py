@@ -69,25 +69,27 @@ from grinding.control.opspace import (
 from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGenerator
 from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensation
 from grinding.diagrams.controller_parts import AddSafetySupervisor, GuardMeasurements
+from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import ContactCompliance, WallFacePose, WristToDiscFace
 
 
-def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory):
-    """The measurement side every controller shares, wired as in MakeController."""
+def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory, model):
+    """The measurement side every controller shares, wired as in MakeSmoothController."""
     period = 1.0 / scenario.control.rate_hz
     f = SimpleNamespace()
-    f.q = builder.AddNamedSystem("q_measured", PassThrough(7))
-    f.v = builder.AddNamedSystem("v_measured", PassThrough(7))
-    f.ft = builder.AddNamedSystem("ft_measured", PassThrough(6))
-    builder.ExportInput(f.q.get_input_port(), "joint_position_measured")
-    builder.ExportInput(f.v.get_input_port(), "joint_velocity_estimated")
-    builder.ExportInput(f.ft.get_input_port(), "ft_wrench_S")
-    f.raw = (f.q, f.v, f.ft)  # the safety supervisor's; the laws see the guards
-    f.q, f.v, f.ft = GuardMeasurements(builder, scenario, *f.raw)
+    raw = []
+    for name, size, port in (("q_measured", 7, "joint_position_measured"),
+                             ("v_measured", 7, "joint_velocity_estimated"),
+                             ("ft_measured", 6, "ft_wrench_S")):
+        through = builder.AddNamedSystem(name, PassThrough(size))
+        builder.ExportInput(through.get_input_port(), port)
+        raw.append(through.get_output_port())
+    f.raw = tuple(raw)  # the safety supervisor's; the laws see the guarded ones
+    f.q, f.v = GuardMeasurements(builder, scenario, raw[0], raw[1])
 
-    f.kin = builder.AddNamedSystem("kinematics", ArmKinematics(scenario))
-    builder.Connect(f.q.get_output_port(), f.kin.GetInputPort("q"))
-    builder.Connect(f.v.get_output_port(), f.kin.GetInputPort("v"))
+    f.kin = builder.AddNamedSystem("kinematics", ArmKinematics(model))
+    builder.Connect(f.q, f.kin.GetInputPort("q"))
+    builder.Connect(f.v, f.kin.GetInputPort("v"))
     f.traj = builder.AddNamedSystem(
         "trajectory", TrajectoryGenerator(path, scenario.control.rate_hz))
 
@@ -99,7 +101,7 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory)
     builder.Connect(noise.get_output_port(), f.dist.GetInputPort("noise"))
 
     f.force = builder.AddNamedSystem("normal_force", NormalForceEstimate(scenario))
-    builder.Connect(f.ft.get_output_port(), f.force.GetInputPort("wrench_S"))
+    builder.Connect(raw[2], f.force.GetInputPort("wrench_S"))
     builder.Connect(f.kin.GetOutputPort("R_WS"), f.force.GetInputPort("R_WS"))
     builder.Connect(f.kin.GetOutputPort("v_disc_W"), f.force.GetInputPort("v_disc_W"))
     f.filt = builder.AddNamedSystem("force_filter", WallForceFilter(
@@ -111,8 +113,8 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory)
         scenario.transition.contact_force_N, scenario.control.rate_hz))
     builder.Connect(f.filt.GetOutputPort("F_filtered"), f.switch.GetInputPort("F_normal"))
 
-    f.wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario))
-    builder.Connect(f.q.get_output_port(), f.wrist.GetInputPort("q"))
+    f.wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario, model))
+    builder.Connect(f.q, f.wrist.GetInputPort("q"))
     builder.Connect(f.kin.GetOutputPort("R_WB"), f.wrist.GetInputPort("R_WB"))
     f.wrist_tau = None
     if scenario.gains.wrist_moment_compensation:  # the wrist's additive torques, as smooth's
@@ -121,6 +123,7 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory)
         for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
             builder.Connect(f.kin.GetOutputPort(name), moment.GetInputPort(name))
         f.wrist_tau = moment.GetOutputPort("tau")
+    f.model = model
     return f
 
 
@@ -137,7 +140,7 @@ def _Finish(builder: DiagramBuilder, scenario: Scenario, f, tau, position, stiff
         builder.Connect(f.wrist_tau, total.get_input_port(1))
         tau = total.get_output_port()
     AddSafetySupervisor(
-        builder, scenario, f.raw,
+        builder, scenario, f.model, f.raw,
         {"F_normal": f.force.GetOutputPort("F_normal"),
          "F_filtered": f.filt.GetOutputPort("F_filtered"), "F_cmd": F_cmd, "F_d": F_d,
          "D_wall": f.dist.GetOutputPort("D_wall"), "t_impact": f.switch.GetOutputPort("t_impact"),
@@ -161,12 +164,14 @@ def _Finish(builder: DiagramBuilder, scenario: Scenario, f, tau, position, stiff
     return diagram
 
 
-def MakeHardSwitchController(scenario: Scenario, path: PathTrajectory | None = None) -> Diagram:
+def MakeHardSwitchController(scenario: Scenario, path: PathTrajectory | None = None,
+                             model: ArmModel | None = None) -> Diagram:
     """Hybrid position/force control whose S_f steps 0 -> 1 at the detected contact."""
     builder = DiagramBuilder()
-    path = MakePath(scenario) if path is None else path
+    model = ArmModel(scenario) if model is None else model
+    path = MakePath(scenario, model) if path is None else path
     g, task = scenario.gains, scenario.task
-    f = _FrontEnd(builder, scenario, path)
+    f = _FrontEnd(builder, scenario, path, model)
     pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
     for name in ("r_d", "r_d_dot", "r_d_ddot"):
         builder.Connect(f.traj.GetOutputPort(name), pos.GetInputPort(name))
@@ -181,9 +186,8 @@ def MakeHardSwitchController(scenario: Scenario, path: PathTrajectory | None = N
     builder.Connect(f.switch.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
     builder.Connect(f.filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
     builder.Connect(f.force.GetOutputPort("v_normal"), loop.GetInputPort("v_normal"))
-    combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario))
-    builder.Connect(f.q.get_output_port(), combiner.GetInputPort("q"))
-    builder.Connect(f.v.get_output_port(), combiner.GetInputPort("v"))
+    combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario, model))
+    builder.Connect(f.kin.GetOutputPort("dynamics"), combiner.GetInputPort("dynamics"))
     builder.Connect(pos.GetOutputPort("alpha_v"), combiner.GetInputPort("alpha_v"))
     builder.Connect(f.switch.GetOutputPort("S_f"), combiner.GetInputPort("S_f"))
     builder.Connect(loop.GetOutputPort("F_cmd"), combiner.GetInputPort("F_cmd"))
@@ -193,23 +197,24 @@ def MakeHardSwitchController(scenario: Scenario, path: PathTrajectory | None = N
                    loop.GetOutputPort("F_cmd"), "grinding_controller_hard_switch")
 
 
-def MakeImpedanceController(scenario: Scenario, path: PathTrajectory | None = None) -> Diagram:
+def MakeImpedanceController(scenario: Scenario, path: PathTrajectory | None = None,
+                            model: ArmModel | None = None) -> Diagram:
     """Constant-gain Cartesian impedance pressing with a setpoint behind the wall."""
     builder = DiagramBuilder()
-    path = MakePath(scenario) if path is None else path
+    model = ArmModel(scenario) if model is None else model
+    path = MakePath(scenario, model) if path is None else path
     b = scenario.baselines
     X_WP = WallFacePose(scenario.wall)
     n_W = X_WP.rotation().matrix()[:, 2]
-    f = _FrontEnd(builder, scenario, path)
+    f = _FrontEnd(builder, scenario, path, model)
     ref = builder.AddNamedSystem("wall_clamped_setpoint", WallClampedReference(
         X_WP.translation(), n_W, WristToDiscFace(scenario), b.impedance_stiffness_N_per_m,
         scenario.task.force_N, scenario.task.approach_overtravel_m, ContactCompliance(scenario)))
     builder.Connect(f.traj.GetOutputPort("r_d"), ref.GetInputPort("r_d"))
     builder.Connect(f.traj.GetOutputPort("r_d_dot"), ref.GetInputPort("r_d_dot"))
     imp = builder.AddNamedSystem("cartesian_impedance", CartesianImpedance(
-        scenario, n_W, b.impedance_stiffness_N_per_m, b.impedance_damping_Ns_per_m))
-    builder.Connect(f.q.get_output_port(), imp.GetInputPort("q"))
-    builder.Connect(f.v.get_output_port(), imp.GetInputPort("v"))
+        model, n_W, b.impedance_stiffness_N_per_m, b.impedance_damping_Ns_per_m))
+    builder.Connect(f.kin.GetOutputPort("dynamics"), imp.GetInputPort("dynamics"))
     builder.Connect(ref.GetOutputPort("r_ref"), imp.GetInputPort("r_ref"))
     builder.Connect(ref.GetOutputPort("r_ref_dot"), imp.GetInputPort("r_ref_dot"))
     builder.Connect(f.kin.GetOutputPort("p_wrist_W"), imp.GetInputPort("P_res"))
@@ -220,21 +225,23 @@ def MakeImpedanceController(scenario: Scenario, path: PathTrajectory | None = No
                    imp.GetOutputPort("F_cmd"), "grinding_controller_impedance")
 
 
-def MakeAdmittanceController(scenario: Scenario, path: PathTrajectory | None = None) -> Diagram:
+def MakeAdmittanceController(scenario: Scenario, path: PathTrajectory | None = None,
+                             model: ArmModel | None = None) -> Diagram:
     """Admittance on the wall normal over a position-controlled arm (joint setpoints by IK)."""
     builder = DiagramBuilder()
-    path = MakePath(scenario) if path is None else path
+    model = ArmModel(scenario) if model is None else model
+    path = MakePath(scenario, model) if path is None else path
     b, task = scenario.baselines, scenario.task
     rate = scenario.control.rate_hz
     n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
-    f = _FrontEnd(builder, scenario, path)
+    f = _FrontEnd(builder, scenario, path, model)
     adm = builder.AddNamedSystem("normal_admittance", NormalAdmittance(
         n_W, b.admittance_mass_kg, b.admittance_damping_Ns_per_m, task.force_N,
         task.ramp_time_s, task.initial_force_N, rate))
     builder.Connect(f.traj.GetOutputPort("r_d"), adm.GetInputPort("r_d"))
     builder.Connect(f.filt.GetOutputPort("F_filtered"), adm.GetInputPort("F_filtered"))
     builder.Connect(f.switch.GetOutputPort("t_impact"), adm.GetInputPort("t_impact"))
-    ik = builder.AddNamedSystem("inverse_kinematics", ResolvedRateIK(scenario, b.ik_damping_m,
+    ik = builder.AddNamedSystem("inverse_kinematics", ResolvedRateIK(model, b.ik_damping_m,
                                                                       rate))
     builder.Connect(adm.GetOutputPort("r_ref"), ik.GetInputPort("r_ref"))
 

@@ -4,17 +4,32 @@
 station's exported ports only (the same names the hardware interface
 exports), with the fault layers of ``grinding.cell.faults`` in between when
 asked, and logs ``LOGGED`` at the control rate. ``grinding.evaluation.run``
-runs it and writes its outputs.
+runs it and writes its outputs; :class:`RunMonitor` ends a run and reports
+its progress from the Simulator's monitor, so one ``AdvanceTo`` runs it.
+
+A closed loop by hand::
+
+    loop = BuildClosedLoop(scenario)
+    simulator = Simulator(loop.diagram)
+    InitializeContext(loop.diagram, simulator.get_mutable_context(), scenario)  # once
+    simulator.set_monitor(RunMonitor(loop, simulator.get_context(), scenario, end_s))
+    simulator.AdvanceTo(end_s)
+
+(``InitializeContext``: grinding.diagrams.station, the only call needed
+after building: the seed of every random source and the locked joint.)
 """
 
 from __future__ import annotations
 
+import math
+import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Meshcat
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, ZeroOrderHold
 
 from grinding.cell.faults import (
     CommandDelay,
@@ -23,9 +38,12 @@ from grinding.cell.faults import (
     MeasurementFaults,
 )
 from grinding.config import Scenario, ScenarioError
+from grinding.control.safety import Mode
 from grinding.control.trajectory import MakePath
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.station import MakeGrindingStation
+from grinding.framework.selectors import AddConcatenation, AddSelectors
+from grinding.model.arm_model import ArmModel
 
 COMMANDS = ("joint_position_command", "joint_torque_command", "joint_stiffness",
             "joint_damping")
@@ -56,8 +74,6 @@ def LoggedSignals(distance: str = "geometric") -> tuple:
 
 
 @dataclass
-
-@dataclass
 class ClosedLoop:
     """The closed-loop diagram and what a run needs to find in it."""
 
@@ -70,16 +86,57 @@ class ClosedLoop:
 
 
 
-def AddSignalLogger(builder: DiagramBuilder, systems: dict, logged: tuple, rate_hz: float):
+def AddSignalLogger(builder: DiagramBuilder, systems: dict, logged: tuple, rate_hz: float,
+                    sampled: tuple = ()):
     """Logs the ``logged`` (subsystem, port, size) signals, muxed, at ``rate_hz``.
 
-    ``systems`` maps the subsystem names of ``logged`` to the systems.
+    ``systems`` maps the subsystem names of ``logged`` to the systems. The
+    rows named in ``sampled`` ((subsystem, port) pairs: the controller's
+    outputs computed from its inputs at the tick) go through one C++
+    ZeroOrderHold that samples them at each tick, with the tick's own
+    calculation, so the log shows what the tick computed and the logger
+    makes no block compute anything again (a logger publishes before the
+    tick's updates, when those outputs would otherwise be computed once more
+    from the previous tick's state). The ZeroOrderHold's sample of tick k
+    is logged at tick k + 1, with the station's outputs of that time: both
+    come from the plant's state after its step at tick k. The first row (t
+    = 0) has no sample: read the log with :func:`ReadLog`.
     """
+    period = 1.0 / rate_hz
+    sampled = [(system, port) for system, port, _ in logged if (system, port) in set(sampled)]
+    ports = {}
+    if sampled:
+        joined = AddConcatenation(
+            builder, [systems[system].GetOutputPort(port) for system, port in sampled],
+            "log_sampled_inputs")
+        hold = builder.AddNamedSystem("log_sample", ZeroOrderHold(period, joined.size()))
+        builder.Connect(joined, hold.get_input_port())
+        slices = AddSelectors(builder, hold.get_output_port(), tuple(
+            (f"{system}/{port}", systems[system].GetOutputPort(port).size())
+            for system, port in sampled), name="log_sampled")
+        ports = {(system, port): slices[f"{system}/{port}"] for system, port in sampled}
     mux = builder.AddNamedSystem("log_mux", Multiplexer([size for _, _, size in logged]))
     for i, (system, port, _) in enumerate(logged):
-        builder.Connect(systems[system].GetOutputPort(port), mux.get_input_port(i))
-    return LogVectorOutput(mux.get_output_port(), builder, 1.0 / rate_hz)
+        source = ports.get((system, port)) or systems[system].GetOutputPort(port)
+        builder.Connect(source, mux.get_input_port(i))
+    return LogVectorOutput(mux.get_output_port(), builder, period)
 
+
+def FeedthroughRows(controller: Diagram, logged: tuple) -> tuple:
+    """The (subsystem, port) of the controller's logged outputs computed from its inputs."""
+    return tuple(("controller", port) for system, port, _ in logged
+                 if system == "controller"
+                 and controller.HasDirectFeedthrough(controller.GetOutputPort(port).get_index()))
+
+
+def ReadLog(logger, context, logged: tuple = LOGGED) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The logged signals by port name, and their times, from the first tick's sample on.
+
+    Drops the first row (t = 0): it holds no sample of the tick
+    (``AddSignalLogger``).
+    """
+    data = logger.FindLog(context)
+    return UnpackLog(data.data()[:, 1:], logged), data.sample_times()[1:]
 
 
 def _ConnectThrough(builder: DiagramBuilder, source, sink, names, layer=None) -> None:
@@ -108,6 +165,10 @@ def BuildClosedLoop(scenario: Scenario, *, meshcat: Meshcat | None = None,
     MeasurementFaults and ImageFault between the station and the controller,
     CommandDelay between the controller and the station, and the controller
     built from ControllerScenario (what a wrong calibration makes it believe).
+
+    After building, call ``grinding.diagrams.station.InitializeContext`` once
+    on the root context (``loop.diagram``), before the Simulator's Initialize
+    (the module docstring shows the whole loop).
     """
     if distance == "camera":
         if not scenario.camera.enabled:
@@ -116,10 +177,11 @@ def BuildClosedLoop(scenario: Scenario, *, meshcat: Meshcat | None = None,
     faults = tuple(faults)
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeGrindingStation(scenario, meshcat, faults))
-    path = MakePath(scenario)
     believed = ControllerScenario(scenario, faults)
+    model = ArmModel(believed)  # the controller's one arm model
+    path = MakePath(scenario, model)
     controller = builder.AddNamedSystem("controller", MakeController(
-        believed, controller=controller, path=path, distance=distance))
+        believed, controller=controller, path=path, distance=distance, model=model))
     if distance == "camera":
         image = station.GetOutputPort("camera_rgb")
         lost = next((f for f in faults if f.layer == "image"), None)
@@ -139,14 +201,91 @@ def BuildClosedLoop(scenario: Scenario, *, meshcat: Meshcat | None = None,
     _ConnectThrough(builder, station, controller, MEASUREMENTS, measurement_layer)
     logged = LoggedSignals(distance)
     logger = AddSignalLogger(builder, {"station": station, "controller": controller}, logged,
-                             scenario.control.rate_hz)
+                             scenario.control.rate_hz, FeedthroughRows(controller, logged))
     diagram = builder.Build()
     diagram.set_name("grinding_closed_loop")
     return ClosedLoop(diagram, station, controller, logger, path, logged)
 
 
 
+class RunMonitor:
+    """A Simulator monitor that ends a run and reports its progress, from one place.
+
+    Called after every step (``simulator.set_monitor(monitor)``): every
+    ``progress_every_s`` of simulated time it prints a progress bar on
+    ``stream`` (with ``progress``), and once the controller's supervisor has
+    tripped into hold or retract (``safety.enabled``), it ends the run
+    ``safety.stop_after_s`` after the trip (the safe state is recorded, then
+    the run stops; a supervisor that only records lets it go on). One
+    ``simulator.AdvanceTo(end_s)`` then runs the whole run; the simulator
+    stops at ``end_s`` or at that stop, whichever comes first.
+
+    Args:
+        controller: The controller diagram (its ``safety_status`` port).
+        root_context: The root context of the diagram holding it.
+        scenario: The scenario (``safety``).
+        end_s: The run's end [s] (for the progress bar).
+        progress: Print the bar.
+        stream: Where to print it.
+        label: The bar's prefix.
+
+    Attributes:
+        stopped_by_safety: Whether the safety stop ended the run.
+        wall_s: Wall time from the first call to the last [s].
+    """
+
+    def __init__(self, controller: Diagram, root_context, scenario: Scenario, end_s: float,
+                 progress: bool = True, stream=sys.stderr, label: str = "",
+                 progress_every_s: float = 0.25):
+        self._status = controller.GetOutputPort("safety_status")
+        self._context = controller.GetMyContextFromRoot(root_context)
+        self._act = scenario.safety.enabled
+        self._stop_after = scenario.safety.stop_after_s
+        self._end = end_s
+        self._progress = progress
+        self._stream = stream
+        self._label = label
+        self._every = progress_every_s
+        self._next = 0.0
+        self._start: float | None = None
+        self.stopped_by_safety = False
+        self.wall_s = 0.0
+
+    def __call__(self, context) -> EventStatus:
+        t = context.get_time()
+        now = time.perf_counter()
+        if self._start is None:
+            self._start = now
+        self.wall_s = now - self._start
+        if self._progress and t >= self._next:
+            self._next = t + self._every
+            self._Print(t)
+        if self._act:
+            mode, _, trip_time = self._status.Eval(self._context)[:3]
+            if mode >= Mode.RETRACT and t >= trip_time + self._stop_after - 1e-9:
+                self.stopped_by_safety = True
+                if self._progress:
+                    self._Print(t)
+                return EventStatus.ReachedTermination(
+                    None, f"safety stop {self._stop_after:g} s after the trip at {trip_time:g} s")
+        return EventStatus.DidNothing()
+
+    def Finish(self) -> None:
+        """Ends the progress bar's line (call after the run)."""
+        if self._progress:
+            print(file=self._stream)
+
+    def _Print(self, t: float) -> None:
+        width, end = 30, self._end
+        done = min(width, int(width * t / end)) if end > 0 and math.isfinite(end) else width
+        bar = "#" * done + "-" * (width - done)
+        rate = t / self.wall_s if self.wall_s > 0 else 0.0
+        print(f"\r{self._label}[{bar}] {t:6.2f}/{end:.2f} s sim, {rate:4.2f}x real time",
+              end="", file=self._stream, flush=True)
+
+
 def UnpackLog(data: np.ndarray, logged: tuple = LOGGED) -> dict[str, np.ndarray]:
+    """The rows of a logger's data (``logged``'s order) by port name (time along axis 0)."""
     out, row = {}, 0
     for _, port, size in logged:
         out[port] = data[row:row + size].T if size > 1 else data[row]

@@ -2,7 +2,9 @@
 
 ``MakeController(scenario, controller="smooth")`` is what a user calls; every
 controller exports the same ports (``grinding.diagrams.smooth_controller``'s
-module docstring lists them), so a station cannot tell them apart.
+module docstring lists them), so a station cannot tell them apart. It
+builds the controller's one arm model (``grinding.model.arm_model.ArmModel``)
+and passes it to every block that needs the arm's kinematics or dynamics.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from grinding.diagrams.baselines import (
     MakeImpedanceController,
 )
 from grinding.diagrams.smooth_controller import DISTANCE_SOURCES, MakeSmoothController
+from grinding.model.arm_model import ArmModel
 
 CONTROLLERS: dict[str, Callable[..., Diagram]] = {
     "smooth": MakeSmoothController,
@@ -32,7 +35,7 @@ assert tuple(CONTROLLERS) == CONTROLLER_NAMES
 
 def MakeController(scenario: Scenario, *, controller: str = "smooth",
                    path: PathTrajectory | None = None,
-                   distance: str = "geometric") -> Diagram:
+                   distance: str = "geometric", model: ArmModel | None = None) -> Diagram:
     """The controller diagram called ``controller`` (one of CONTROLLER_NAMES).
 
     Args:
@@ -42,6 +45,11 @@ def MakeController(scenario: Scenario, *, controller: str = "smooth",
         path: The wrist centre's path (default ``MakePath(scenario)``).
         distance: The source of D_wall, "geometric" or "camera" (the smooth
             controller only; the controller then takes ``camera_rgb``).
+        model: The controller's arm model (default: one built here, once).
+
+    After building: the controller's only random source is the geometric
+    distance's noise; one ``SetRandomContext`` of the root diagram seeds it
+    (``grinding.diagrams.station.InitializeContext``).
 
     Raises:
         ScenarioError: An unknown controller or distance, or the camera with
@@ -52,9 +60,10 @@ def MakeController(scenario: Scenario, *, controller: str = "smooth",
                             f"(known: {', '.join(CONTROLLER_NAMES)})")
     if distance not in DISTANCE_SOURCES:
         raise ScenarioError(f"distance must be one of {DISTANCE_SOURCES}, got '{distance}'")
-    if controller == "smooth":
-        return MakeSmoothController(scenario, path, distance=distance)
-    if distance != "geometric":
+    if controller != "smooth" and distance != "geometric":
         raise ScenarioError(f"the camera distance drives the smooth controller only, "
                             f"not '{controller}'")
-    return CONTROLLERS[controller](scenario, path)
+    model = ArmModel(scenario) if model is None else model
+    if controller == "smooth":
+        return MakeSmoothController(scenario, path, distance=distance, model=model)
+    return CONTROLLERS[controller](scenario, path, model=model)

@@ -1,55 +1,50 @@
-"""The plumbing every controller diagram shares: seeding, measurement guards, the supervisor.
+"""The plumbing every controller diagram shares: the measurement guard, the supervisor.
 
 The paper's controller (``grinding.diagrams.smooth_controller``) and the
 baselines (``grinding.diagrams.baselines``) take their measurements through
-the same guards and send their commands through the same safety supervisor.
+the same guard and send their commands through the same safety supervisor.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common import RandomGenerator
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from grinding.config import Scenario
 from grinding.control.safety import COMMAND_PORTS, FiniteGuard, SafetySupervisor
+from grinding.framework.selectors import AddSelectors
+from grinding.model.arm_model import ArmModel
 
 
-def SeedController(controller: Diagram, root_context, scenario: Scenario) -> None:
-    """Seeds the controller's random sources in ``root_context`` from the scenario.
+def GuardMeasurements(builder: DiagramBuilder, scenario: Scenario, q: OutputPort,
+                      v: OutputPort) -> tuple[OutputPort, OutputPort]:
+    """q and v through one FiniteGuard (their last finite values); returns the guarded ports.
 
-    The geometric distance's noise (if the controller has one) gets the seed
-    ``ft_sensor.seed + 1``, so a run is repeatable and its noise independent of
-    the F/T sensor's.
+    One guard for both, at the control rate (one Python callback per tick):
+    a tick where either is not finite holds both, as the supervisor's last
+    valid state does; before any finite measurement, the initial pose at
+    rest. The F/T wrench, sampled faster, is guarded by the block that reads
+    it (``grinding.control.force_sensing.WallForceEstimate``).
     """
-    if controller.HasSubsystemNamed("distance_noise"):
-        noise = controller.GetSubsystemByName("distance_noise")
-        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(root_context),
-                               RandomGenerator(scenario.ft_sensor.seed + 1))
+    initial = np.concatenate([np.radians(scenario.robot.initial_q_deg), np.zeros(7)])
+    guard = builder.AddNamedSystem("measurement_guard", FiniteGuard(
+        14, scenario.control.rate_hz, initial, inputs=(("q", 7), ("v", 7))))
+    builder.Connect(q, guard.GetInputPort("q"))
+    builder.Connect(v, guard.GetInputPort("v"))
+    ports = AddSelectors(builder, guard.get_output_port(), (("q", 7), ("v", 7)),
+                         name="guarded")
+    return ports["q"], ports["v"]
 
 
-def GuardMeasurements(builder: DiagramBuilder, scenario: Scenario, q, v, ft):
-    """FiniteGuards after the measurement PassThroughs; returns the guards (q, v, ft)."""
-    rate = scenario.control.rate_hz
-    guards = []
-    for raw, name, size, rate_hz, initial in (
-            (q, "q_guard", 7, rate, np.radians(scenario.robot.initial_q_deg)),
-            (v, "v_guard", 7, rate, None),
-            (ft, "ft_guard", 6, scenario.ft_sensor.rate_hz, None)):
-        guard = builder.AddNamedSystem(name, FiniteGuard(size, rate_hz, initial))
-        builder.Connect(raw.get_output_port(), guard.get_input_port())
-        guards.append(guard)
-    return tuple(guards)
-
-
-def AddSafetySupervisor(builder: DiagramBuilder, scenario: Scenario, raw, signals: dict,
-                        commands: dict, reapproach: bool, approach_stop=None):
+def AddSafetySupervisor(builder: DiagramBuilder, scenario: Scenario, model: ArmModel, raw,
+                        signals: dict, commands: dict, reapproach: bool, approach_stop=None):
     """The SafetySupervisor at the end of a controller; exports the commands it sends.
 
     Args:
         builder: The controller's builder.
         scenario: The scenario (limits, hold impedance).
-        raw: The (q, v, ft) PassThroughs of the raw measurements.
+        model: The controller's arm model.
+        raw: The output ports of the raw measurements (q, v, ft).
         signals: Output ports for F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact,
             t_contact.
         commands: The laws' raw output ports for position_command,
@@ -62,10 +57,11 @@ def AddSafetySupervisor(builder: DiagramBuilder, scenario: Scenario, raw, signal
         The supervisor; the four commands (in the order torque, position,
         stiffness, damping) and ``safety_status`` are exported.
     """
-    sup = builder.AddNamedSystem("safety", SafetySupervisor(scenario, reapproach=reapproach))
-    for system, name in zip(raw, ("joint_position_measured", "joint_velocity_estimated",
-                                  "ft_wrench_S"), strict=True):
-        builder.Connect(system.get_output_port(), sup.GetInputPort(name))
+    sup = builder.AddNamedSystem("safety", SafetySupervisor(scenario, model,
+                                                            reapproach=reapproach))
+    for port, name in zip(raw, ("joint_position_measured", "joint_velocity_estimated",
+                                "ft_wrench_S"), strict=True):
+        builder.Connect(port, sup.GetInputPort(name))
     for name, port in {**signals, **commands}.items():
         builder.Connect(port, sup.GetInputPort(name))
     if approach_stop is not None:

@@ -10,7 +10,9 @@ memq by default), so each status is answered by the command computed from
 it. The KRC steps in lockstep with the answers (``grinding.hardware.simulated_krc``)
 and is the bridge's clock for packet gaps, so the run is deterministic and
 independent of the machine's speed; its wall time shows what the chain
-costs. ``grinding.evaluation.hardware_runs.RunHardwareLoopback`` runs it and
+costs. The controller's monitor reports the progress and ends the run (the
+path's end, or the safety stop after a trip), and the KRC stops with it.
+``grinding.evaluation.hardware_runs.RunHardwareLoopback`` runs it and
 writes its outputs.
 """
 
@@ -26,7 +28,7 @@ from pydrake.lcm import DrakeLcm
 from grinding.config import Scenario, ValidateScenario
 from grinding.diagrams.closed_loop import LOGGED
 from grinding.diagrams.lcm_loop import LcmControllerLoop
-from grinding.diagrams.station import InitializeStationContext, MakeGrindingStation
+from grinding.diagrams.station import InitializeContext, MakeGrindingStation
 from grinding.hardware.fri_bridge import BridgeConfig, FriBridgeCore, FriBridgeUdp
 from grinding.hardware.simulated_krc import SimulatedKrc
 
@@ -58,31 +60,35 @@ class HardwareLoopback:
     """
 
     def __init__(self, scenario: Scenario, meshcat: Meshcat | None = None,
-                 duration_s: float | None = None, controller: str = "smooth"):
+                 duration_s: float | None = None, controller: str = "smooth",
+                 progress: bool = False):
         scenario = copy.deepcopy(scenario)
         scenario.hardware.interface = "lcm"
         ValidateScenario(scenario)
         self.scenario = scenario
         self.lcm = DrakeLcm(scenario.hardware.lcm_url)
-        self.runner = LcmControllerLoop(scenario, self.lcm, duration_s, controller)
+        self.runner = LcmControllerLoop(scenario, self.lcm, duration_s, controller,
+                                        progress=progress)
         # The bridge's clock is the KRC's simulated time.
         self.core = FriBridgeCore(BridgeConfig.FromScenario(scenario), self.lcm,
                                   clock=lambda: self.krc.time_s)
         self.udp = FriBridgeUdp(self.core, "127.0.0.1", 0, silence_timeout_s=1.0)
         self.krc = SimulatedKrc(
             scenario, self.udp.address, MakeGrindingStation(scenario, meshcat),
-            lambda station, context: InitializeStationContext(station, context, scenario),
+            lambda station, context: InitializeContext(station, context, scenario),
             logged=KRC_LOGGED)
         self.bridge_error: str | None = None
 
-    def Run(self, progress: bool = True) -> tuple[str | None, float]:
+    def Run(self) -> tuple[str | None, float]:
         """Runs the chain to the controller's end; returns (failure, wall time [s]).
 
-        The failure is the first of: the simulation diverging, the bridge's
-        thread failing, the controller's, the KRC's, the bridge's hold reason
-        (None if none). The sockets are closed afterwards.
+        The KRC stops when the controller does (its end, or its safety stop)
+        or the bridge's thread fails. The failure is the first of: the
+        simulation diverging, the bridge's thread failing, the controller's,
+        the KRC's, the bridge's hold reason (None if none). The sockets are
+        closed afterwards.
         """
-        stop = threading.Event()
+        stop = self.runner.finished
 
         def serve() -> None:
             try:
@@ -96,7 +102,7 @@ class HardwareLoopback:
         thread.start()
         failure = None
         try:
-            self.krc.Run(self.runner.end_s, progress=progress, stop=stop)
+            self.krc.Run(self.runner.end_s, stop=stop)
         except RuntimeError as e:  # a diverging simulation: keep what was logged
             failure = str(e).splitlines()[0]
         finally:

@@ -21,15 +21,33 @@ GeometricWallDistance or CameraWallDistance; ForceLoop (Eq. 7, 13) <- WallForceF
 (the moving average of the wall force, normal and lateral) <- NormalForceEstimate;
 WristImpedance (Eq. 14); SafetySupervisor (grinding.control.safety) last: the laws'
 commands and the raw measurements in, the commands sent out. The laws
-see the measurements through FiniteGuards (the last finite value), so a NaN
-never reaches them; the supervisor sees them raw and holds.
+see q and v through one FiniteGuard (the last finite value) and the F/T
+wrench through NormalForceEstimate's own guard, so a NaN never reaches them;
+the supervisor sees them raw and holds.
+
+One arm model (``grinding.model.arm_model.ArmModel``) serves the whole
+controller, and ArmKinematics computes the arm's kinematics and dynamics
+once per tick for every block. Each block runs at most one Python callback
+per tick of its rate (the F/T path at the sensor's, the rest at the
+control rate); the position loop, the force filter, the selections and the
+memories are Drake's C++ blocks.
+
+Latency: every block between the measurement inputs and the supervisor
+answers the tick's inputs at once, so q, v and the F/T sample of a control
+tick all reach the commands the supervisor samples at that tick (zero
+control periods added; the commands are then held to the next tick).
+
+After building: nothing to set but the seed of the diagram it is part of
+(its geometric distance's noise is a RandomSource): one
+``SetRandomContext`` of the root diagram, which
+``grinding.diagrams.station.InitializeContext`` does.
 """
 
 from __future__ import annotations
 
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder, PassThrough, RandomSource
+from pydrake.systems.primitives import Adder, PassThrough, RandomSource, Saturation
 
 from grinding.config import Scenario, ScenarioError
 from grinding.control.force_loop import ForceLoop
@@ -43,6 +61,7 @@ from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGene
 from grinding.control.transition import TransitionSelector
 from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensation
 from grinding.diagrams.controller_parts import AddSafetySupervisor, GuardMeasurements
+from grinding.model.arm_model import ArmModel
 from grinding.perception.camera_calibration import CameraCalibrationFor
 from grinding.perception.camera_distance import CameraWallDistance
 
@@ -53,7 +72,7 @@ CAMERA_OUTPUTS = ("D_cam", "distance_valid", "measurement_age_s", "marker_lost_f
 
 
 def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
-                   distance: str = "geometric") -> Diagram:
+                        distance: str = "geometric", model: ArmModel | None = None) -> Diagram:
     """Builds the controller diagram for ``scenario`` (ports in the module doc).
 
     Args:
@@ -64,6 +83,8 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
             ``camera_rgb`` input image, grinding.perception.camera_distance; adds the
             outputs D_cam, distance_valid, measurement_age_s,
             marker_lost_frames, stop_approach).
+        model: The controller's arm model (default: one built here, the one
+            every block gets).
     """
     if distance not in DISTANCE_SOURCES:
         raise ScenarioError(f"distance must be one of {DISTANCE_SOURCES}, got '{distance}'")
@@ -72,21 +93,22 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     period = 1.0 / rate
     g = scenario.gains
     task = scenario.task
-    path = MakePath(scenario) if path is None else path
+    model = ArmModel(scenario) if model is None else model
+    path = MakePath(scenario, model) if path is None else path
 
     # One exported port per measurement, fanned out to the blocks that use it.
-    q = builder.AddNamedSystem("q_measured", PassThrough(7))
-    v = builder.AddNamedSystem("v_measured", PassThrough(7))
-    ft = builder.AddNamedSystem("ft_measured", PassThrough(6))
-    builder.ExportInput(q.get_input_port(), "joint_position_measured")
-    builder.ExportInput(v.get_input_port(), "joint_velocity_estimated")
-    builder.ExportInput(ft.get_input_port(), "ft_wrench_S")
-    raw = (q, v, ft)
-    q, v, ft = GuardMeasurements(builder, scenario, *raw)
+    raw = []
+    for name, size, port in (("q_measured", 7, "joint_position_measured"),
+                             ("v_measured", 7, "joint_velocity_estimated"),
+                             ("ft_measured", 6, "ft_wrench_S")):
+        through = builder.AddNamedSystem(name, PassThrough(size))
+        builder.ExportInput(through.get_input_port(), port)
+        raw.append(through.get_output_port())
+    q, v = GuardMeasurements(builder, scenario, raw[0], raw[1])
 
-    kin = builder.AddNamedSystem("kinematics", ArmKinematics(scenario))
-    builder.Connect(q.get_output_port(), kin.GetInputPort("q"))
-    builder.Connect(v.get_output_port(), kin.GetInputPort("v"))
+    kin = builder.AddNamedSystem("kinematics", ArmKinematics(model))
+    builder.Connect(q, kin.GetInputPort("q"))
+    builder.Connect(v, kin.GetInputPort("v"))
 
     traj = builder.AddNamedSystem("trajectory", TrajectoryGenerator(path, rate, hold_input=True))
     pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
@@ -95,6 +117,9 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(kin.GetOutputPort("p_wrist_W"), pos.GetInputPort("P_res"))
     builder.Connect(kin.GetOutputPort("v_wrist_W"), pos.GetInputPort("V_res"))
 
+    tr = scenario.transition
+    selector = builder.AddNamedSystem("transition", TransitionSelector(
+        tr.S_f_final, tr.D_final_m, tr.D_initial_m, tr.contact_force_N, rate, reset_input=True))
     if distance == "camera":
         dist = builder.AddNamedSystem("wall_distance", CameraWallDistance(
             scenario, CameraCalibrationFor(scenario.camera)))
@@ -102,6 +127,9 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
         builder.Connect(kin.GetOutputPort("p_disc_W"), dist.GetInputPort("p_disc_W"))
         # The tool frame T is welded to S without rotation: R_WT = R_WS.
         builder.Connect(kin.GetOutputPort("R_WS"), dist.GetInputPort("R_WT"))
+        builder.Connect(selector.GetOutputPort("t_impact"), dist.GetInputPort("t_impact"))
+        for port in CAMERA_OUTPUTS:
+            builder.ExportOutput(dist.GetOutputPort(port), port)
     else:
         noise = builder.AddNamedSystem(
             "distance_noise", RandomSource(RandomDistribution.kGaussian, 1, period))
@@ -109,20 +137,12 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
         builder.Connect(kin.GetOutputPort("p_disc_W"), dist.GetInputPort("p_disc_W"))
         builder.Connect(kin.GetOutputPort("tool_axis_W"), dist.GetInputPort("tool_axis_W"))
         builder.Connect(noise.get_output_port(), dist.GetInputPort("noise"))
+    builder.Connect(dist.GetOutputPort("D_wall"), selector.GetInputPort("D_wall"))
 
     force = builder.AddNamedSystem("normal_force", NormalForceEstimate(scenario))
-    builder.Connect(ft.get_output_port(), force.GetInputPort("wrench_S"))
+    builder.Connect(raw[2], force.GetInputPort("wrench_S"))
     builder.Connect(kin.GetOutputPort("R_WS"), force.GetInputPort("R_WS"))
     builder.Connect(kin.GetOutputPort("v_disc_W"), force.GetInputPort("v_disc_W"))
-
-    tr = scenario.transition
-    selector = builder.AddNamedSystem("transition", TransitionSelector(
-        tr.S_f_final, tr.D_final_m, tr.D_initial_m, tr.contact_force_N, rate, reset_input=True))
-    builder.Connect(dist.GetOutputPort("D_wall"), selector.GetInputPort("D_wall"))
-    if distance == "camera":
-        builder.Connect(selector.GetOutputPort("t_impact"), dist.GetInputPort("t_impact"))
-        for port in CAMERA_OUTPUTS:
-            builder.ExportOutput(dist.GetOutputPort(port), port)
 
     filt = builder.AddNamedSystem("force_filter", WallForceFilter(
         scenario, g.filter_samples, scenario.ft_sensor.rate_hz))
@@ -137,15 +157,14 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
     builder.Connect(force.GetOutputPort("v_normal"), loop.GetInputPort("v_normal"))
 
-    combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario))
-    builder.Connect(q.get_output_port(), combiner.GetInputPort("q"))
-    builder.Connect(v.get_output_port(), combiner.GetInputPort("v"))
+    combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario, model))
+    builder.Connect(kin.GetOutputPort("dynamics"), combiner.GetInputPort("dynamics"))
     builder.Connect(pos.GetOutputPort("alpha_v"), combiner.GetInputPort("alpha_v"))
     builder.Connect(selector.GetOutputPort("S_f"), combiner.GetInputPort("S_f"))
     builder.Connect(loop.GetOutputPort("F_cmd"), combiner.GetInputPort("F_cmd"))
 
-    wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario))
-    builder.Connect(q.get_output_port(), wrist.GetInputPort("q"))
+    wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario, model))
+    builder.Connect(q, wrist.GetInputPort("q"))
     builder.Connect(kin.GetOutputPort("R_WB"), wrist.GetInputPort("R_WB"))
 
     tau = combiner.GetOutputPort("tau")
@@ -161,8 +180,9 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
 
     # The commands are sent once per control period and held in between, by
     # the safety supervisor, which replaces them on a trip.
+    stop = dist.GetOutputPort("stop_approach") if distance == "camera" else None
     safety = AddSafetySupervisor(
-        builder, scenario, raw,
+        builder, scenario, model, raw,
         {"F_normal": force.GetOutputPort("F_normal"),
          "F_filtered": filt.GetOutputPort("F_filtered"), "F_cmd": loop.GetOutputPort("F_cmd"),
          "F_d": loop.GetOutputPort("F_d"), "D_wall": dist.GetOutputPort("D_wall"),
@@ -170,9 +190,18 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
          "t_contact": selector.GetOutputPort("t_contact")},
         {"position_command": wrist.GetOutputPort("position_command"), "torque_command": tau,
          "stiffness": wrist.GetOutputPort("stiffness"), "damping": wrist.GetOutputPort("damping")},
-        reapproach=True,
-        approach_stop=dist.GetOutputPort("stop_approach") if distance == "camera" else None)
-    builder.Connect(safety.GetOutputPort("hold_path"), traj.GetInputPort("hold"))
+        reapproach=True, approach_stop=stop)
+    hold = safety.GetOutputPort("hold_path")
+    if stop is not None:
+        # The camera's stop reaches the path on its own tick: max(hold, stop)
+        # of two 0/1 signals, in C++.
+        either = builder.AddNamedSystem("hold_or_stop", Adder(2, 1))
+        builder.Connect(hold, either.get_input_port(0))
+        builder.Connect(stop, either.get_input_port(1))
+        clip = builder.AddNamedSystem("hold_path", Saturation([0.0], [1.0]))
+        builder.Connect(either.get_output_port(), clip.get_input_port())
+        hold = clip.get_output_port()
+    builder.Connect(hold, traj.GetInputPort("hold"))
     builder.Connect(safety.GetOutputPort("reset_transition"), selector.GetInputPort("reset"))
 
     for system, port in ((traj, "r_d"), (traj, "r_d_dot"), (traj, "segment"),

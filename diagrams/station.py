@@ -30,7 +30,7 @@ controller (the hardware interface has none of them):
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common import RandomDistribution
+from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.geometry import (
     Meshcat,
     MeshcatVisualizer,
@@ -39,7 +39,7 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
-from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, RandomSource
 
@@ -50,7 +50,7 @@ from grinding.cell.ft_sensor import ForceTorqueSensor
 from grinding.cell.kuka_driver import EmulatedKukaDriver
 from grinding.cell.process_force import CONTACT_TRUTH_LAYOUT, GrindingProcess
 from grinding.config import Scenario, ScenarioError
-from grinding.control.selectors import AddSelectors
+from grinding.framework.selectors import AddSelectors
 from grinding.model.cell_model import (
     ARM_JOINTS,
     AddArmAndTool,
@@ -84,7 +84,9 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
 
     Returns:
         The station diagram, named "grinding_station", with the ports listed in
-        this module's docstring. Its plant is the subsystem "plant".
+        this module's docstring. Its plant is the subsystem "plant". After
+        building the diagram that holds it, call :func:`InitializeContext`
+        once, before simulating.
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
@@ -107,7 +109,8 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
 
     # The KUKA controller's joint-impedance law, with its own dynamic model.
     model, _ = MakeArmModel(scenario, with_tool=scenario.driver.compensate_tool_load)
-    driver = builder.AddNamedSystem("kuka_driver", EmulatedKukaDriver(model, limits["effort"]))
+    driver = builder.AddNamedSystem("kuka_driver", EmulatedKukaDriver(
+        model, limits["effort"], scenario.driver.dynamics))
     builder.Connect(plant.get_state_output_port(arm), driver.GetInputPort("state"))
     builder.Connect(driver.GetOutputPort("actuation"), plant.get_actuation_input_port(arm))
     for port, name in (("position_command", "joint_position_command"),
@@ -190,25 +193,40 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
     return diagram
 
 
-def InitializeStationContext(station: Diagram, root_context, scenario: Scenario) -> None:
-    """Applies what a default context cannot hold: the F/T noise seed and the weld.
+def InitializeContext(system: Diagram, root_context, scenario: Scenario) -> None:
+    """Sets what a default context cannot hold, once, after building: the seed and the lock.
+
+    The one call a closed loop needs after building (``BuildClosedLoop``,
+    ``MakeStation``, ``MakeController`` and the LCM loop say so), before the
+    Simulator's ``Initialize``: one ``SetRandomContext`` of ``system`` (the
+    root diagram, or any diagram in it) from ``scenario.seed``, which seeds
+    every random source in it (the F/T noise, the geometric distance's noise)
+    from one generator, then, with ``robot.lock_mode: weld``, the locked joint
+    of every simulated plant in it (SetRandomContext resets the parameters
+    the lock lives in, so it comes second).
 
     Args:
-        station: From :func:`MakeGrindingStation`.
-        root_context: The root context of the diagram holding the station (the
-            station's own context when it is the root).
-        scenario: The scenario the station was built from.
+        system: The diagram to initialize (the root diagram, or a subsystem).
+        root_context: The root context of the diagram holding ``system``.
+        scenario: The scenario it was built from.
     """
-    context = root_context
-    from pydrake.common import RandomGenerator
+    context = system.GetMyMutableContextFromRoot(root_context)
+    system.SetRandomContext(context, RandomGenerator(scenario.seed))
+    if scenario.robot.lock_mode != "weld":
+        return
+    name = ARM_JOINTS[scenario.robot.locked_joint - 1]
+    for plant in _Plants(system):
+        plant.GetJointByName(name).Lock(plant.GetMyMutableContextFromRoot(root_context))
 
-    noise = station.GetSubsystemByName("ft_noise")
-    noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
-                           RandomGenerator(scenario.ft_sensor.seed))
-    if scenario.robot.lock_mode == "weld":
-        plant = station.GetSubsystemByName("plant")
-        joint = plant.GetJointByName(ARM_JOINTS[scenario.robot.locked_joint - 1])
-        joint.Lock(plant.GetMyMutableContextFromRoot(context))
+
+def _Plants(system) -> list[MultibodyPlant]:
+    """The MultibodyPlants inside ``system`` (the simulated cells'; a controller's model is not
+    a subsystem)."""
+    if isinstance(system, MultibodyPlant):
+        return [system]
+    if isinstance(system, Diagram):
+        return [p for sub in system.GetSystems() for p in _Plants(sub)]
+    return []
 
 
 def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, lcm=None,
@@ -216,10 +234,11 @@ def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, lcm=None,
     """The station the controller talks to: the simulated cell or the LCM interface.
 
     ``hardware.interface`` chooses: "simulation" builds
-    :func:`MakeGrindingStation` (then call :func:`InitializeStationContext`
-    on the root context before simulating), "lcm" the LCM interface to a real
-    arm (``grinding.diagrams.lcm_station``). Both export the same
-    controller-facing ports.
+    :func:`MakeGrindingStation`, "lcm" the LCM interface to a real arm
+    (``grinding.diagrams.lcm_station``). Both export the same
+    controller-facing ports. After building the diagram that holds it, call
+    :func:`InitializeContext` once on its root context, before simulating
+    (the seed of the F/T noise, the locked joint).
 
     Args:
         scenario: A validated scenario.

@@ -2,8 +2,10 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder
 
 from grinding.config import LoadScenario
+from grinding.control.opspace import ArmKinematics
 from grinding.model.kinematics import SolveToolOnWall
 
 QUIET = ("camera.enabled=false", "ft_sensor.force_noise_std_N=0",
@@ -26,3 +28,24 @@ def contact_pose(scenario, p_P=None):
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+def WithArmKinematics(model, dut):
+    """``dut`` (a block with a ``dynamics`` input) fed by ArmKinematics of q and v.
+
+    The diagram's inputs are q, v and dut's other inputs, its outputs dut's:
+    the block evaluated on the arm's dynamics as the controller computes them.
+    """
+    builder = DiagramBuilder()
+    kin = builder.AddNamedSystem("kinematics", ArmKinematics(model))
+    block = builder.AddNamedSystem("dut", dut)
+    builder.Connect(kin.GetOutputPort("dynamics"), block.GetInputPort("dynamics"))
+    builder.ExportInput(kin.GetInputPort("q"), "q")
+    builder.ExportInput(kin.GetInputPort("v"), "v")
+    for i in range(block.num_input_ports()):
+        port = block.get_input_port(i)
+        if port.get_name() != "dynamics":
+            builder.ExportInput(port, port.get_name())
+    for i in range(block.num_output_ports()):
+        builder.ExportOutput(block.get_output_port(i), block.get_output_port(i).get_name())
+    return builder.Build()

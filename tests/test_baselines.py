@@ -11,7 +11,7 @@ import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 
-from conftest import contact_pose, quiet_scenario
+from conftest import WithArmKinematics, contact_pose, quiet_scenario
 from grinding.config import LoadScenario, ScenarioError
 from grinding.control.baselines import (
     CONTROLLER_NAMES,
@@ -26,6 +26,7 @@ from grinding.control.baselines import (
     WallClampedSetpoint,
 )
 from grinding.control.opspace import POSITIONING_JOINTS
+from grinding.model.arm_model import ArmModel
 from grinding.diagrams.controller import CONTROLLERS, MakeController
 from grinding.evaluation.bench import NearWallOverrides
 from grinding.evaluation.run import RunScenario
@@ -175,7 +176,7 @@ def test_resolved_rate_ik_converges_to_the_reference():
     plant.SetPositions(context, q_target)
     p_target = plant.CalcRelativeTransform(
         context, plant.world_frame(), h.wrist_frame).translation()
-    dut = ResolvedRateIK(s, 0.001, 500.0)
+    dut = ResolvedRateIK(ArmModel(s), 0.001, 500.0)
     dut_context = dut.CreateDefaultContext()
     dut.get_input_port().FixValue(dut_context, p_target)
     _advance(dut, dut_context, 0.02)
@@ -187,7 +188,8 @@ def test_cartesian_impedance_torque():
     s = quiet_scenario(name="Short")
     n = WallFacePose(s.wall).rotation().matrix()[:, 2]
     K, D = 12000.0, 720.0
-    dut = CartesianImpedance(s, n, K, D)
+    model = ArmModel(s)
+    dut = WithArmKinematics(model, CartesianImpedance(model, n, K, D))
     context = dut.CreateDefaultContext()
     q = contact_pose(s)
     plant, h = MakeArmModel(s)

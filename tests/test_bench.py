@@ -16,10 +16,10 @@ from conftest import quiet_scenario
 from grinding.apps.bench import main
 from grinding.control.baselines import CONTROLLER_NAMES
 from grinding.control.trajectory import SmoothTrapezoid
+from grinding.framework.timing import CallbackTimes, Timed
 from grinding.evaluation.bench import (
     QUALITY_COLUMNS,
     BrakingDistance,
-    CallbackTimer,
     ContactQuality,
     OverheadRatio,
     SweepOverrides,
@@ -105,7 +105,7 @@ class _Sleeper(LeafSystem):
     def __init__(self, seconds, inner=None):
         super().__init__()
         self._seconds, self._inner = seconds, inner
-        self.DeclareVectorOutputPort("y", 1, self._calc, prerequisites_of_calc={
+        self.DeclareVectorOutputPort("y", 1, Timed(self, self._calc), prerequisites_of_calc={
             self.time_ticket()})
 
     def _calc(self, context, out):
@@ -118,19 +118,37 @@ class _Sleeper(LeafSystem):
         out.SetAtIndex(0, 1.0)
 
 
-def test_callback_timer_groups_and_excludes_nested_callbacks():
-    timer = CallbackTimer()
-    inner = timer._Patched("station", lambda: _Sleeper(0.02))
-    inner_context = inner.CreateDefaultContext()
-    outer = timer._Patched("controller", lambda: _Sleeper(0.01, (inner, inner_context)))
-    untimed = _Sleeper(0.01)  # built outside: not wrapped
-    assert LeafSystem.DeclareVectorOutputPort.__name__ != "declare"  # restored
+class _StationSleeper(_Sleeper):
+    """The same, as a block of the station's layer (keyed "station:")."""
+
+
+_StationSleeper.__module__ = "grinding.cell.test_only"
+
+
+def test_callback_times_group_and_exclude_nested_callbacks():
+    times = CallbackTimes()
+    with times:
+        inner = _StationSleeper(0.02)
+        outer = _Sleeper(0.01, (inner, inner.CreateDefaultContext()))
+    untimed = _Sleeper(0.01)  # built outside the recording: not wrapped
     outer.get_output_port().Eval(outer.CreateDefaultContext())
     untimed.get_output_port().Eval(untimed.CreateDefaultContext())
-    assert 0.02 <= timer.GroupTotal("station") < 0.03
-    assert 0.01 <= timer.GroupTotal("controller") < 0.018  # the nested 20 ms excluded
-    assert timer.GroupCalls("controller") == 1 and timer.GroupCalls("station") == 1
-    assert set(timer.totals) == {"controller:_Sleeper", "station:_Sleeper"}  # keyed by block
+    assert 0.02 <= times.GroupTotal("station") < 0.03
+    assert 0.01 <= times.GroupTotal("controller") < 0.018  # the nested 20 ms excluded
+    assert times.GroupCalls("controller") == 1 and times.GroupCalls("station") == 1
+    assert set(times.totals) == {"controller:_Sleeper", "station:_StationSleeper"}
+    # Outside a recording the hook hands back the callback itself: nothing is paid.
+    block = _Sleeper(0.0)
+    assert Timed(block, block._calc) == block._calc
+    # Counting only (no clock).
+    counts = CallbackTimes(clock=None)
+    with counts:
+        counted = _Sleeper(0.0)
+    context = counted.CreateDefaultContext()
+    for t in (0.0, 0.1, 0.2):
+        context.SetTime(t)
+        counted.get_output_port().Eval(context)
+    assert counts.calls["controller:_Sleeper"] == 3 and counts.GroupTotal("controller") == 0.0
 
 
 @pytest.fixture(scope="module")
@@ -148,7 +166,7 @@ def test_quick_bench_writes_well_formed_results(quick):
         for key, _, _ in QUALITY_COLUMNS:
             assert key in r, key
         assert r["completed"] in (True, False)
-    assert {t["target"] for t in results["targets"]} and len(results["targets"]) == 5
+    assert {t["target"] for t in results["targets"]} and len(results["targets"]) == 8
     cost = results["cost"]
     for key in ("realtime_factor", "realtime_factor_free", "wall_time_s"):
         assert cost["default"][key] is None or cost["default"][key] > 0
@@ -160,6 +178,9 @@ def test_quick_bench_writes_well_formed_results(quick):
     assert ticks["isolated"]["n"] > 0
     blocks = ticks["blocks_us_per_period"]
     assert {"controller:OperationalSpaceCombiner", "station:EmulatedKukaDriver"} <= set(blocks)
+    assert set(ticks["blocks_calls_per_period"]) == set(blocks)
+    hw = cost["hardware_1khz"]
+    assert hw["cycles"] > 0 and hw["controller_tick_max_s"] >= hw["controller_tick_s"][1] > 0
     assert [c["distance"] for c in cost["camera"]] == ["geometric", "camera"]
     assert results["profile"]["by_cumulative_time"]
     assert png_is_small(quick / "impact_vs_speed.png")

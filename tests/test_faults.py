@@ -347,10 +347,14 @@ def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
     import grinding.evaluation.run as run
 
     class DyingSimulator(run.Simulator):
-        def AdvanceTo(self, t):
-            if t > 0.3:
-                raise error
-            return super().AdvanceTo(t)
+        """Dies in its monitor once past 0.25 s (inside the run's one AdvanceTo)."""
+
+        def set_monitor(self, monitor):
+            def dying(context):
+                if context.get_time() > 0.25:
+                    raise error
+                return monitor(context)
+            super().set_monitor(dying)
 
     monkeypatch.setattr(run, "Simulator", DyingSimulator)
     s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
@@ -364,6 +368,6 @@ def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
         assert m["failure"] == "RuntimeError: diverged: the contact solver failed"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["failure"]
-    assert metrics["sim_time_s"] == pytest.approx(0.25)
+    assert 0.25 < metrics["sim_time_s"] <= 0.252  # the step that passed 0.25 s
     log = np.load(out / "log.npz")
     assert log["t"][-1] == pytest.approx(0.25) and log["safety_status"].shape[1] == 6

@@ -148,12 +148,11 @@ def test_filtered_reference_equals_moving_average_of_samples(t_contact):
     simulator.Initialize()
     k = 0
     for t_check in [2.05, 2.2, 2.6, 3.05, 3.3, 4.0]:
-        while (k + 1) / SENSOR_HZ <= t_check + 1e-12:
+        while k / SENSOR_HZ <= t_check + 1e-12:
             t_k = k / SENSOR_HZ
             F = ForceReference(t_k, t_impact, F_FINAL_N, W_S, F_0_N) if t_k > t_contact else 0.0
-            port.FixValue(context, [F])
+            _Feed(simulator, port, context, k, [F])  # its own sample is in the tick's mean
             k += 1
-            simulator.AdvanceTo((k - 0.5) / SENSOR_HZ)
         t_last = (k - 1) / SENSOR_HZ
         expected = float(dut.GetOutputPort("F_filtered").Eval(context)[0])
         got = FilteredReference(t_last, t_impact, t_contact, F_FINAL_N, W_S, F_0_N, window)
@@ -206,9 +205,23 @@ def _MakeFilter(n=N_SAMPLES, value=0.0):
     return dut, simulator, context
 
 
-def _AdvanceSamples(simulator, k):
-    """Advances to just before the sample with index k (samples at k / rate)."""
-    simulator.AdvanceTo((k - 0.5) / SENSOR_HZ)
+def _Feed(simulator, port, context, k, value):
+    """Gives the sample with index k (at k / rate) and advances to its tick.
+
+    The input changes after the previous tick's update, and the filter is read at the
+    sample's tick before its own update: its output then has sample k in its mean
+    (the simulator is initialized, at t = 0, before sample 0).
+    """
+    if k > 0:
+        simulator.AdvanceTo((k - 0.5) / SENSOR_HZ)
+    port.FixValue(context, value)
+    if k > 0:
+        simulator.AdvanceTo(k / SENSOR_HZ)
+
+
+def _AtSample(simulator, k):
+    """Advances to the tick of the sample with index k, the input unchanged."""
+    simulator.AdvanceTo(k / SENSOR_HZ)
 
 
 def _Filtered(dut, context):
@@ -218,30 +231,35 @@ def _Filtered(dut, context):
 def test_filter_step_response():
     A = 80.0
     dut, simulator, context = _MakeFilter(value=0.0)
-    _AdvanceSamples(simulator, N_SAMPLES)  # A full buffer of zeros.
+    _AtSample(simulator, N_SAMPLES - 1)  # A full buffer of zeros.
     assert _Filtered(dut, context) == 0.0
-    dut.GetInputPort("F_measured").FixValue(context, [A])
+    _Feed(simulator, dut.GetInputPort("F_measured"), context, N_SAMPLES, [A])
+    assert _Filtered(dut, context) == pytest.approx(A / N_SAMPLES, rel=1e-12)
     for j in [1, 50, 100, N_SAMPLES - 1]:
-        _AdvanceSamples(simulator, N_SAMPLES + j)
-        assert _Filtered(dut, context) == pytest.approx(A * j / N_SAMPLES, rel=1e-12)
-        assert _Filtered(dut, context) < A
-    _AdvanceSamples(simulator, 2 * N_SAMPLES)
-    assert _Filtered(dut, context) == A  # Exactly, after n samples.
-    _AdvanceSamples(simulator, 3 * N_SAMPLES)
-    assert _Filtered(dut, context) == A
+        _AtSample(simulator, N_SAMPLES + j)
+        assert _Filtered(dut, context) == pytest.approx(A * (j + 1) / N_SAMPLES, rel=1e-12)
+    _AtSample(simulator, 2 * N_SAMPLES - 1)
+    assert _Filtered(dut, context) == pytest.approx(A, rel=1e-12)  # after n samples
+    _AtSample(simulator, 3 * N_SAMPLES)
+    assert _Filtered(dut, context) == pytest.approx(A, rel=1e-12)
 
 
-def test_filter_starts_at_rest():
+def test_filter_answers_its_tick_and_starts_at_rest():
     A = 80.0
     dut, simulator, context = _MakeFilter(value=A)
-    assert _Filtered(dut, context) == 0.0  # No sample yet.
+    # The tick's sample is in the tick's mean (no period added); the rest of the
+    # buffer starts at zero.
+    assert _Filtered(dut, context) == pytest.approx(A / N_SAMPLES)
     for k in [1, 2, 10, N_SAMPLES // 2]:
-        _AdvanceSamples(simulator, k)
-        assert _Filtered(dut, context) == pytest.approx(A * k / N_SAMPLES, rel=1e-12)
+        _AtSample(simulator, k)
+        assert _Filtered(dut, context) == pytest.approx(A * (k + 1) / N_SAMPLES, rel=1e-12)
     # A single noisy first sample moves the mean by sample / n only.
     dut, simulator, context = _MakeFilter(n=10, value=5.0)
-    _AdvanceSamples(simulator, 1)
     assert _Filtered(dut, context) == pytest.approx(0.5)
+    # One sample: the filter is the sample itself.
+    dut, simulator, context = _MakeFilter(n=1, value=5.0)
+    dut.GetInputPort("F_measured").FixValue(context, [7.0])
+    assert _Filtered(dut, context) == 7.0
 
 
 def test_filter_ramp_lags_by_half_window():
@@ -249,26 +267,18 @@ def test_filter_ramp_lags_by_half_window():
     n = 20
     dut, simulator, context = _MakeFilter(n=n)
     for k in range(3 * n):
-        dut.GetInputPort("F_measured").FixValue(context, [float(k)])
-        _AdvanceSamples(simulator, k + 1)
+        _Feed(simulator, dut.GetInputPort("F_measured"), context, k, [float(k)])
         if k >= n - 1:
             assert _Filtered(dut, context) == pytest.approx(k - (n - 1) / 2.0)
 
 
-def test_filter_skips_nan():
-    dut, simulator, context = _MakeFilter(n=4)
-    k = 0
-    for x in [1.0, 2.0, math.nan, math.nan, 3.0, 4.0, 5.0]:
-        dut.GetInputPort("F_measured").FixValue(context, [x])
-        k += 1
-        _AdvanceSamples(simulator, k)
-        y = _Filtered(dut, context)
-        if k == 2:
-            assert y == pytest.approx(3.0 / 4)
-        if k in (3, 4):
-            assert y == pytest.approx(3.0 / 4)  # NaN skipped: the mean holds.
-    # The NaNs took no slot: the last 4 finite samples are 2, 3, 4, 5.
-    assert y == pytest.approx(3.5)
+def test_filter_is_drakes_cpp_blocks():
+    # No Python block: the FIR is a delay line and a running sum in C++.
+    dut = MovingAverageFilter(N_SAMPLES, SENSOR_HZ, size=3)
+    names = {type(system).__name__ for system in dut.GetSystems()}
+    assert names <= {"DiscreteTimeDelay", "LinearSystem", "Selector", "PassThrough"}, names
+    assert {type(system).__name__ for system in MovingAverageFilter(2, SENSOR_HZ).GetSystems()
+            } <= {"ZeroOrderHold", "LinearSystem", "Selector", "PassThrough"}
 
 
 def test_filter_invalid():
@@ -280,36 +290,37 @@ def test_filter_invalid():
         MovingAverageFilter(10, SENSOR_HZ, size=0)
 
 
-def test_vector_filter_is_the_scalar_filter_per_element():
+@pytest.mark.parametrize("n", [2, 3, 7])
+def test_vector_filter_is_the_mean_step_per_element(n):
     rng = np.random.default_rng(3)
-    n, k = 7, 3
+    k = 3
     dut = MovingAverageFilter(n, SENSOR_HZ, size=k)
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
-    samples = rng.normal(size=(25, k))
-    samples[9, 1] = math.nan  # A sample with a NaN is skipped whole.
-    kept = [np.zeros(k)] * n
+    samples = 80.0 * rng.normal(size=(2500, k))
+    buffer, index = np.zeros((n, k)), 0
+    simulator.Initialize()
     for i, x in enumerate(samples):
-        dut.GetInputPort("F_measured").FixValue(context, x)
-        simulator.AdvanceTo((i + 0.5) / SENSOR_HZ)
-        if np.all(np.isfinite(x)):
-            kept.append(x)
-        np.testing.assert_allclose(dut.GetOutputPort("F_filtered").Eval(context),
-                                   np.sum(kept[-n:], axis=0) / n, atol=1e-12)
+        _Feed(simulator, dut.GetInputPort("F_measured"), context, i, x)
+        buffer, index, mean = MovingAverageStep(buffer, index, x)
+        # The running sum against the exact mean: rounding only.
+        np.testing.assert_allclose(dut.GetOutputPort("F_filtered").Eval(context), mean,
+                                   atol=1e-11)
 
 
 # --- ForceLoop ---------------------------------------------------------------
 
 
 def _Tick(dut, context) -> np.ndarray:
-    """[F_d, F_cmd] after one periodic update from ``context``."""
-    x = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    return np.array([x.get_vector(0).GetAtIndex(0), x.get_vector(1).GetAtIndex(0)])
+    """[F_d, F_cmd] at the context's time (a tick): the tick's own answer."""
+    return np.array([dut.GetOutputPort("F_d").Eval(context)[0],
+                     dut.GetOutputPort("F_cmd").Eval(context)[0]])
 
 
-def _SetState(context, x) -> None:
-    context.SetDiscreteState(0, [x[0]])
-    context.SetDiscreteState(1, [x[1]])
+def _SetLast(dut, context, x) -> None:
+    """Sets what the loop remembers of its previous tick (its memory)."""
+    last = dut.GetSubsystemByName("last")
+    last.GetMyMutableContextFromRoot(context).SetDiscreteState(np.asarray(x, float))
 
 
 def _MakeLoop(feedback="eq7"):
@@ -361,9 +372,6 @@ def test_loop_eq7_matches_pure_functions(t_tick, t_impact, F_res, v_n):
     # By hand, independently of the pure functions.
     if t_tick <= t_impact:
         assert F_cmd == pytest.approx(-K_PF * F_res - D_F * v_n)
-    _SetState(context, x)
-    assert dut.GetOutputPort("F_d").Eval(context)[0] == pytest.approx(F_d)
-    assert dut.GetOutputPort("F_cmd").Eval(context)[0] == pytest.approx(F_cmd)
 
 
 @pytest.mark.parametrize(
@@ -456,7 +464,7 @@ def test_loop_holds_on_nan_input():
         _Fix(dut, context, 0.0, 50.0, 0.0, 0.1)
         context.SetTime(0.5)
         x = _Tick(dut, context)
-        _SetState(context, x)
+        _SetLast(dut, context, x)  # as its memory samples it at the tick
         _Fix(dut, context, 0.0, math.nan, 0.0, 0.1)
         context.SetTime(0.6)
         held = _Tick(dut, context)

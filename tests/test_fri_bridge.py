@@ -13,7 +13,7 @@ from drake import lcmt_force_torque, lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 
 from grinding.config import LoadScenario
-from grinding.diagrams.station import InitializeStationContext, MakeGrindingStation
+from grinding.diagrams.station import InitializeContext, MakeGrindingStation
 from grinding.hardware import fri_packets as fri
 from grinding.hardware.fri_bridge import BridgeConfig, BridgeState, FriBridgeCore, FriBridgeUdp
 from grinding.hardware.lcm_messages import MakeCommand
@@ -321,7 +321,7 @@ def _udp_chain(scenario, config, script=None, cycles=100):
     udp = FriBridgeUdp(core, "127.0.0.1", 0, silence_timeout_s=1.0)
     inject = None if script is None else (lambda k, packet: script(k, packet, controller))
     krc = SimulatedKrc(scenario, udp.address, MakeGrindingStation(scenario),
-                       lambda st, c: InitializeStationContext(st, c, scenario), inject=inject)
+                       lambda st, c: InitializeContext(st, c, scenario), inject=inject)
     krc_box["krc"] = krc
     stop = threading.Event()
     thread = threading.Thread(target=udp.Serve, args=(stop,), daemon=True)

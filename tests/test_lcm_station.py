@@ -12,7 +12,7 @@ from grinding.control.wrist_impedance import JointImpedanceCommands
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.lcm_loop import LcmControllerLoop
 from grinding.diagrams.lcm_station import ImpedanceMismatchError, MakeLcmStation
-from grinding.diagrams.station import MakeGrindingStation, MakeStation
+from grinding.diagrams.station import InitializeContext, MakeGrindingStation, MakeStation
 from grinding.hardware.lcm_messages import (
     COMPRESSION_PNG,
     PIXEL_FORMAT_GRAY,
@@ -223,11 +223,7 @@ def test_each_status_is_answered_by_the_command_computed_from_it():
     controller.GetInputPort("joint_position_measured").FixValue(context, q)
     controller.GetInputPort("joint_velocity_estimated").FixValue(context, np.zeros(7))
     controller.GetInputPort("ft_wrench_S").FixValue(context, wrench)
-    noise = controller.GetSubsystemByName("distance_noise")
-    from pydrake.common import RandomGenerator
-
-    noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
-                           RandomGenerator(s.ft_sensor.seed + 1))
+    InitializeContext(controller, context, s)  # as LcmControllerLoop seeds its whole diagram
     sim.Initialize()
     sim.AdvancePendingEvents()
     tau = controller.GetOutputPort("joint_torque_command").Eval(context)

@@ -7,8 +7,9 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.analysis import Simulator
 
-from conftest import quiet_scenario
+from conftest import WithArmKinematics, quiet_scenario
 from grinding.control.force_sensing import (
+    G_W,
     DiscWallDistance,
     LateralForce,
     NormalForce,
@@ -34,6 +35,7 @@ from grinding.control.wrist_impedance import (
     WristMomentCompensation,
     WristMomentTorques,
 )
+from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import JointLimits, MakeArmModel, WallFacePose
 
 IDX = np.array(POSITIONING_JOINTS)
@@ -104,7 +106,9 @@ def positioning_velocity(values):
 
 
 def eval_combiner(scenario, q, v, alpha_v, S_f, F_cmd):
-    dut = OperationalSpaceCombiner(scenario)
+    """The combiner's tau, its dynamics from ArmKinematics of q, v (as in the controller)."""
+    model = ArmModel(scenario)
+    dut = WithArmKinematics(model, OperationalSpaceCombiner(scenario, model))
     ctx = dut.CreateDefaultContext()
     dut.GetInputPort("q").FixValue(ctx, q)
     dut.GetInputPort("v").FixValue(ctx, v)
@@ -125,7 +129,7 @@ def test_drake_jacobian_matches_finite_difference(scenario, model):
 
 
 def test_a_shared_jacobian_inverse_gives_the_same_lambda_and_mu(rng):
-    """OperationalDynamics passes one J^-1 to both: the results are those without it."""
+    """The combiner passes one J^-1 to both: the results are those without it."""
     J = rng.normal(size=(3, 3)) + 2.0 * np.eye(3)
     A = rng.normal(size=(3, 3))
     H = A @ A.T + np.eye(3)
@@ -406,7 +410,7 @@ def test_combiner_saturates(scenario, model):
 def test_arm_kinematics_wrist_outputs(model, scenario, rng):
     plant, handles, context = model
     B, L7 = _frames(plant, handles)
-    dut = ArmKinematics(scenario)
+    dut = ArmKinematics(ArmModel(scenario))
     ctx = dut.CreateDefaultContext()
     q = q0_of(scenario) + rng.uniform(-0.3, 0.3, size=7)
     dut.GetInputPort("q").FixValue(ctx, q)
@@ -644,23 +648,53 @@ def test_normal_force_estimate_block(scenario, rng):
                                atol=1e-9)
 
 
+def test_wall_force_estimate_holds_its_last_finite_value(scenario, rng):
+    """A wrench with a NaN: the last finite wall force, so no NaN reaches the filter."""
+    dut = NormalForceEstimate(scenario)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    R_WS = RotationMatrix.MakeXRotation(0.3).matrix()
+    m = scenario.tool.spindle_mass_kg + scenario.tool.disc_mass_kg
+    wrench = np.r_[rng.normal(size=3), rng.normal(scale=30.0, size=3)]
+    dut.GetInputPort("wrench_S").FixValue(context, wrench)
+    dut.GetInputPort("R_WS").FixValue(context, R_WS.ravel())
+    dut.GetInputPort("v_disc_W").FixValue(context, np.zeros(3))
+    simulator.Initialize()
+    expected = R_WS @ wrench[3:] - m * G_W
+    np.testing.assert_allclose(dut.GetOutputPort("F_wall_W").Eval(context), expected, atol=1e-12)
+    simulator.AdvanceTo(0.0015)  # its memory sampled it at 1 ms
+    bad = wrench.copy()
+    bad[4] = np.nan
+    dut.GetInputPort("wrench_S").FixValue(context, bad)
+    np.testing.assert_allclose(dut.GetOutputPort("F_wall_W").Eval(context), expected, atol=1e-12)
+    simulator.AdvanceTo(0.0105)  # held however long
+    np.testing.assert_allclose(dut.GetOutputPort("F_wall_W").Eval(context), expected, atol=1e-12)
+    assert np.isfinite(dut.GetOutputPort("F_normal").Eval(context)).all()
+
+
 def test_wall_force_filter_is_the_normal_and_lateral_averages(scenario, rng):
-    """One filter of F_wall_W, projected = the mean of the last n projected samples."""
+    """One filter of F_wall_W, projected = the mean of the last n projected samples.
+
+    Read at each sample's tick, before its update: the tick's own sample is in.
+    """
     n_samples, rate = 5, 1000.0
     dut = WallForceFilter(scenario, n_samples, rate)
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
+    port = dut.GetInputPort("F_wall_W")
+    port.FixValue(context, np.zeros(3))
+    simulator.Initialize()
     n = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
     normals, laterals = [0.0] * n_samples, [np.zeros(3)] * n_samples
     for i in range(17):
         F = rng.normal(scale=20.0, size=3)
-        if i == 8:
-            F[1] = np.nan  # Skipped whole: the outputs hold.
-        else:
-            normals.append(float(F @ n))
-            laterals.append(F - float(F @ n) * n)
-        dut.GetInputPort("F_wall_W").FixValue(context, F)
-        simulator.AdvanceTo((i + 0.5) / rate)
+        normals.append(float(F @ n))
+        laterals.append(F - float(F @ n) * n)
+        if i > 0:
+            simulator.AdvanceTo((i - 0.5) / rate)  # the previous tick's update done
+        port.FixValue(context, F)
+        if i > 0:
+            simulator.AdvanceTo(i / rate)
         assert dut.GetOutputPort("F_filtered").Eval(context)[0] == pytest.approx(
             np.mean(normals[-n_samples:]), abs=1e-9)
         np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(context),

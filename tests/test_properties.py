@@ -15,7 +15,7 @@ from hypothesis.extra.numpy import arrays
 
 from grinding.control.force_loop import FilteredReference, ForceCommand, ForceReference
 from grinding.control.opspace import HybridForce, SaturateTorque, SelectionMatrices
-from grinding.control.safety import SafeCommands, SupervisorInputs, SupervisorState
+from grinding.control.safety import InitialState, SafeCommands, SupervisorInputs, WithFields
 from grinding.control.transition import ForceSelection, TransitionRate, VelocitySelection
 from grinding.control.vec3 import Cross, Inverse3
 from grinding.control.wrist_impedance import SphericalWristAngles
@@ -181,8 +181,8 @@ vector7 = arrays(float, 7, elements=st.one_of(finite, st.just(math.nan), st.just
 @given(st.integers(0, 4), vector7, vector7, vector7, vector7, vector7,
        arrays(float, 7, elements=finite), st.booleans())
 def test_safe_commands_are_never_non_finite(mode, q_cmd, tau, k, d, q_valid, q_target, act):
-    x = SupervisorState(mode=float(mode), q_valid=np.nan_to_num(q_valid),
-                        q_target=q_target)
+    x = WithFields(InitialState(np.zeros(7)), mode=float(mode),
+                   q_valid=np.nan_to_num(q_valid), q_target=q_target)
     u = SupervisorInputs(
         t=1.0, q=q_valid, v=np.zeros(7), wrench=np.zeros(6), F_normal=0.0, F_filtered=0.0,
         F_cmd=0.0, F_d=0.0, D_wall=0.0, t_impact=math.inf, t_contact=math.inf,

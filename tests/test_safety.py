@@ -3,8 +3,9 @@
 The closed-loop reactions to injected faults are in tests/test_faults.py.
 """
 
+import dataclasses
 import math
-from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,14 +25,30 @@ from grinding.control.safety import (
     SafeCommands,
     SafetyLimits,
     SafetySupervisor,
+    InitialState,
+    StateFields,
     SupervisorInputs,
-    SupervisorState,
     SupervisorStep,
+    WithFields,
 )
 from grinding.control.transition import TransitionSelector
 from grinding.evaluation.metrics import SafetyMetrics
 from grinding.model.cell_model import MakeArmModel, WallFacePose
 from tests.conftest import quiet_scenario
+
+
+def replace(obj, **changes):
+    """A copy with fields changed: of the inputs (a NamedTuple), the limits, or a state."""
+    if isinstance(obj, SupervisorInputs):
+        return obj._replace(**changes)
+    if dataclasses.is_dataclass(obj):
+        return dataclasses.replace(obj, **changes)
+    return WithFields(obj, **changes)
+
+
+def f(x) -> SimpleNamespace:
+    """The state's fields by name."""
+    return SimpleNamespace(**StateFields(x))
 
 PERIOD = 0.002
 K_HOLD = np.array([1000.0, 1000.0, 1000.0, 1000.0, 300.0, 100.0, 100.0])
@@ -60,13 +77,13 @@ def _grinding_inputs(scenario, t=5.0, **changes) -> SupervisorInputs:
     return replace(u, **changes)
 
 
-def _settled(scenario, limits, u=None) -> SupervisorState:
+def _settled(scenario, limits, u=None) -> list:
     """The state after three nominal ticks (force history full)."""
-    x = SupervisorState()
+    x = InitialState(np.zeros(7))
     for k in range(3):
         x = SupervisorStep(x, replace(u or _grinding_inputs(scenario), t=4.994 + PERIOD * k),
                            limits)
-    assert Mode(int(x.mode)) == Mode.RUN
+    assert Mode(int(f(x).mode)) == Mode.RUN
     return x
 
 
@@ -104,11 +121,11 @@ def test_hard_faults_trip_on_the_tick_they_appear(scenario, limits, name, change
     x = _settled(scenario, limits)
     u = change(_grinding_inputs(scenario, t=5.0))
     y = SupervisorStep(x, u, limits)
-    assert Reason(int(y.reason)) == reason and Mode(int(y.mode)) == mode
-    assert y.trip_time == 5.0 and y.trips == 1 and Reason(int(y.first_reason)) == reason
-    assert y.hold_path == 1.0
+    assert Reason(int(f(y).reason)) == reason and Mode(int(f(y).mode)) == mode
+    assert f(y).trip_time == 5.0 and f(y).trips == 1 and Reason(int(f(y).first_reason)) == reason
+    assert f(y).hold_path == 1.0
     # The hold's setpoint is the last valid measured position.
-    np.testing.assert_array_equal(y.q_target, np.radians(scenario.robot.initial_q_deg)
+    np.testing.assert_array_equal(f(y).q_target, np.radians(scenario.robot.initial_q_deg)
                                   if reason != Reason.JOINT_POSITION else u.q)
 
 
@@ -120,7 +137,7 @@ def test_joint_limits_are_the_models_less_the_margin(scenario, limits):
     q = np.radians(scenario.robot.initial_q_deg)
     x = _settled(scenario, limits)
     inside = _grinding_inputs(scenario, q=np.where(np.arange(7) == 1, upper - 1.1 * margin, q))
-    assert Mode(int(SupervisorStep(x, inside, limits).mode)) == Mode.RUN
+    assert Mode(int(f(SupervisorStep(x, inside, limits)).mode)) == Mode.RUN
 
 
 def test_a_single_spike_never_trips_two_samples_above_F_max_do(scenario, limits):
@@ -129,12 +146,12 @@ def test_a_single_spike_never_trips_two_samples_above_F_max_do(scenario, limits)
     assert F_max == pytest.approx(1.5 * scenario.task.force_N)
     for k, F in enumerate((580.0, 80.0, -420.0, 80.0)):  # isolated outliers
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, F_normal=F), limits)
-        assert Mode(int(x.mode)) == Mode.RUN
+        assert Mode(int(f(x).mode)) == Mode.RUN
     x = SupervisorStep(x, _grinding_inputs(scenario, t=5.01, F_normal=F_max + 1), limits)
-    assert Mode(int(x.mode)) == Mode.RUN  # one sample: not yet
+    assert Mode(int(f(x).mode)) == Mode.RUN  # one sample: not yet
     x = SupervisorStep(x, _grinding_inputs(scenario, t=5.012, F_normal=F_max + 1), limits)
-    assert Mode(int(x.mode)) == Mode.RETRACT and Reason(int(x.reason)) == Reason.OVERFORCE
-    assert x.trip_time == pytest.approx(5.012)
+    assert Mode(int(f(x).mode)) == Mode.RETRACT and Reason(int(f(x).reason)) == Reason.OVERFORCE
+    assert f(x).trip_time == pytest.approx(5.012)
 
 
 def test_force_error_band_only_while_grinding(scenario, limits):
@@ -143,14 +160,14 @@ def test_force_error_band_only_while_grinding(scenario, limits):
     x = _settled(scenario, limits)
     for k in range(2):
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, F_normal=F), limits)
-    assert Reason(int(x.reason)) == Reason.FORCE_ERROR and Mode(int(x.mode)) == Mode.RETRACT
+    assert Reason(int(f(x).reason)) == Reason.FORCE_ERROR and Mode(int(f(x).mode)) == Mode.RETRACT
     # During the force ramp (t < t_impact + w) the band does not apply.
     ramp = dict(t_impact=4.9, F_d=10.0)
     x = _settled(scenario, limits, _grinding_inputs(scenario, **ramp))
     for k in range(3):
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, F_normal=F, **ramp),
                            limits)
-    assert Mode(int(x.mode)) == Mode.RUN
+    assert Mode(int(f(x).mode)) == Mode.RUN
 
 
 def test_contact_loss_needs_its_time_then_reapproaches(scenario, limits):
@@ -160,18 +177,18 @@ def test_contact_loss_needs_its_time_then_reapproaches(scenario, limits):
     t = 5.0
     for _ in range(n + 3):  # the median needs 2 low samples; then the window
         x = SupervisorStep(x, _grinding_inputs(scenario, t=t, F_normal=low), limits)
-        if Mode(int(x.mode)) != Mode.RUN:
+        if Mode(int(f(x).mode)) != Mode.RUN:
             break
         t += PERIOD
-    assert Reason(int(x.reason)) == Reason.CONTACT_LOST and Mode(int(x.mode)) == Mode.REAPPROACH
+    assert Reason(int(f(x).reason)) == Reason.CONTACT_LOST and Mode(int(f(x).mode)) == Mode.REAPPROACH
     assert t - 5.0 == pytest.approx(limits.contact_loss_time + PERIOD, abs=1e-9)
-    assert x.hold_path == 1.0 and x.reset == 1.0  # the old latch must open
+    assert f(x).hold_path == 1.0 and f(x).reset == 1.0  # the old latch must open
     # The same low force before the ramp is over is no contact loss (touch-down).
     early = _settled(scenario, limits, _grinding_inputs(scenario, t_impact=4.5))
     for k in range(n + 5):
         early = SupervisorStep(early, _grinding_inputs(
             scenario, t=5.0 + k * PERIOD, t_impact=4.5, F_normal=low), limits)
-    assert Mode(int(early.mode)) == Mode.RUN
+    assert Mode(int(f(early).mode)) == Mode.RUN
 
 
 def test_reapproach_resets_the_latch_once_then_waits_for_contact(scenario, limits):
@@ -181,27 +198,27 @@ def test_reapproach_resets_the_latch_once_then_waits_for_contact(scenario, limit
     # The old latch (t_impact < trip) and the old contact's filtered force: reset.
     x = SupervisorStep(x, _grinding_inputs(scenario, t=5.002, F_normal=0.0, F_filtered=40.0),
                        limits)
-    assert x.reset == 1.0 and Mode(int(x.mode)) == Mode.REAPPROACH
+    assert f(x).reset == 1.0 and Mode(int(f(x).mode)) == Mode.REAPPROACH
     # Unlatched, the filter forgets: released.
     x = SupervisorStep(x, _grinding_inputs(scenario, t=5.1, F_normal=0.0, F_filtered=0.5,
                                            t_impact=math.inf, t_contact=math.inf), limits)
-    assert x.reset == 0.0 and x.flushed == 1.0
+    assert f(x).reset == 0.0 and f(x).flushed == 1.0
     # Relatched, a light new touch (filtered force above the threshold) does not reset again.
     touch = dict(t_impact=5.2, t_contact=5.3, F_normal=3.0, F_filtered=2.0)
     x = SupervisorStep(x, _grinding_inputs(scenario, t=5.4, **touch), limits)
-    assert x.reset == 0.0 and Mode(int(x.mode)) == Mode.REAPPROACH
+    assert f(x).reset == 0.0 and Mode(int(f(x).mode)) == Mode.REAPPROACH
     # The new ramp over, but no real contact force yet (the F/T feels the
     # tool's own acceleration too): still re-approaching.
     t = 5.2 + limits.ramp_time
     x = SupervisorStep(x, _grinding_inputs(scenario, t=t, **touch), limits)
-    assert Mode(int(x.mode)) == Mode.REAPPROACH
+    assert Mode(int(f(x).mode)) == Mode.REAPPROACH
     # Back to run once the force is real (2 of the last 3 ticks).
     pressed = {**touch, "F_normal": 80.0}
     x = SupervisorStep(x, _grinding_inputs(scenario, t=t + PERIOD, **pressed), limits)
-    assert Mode(int(x.mode)) == Mode.REAPPROACH
+    assert Mode(int(f(x).mode)) == Mode.REAPPROACH
     x = SupervisorStep(x, _grinding_inputs(scenario, t=t + 2 * PERIOD, **pressed), limits)
-    assert Mode(int(x.mode)) == Mode.RUN and x.hold_path == 0.0
-    assert Reason(int(x.first_reason)) == Reason.CONTACT_LOST  # the record stays
+    assert Mode(int(f(x).mode)) == Mode.RUN and f(x).hold_path == 0.0
+    assert Reason(int(f(x).first_reason)) == Reason.CONTACT_LOST  # the record stays
 
 
 def test_no_wall_during_the_reapproach_holds(scenario, limits):
@@ -213,20 +230,20 @@ def test_no_wall_during_the_reapproach_holds(scenario, limits):
     y = SupervisorStep(x, _grinding_inputs(scenario, t=6.0, F_normal=0.0, F_filtered=0.0,
                                            t_impact=5.2, t_contact=math.inf, D_wall=deep),
                        limits)
-    assert Reason(int(y.reason)) == Reason.NO_WALL and Mode(int(y.mode)) == Mode.HOLD
-    assert y.trips == 2 and Reason(int(y.first_reason)) == Reason.CONTACT_LOST
+    assert Reason(int(f(y).reason)) == Reason.NO_WALL and Mode(int(f(y).mode)) == Mode.HOLD
+    assert f(y).trips == 2 and Reason(int(f(y).first_reason)) == Reason.CONTACT_LOST
     # A contact "felt" (t_contact) by a light force, the arm's push on the tool: no wall still.
     light = dict(t=6.0, F_normal=12.0, F_filtered=10.0, t_impact=5.2, t_contact=5.5, D_wall=deep)
     x3 = x
     for k in range(3):
         x3 = SupervisorStep(x3, _grinding_inputs(scenario, **{**light, "t": 6.0 + k * PERIOD}),
                             limits)
-    assert Reason(int(x3.reason)) == Reason.NO_WALL
+    assert Reason(int(f(x3).reason)) == Reason.NO_WALL
     # The disc pressed on the hole's bottom (a real force): not a missing wall.
     pressed = {**light, "F_normal": 60.0}
     x4 = replace(x, F_hist=np.full(3, 60.0))
     x4 = SupervisorStep(x4, _grinding_inputs(scenario, **pressed), limits)
-    assert Mode(int(x4.mode)) == Mode.REAPPROACH
+    assert Mode(int(f(x4).mode)) == Mode.REAPPROACH
 
 
 def test_distance_invalid_before_contact_stops_the_approach_until_valid(scenario, limits):
@@ -237,15 +254,15 @@ def test_distance_invalid_before_contact_stops_the_approach_until_valid(scenario
     for change in (dict(approach_stop=True), dict(D_wall=math.nan)):
         y = SupervisorStep(x, _grinding_inputs(scenario, t=5.0, **{**approach, **change}),
                            limits)
-        assert Mode(int(y.mode)) == Mode.STOP_APPROACH and y.hold_path == 1.0
-        assert Reason(int(y.reason)) == Reason.DISTANCE_INVALID
+        assert Mode(int(f(y).mode)) == Mode.STOP_APPROACH and f(y).hold_path == 1.0
+        assert Reason(int(f(y).reason)) == Reason.DISTANCE_INVALID
         z = SupervisorStep(y, _grinding_inputs(scenario, t=5.1, **approach,
                                                approach_stop=False), limits)
-        assert Mode(int(z.mode)) == Mode.RUN and z.hold_path == 0.0
+        assert Mode(int(f(z).mode)) == Mode.RUN and f(z).hold_path == 0.0
     # After the contact the camera is not needed.
     y = SupervisorStep(_settled(scenario, limits), _grinding_inputs(scenario, D_wall=math.nan),
                        limits)
-    assert Mode(int(y.mode)) == Mode.RUN
+    assert Mode(int(f(y).mode)) == Mode.RUN
 
 
 def test_frozen_ft_in_contact_retracts(scenario, limits):
@@ -256,15 +273,15 @@ def test_frozen_ft_in_contact_retracts(scenario, limits):
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, wrench=frozen),
                            limits)
         if k < n:
-            assert Mode(int(x.mode)) == Mode.RUN, k
-    assert Reason(int(x.reason)) == Reason.FT_STALE and Mode(int(x.mode)) == Mode.RETRACT
+            assert Mode(int(f(x).mode)) == Mode.RUN, k
+    assert Reason(int(f(x).reason)) == Reason.FT_STALE and Mode(int(f(x).mode)) == Mode.RETRACT
     # In free space a constant reading (a noise-free simulation at rest) is fine.
     free = dict(t_impact=math.inf, t_contact=math.inf, F_normal=0.0, F_filtered=0.0)
     y = _settled(scenario, limits, _grinding_inputs(scenario, **free, wrench=frozen))
     for k in range(2 * n):
         y = SupervisorStep(y, _grinding_inputs(scenario, t=5.0 + k * PERIOD, wrench=frozen,
                                                **free), limits)
-    assert Mode(int(y.mode)) == Mode.RUN
+    assert Mode(int(f(y).mode)) == Mode.RUN
 
 
 def test_measured_force_off_the_command_retracts_after_its_time(scenario, limits):
@@ -274,26 +291,26 @@ def test_measured_force_off_the_command_retracts_after_its_time(scenario, limits
     for k in range(n + 1):
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, **off), limits)
         if k < n:
-            assert Mode(int(x.mode)) == Mode.RUN, k
-    assert Reason(int(x.reason)) == Reason.FT_MISMATCH and Mode(int(x.mode)) == Mode.RETRACT
+            assert Mode(int(f(x).mode)) == Mode.RUN, k
+    assert Reason(int(f(x).reason)) == Reason.FT_MISMATCH and Mode(int(f(x).mode)) == Mode.RETRACT
 
 
 def test_latched_modes_stay_and_only_escalate_on_measurements(scenario, limits):
     x = _settled(scenario, limits)
     x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0, F_normal=500.0), limits)
     x = SupervisorStep(x, _grinding_inputs(scenario, t=5.002, F_normal=500.0), limits)
-    assert Mode(int(x.mode)) == Mode.RETRACT
+    assert Mode(int(f(x).mode)) == Mode.RETRACT
     # The laws' raw commands are not sent while retracting: their saturation is no fault.
     y = SupervisorStep(x, _grinding_inputs(scenario, t=5.004, tau_cmd=np.full(7, 1e3)), limits)
-    assert Mode(int(y.mode)) == Mode.RETRACT and y.trips == 1
+    assert Mode(int(f(y).mode)) == Mode.RETRACT and f(y).trips == 1
     y = SupervisorStep(y, _grinding_inputs(scenario, t=5.006, F_normal=80.0), limits)
-    assert Mode(int(y.mode)) == Mode.RETRACT  # latched, even with a good force again
+    assert Mode(int(f(y).mode)) == Mode.RETRACT  # latched, even with a good force again
     # A measurement gone bad escalates to the hold.
     z = SupervisorStep(y, _grinding_inputs(scenario, t=5.008, q=np.full(7, np.nan)), limits)
-    assert Mode(int(z.mode)) == Mode.HOLD and z.trips == 2
-    assert Reason(int(z.first_reason)) == Reason.OVERFORCE
+    assert Mode(int(f(z).mode)) == Mode.HOLD and f(z).trips == 2
+    assert Reason(int(f(z).first_reason)) == Reason.OVERFORCE
     w = SupervisorStep(z, _grinding_inputs(scenario, t=5.01), limits)
-    assert Mode(int(w.mode)) == Mode.HOLD and w.trips == 2
+    assert Mode(int(f(w).mode)) == Mode.HOLD and f(w).trips == 2
 
 
 def test_monitor_only_records(scenario, limits):
@@ -302,8 +319,8 @@ def test_monitor_only_records(scenario, limits):
     u = _grinding_inputs(scenario, t=5.0, F_normal=500.0)
     x = SupervisorStep(x, u, monitor)
     x = SupervisorStep(x, replace(u, t=5.002), monitor)
-    assert Mode(int(x.mode)) == Mode.RETRACT and x.trips == 1
-    assert x.hold_path == 0.0 and x.reset == 0.0
+    assert Mode(int(f(x).mode)) == Mode.RETRACT and f(x).trips == 1
+    assert f(x).hold_path == 0.0 and f(x).reset == 0.0
     q, tau, k, d = SafeCommands(x, u, K_HOLD, D_HOLD, act=False)
     np.testing.assert_array_equal(q, u.q_cmd)
     np.testing.assert_array_equal(tau, u.tau_cmd)
@@ -313,10 +330,11 @@ def test_monitor_only_records(scenario, limits):
     assert np.all(np.isfinite(np.concatenate([q, tau, k, d])))
 
 
-def test_state_vector_round_trip(scenario, limits):
+def test_state_fields_round_trip(scenario, limits):
     x = SupervisorStep(_settled(scenario, limits), _grinding_inputs(scenario), limits)
-    y = SupervisorState.FromVector(x.ToVector())
-    np.testing.assert_array_equal(y.ToVector(), x.ToVector())
+    fields = StateFields(x)
+    assert WithFields(InitialState(np.zeros(7)), **fields) == x
+    assert fields["mode"] == Mode.RUN and len(fields["q_valid"]) == 7
     assert Median3([1.0, 500.0, 3.0]) == 3.0
     assert ReasonName(Reason.OVERFORCE) == "overforce" and ReasonName(0) is None
     assert ReasonName(99) is None
@@ -479,11 +497,21 @@ def test_supervisor_retracts_along_the_wall_normal(scenario):
     assert np.linalg.norm(moved - (moved @ n_W) * n_W) < 0.1 * d
 
 
-def test_supervisor_holds_the_camera_stop_through_without_delay(scenario):
+def test_supervisor_trips_the_camera_stop_on_its_tick(scenario):
     dut, context, _ = _supervisor(scenario)
+    dut.GetInputPort("t_impact").FixValue(context, [math.inf])
+    dut.GetInputPort("t_contact").FixValue(context, [math.inf])
+    dut.GetInputPort("approach_stop").FixValue(context, [0.0])
+    simulator = Simulator(dut, context)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.0031)
     assert _out(dut, context, "hold_path")[0] == 0.0
     dut.GetInputPort("approach_stop").FixValue(context, [1.0])
-    assert _out(dut, context, "hold_path")[0] == 1.0  # feed-through, no tick needed
+    simulator.AdvanceTo(0.0041)  # the tick at 0.004 saw it
+    assert _out(dut, context, "hold_path")[0] == 1.0
+    assert Mode(int(_out(dut, context, "safety_status")[0])) == Mode.STOP_APPROACH
+    # (The controller adds the camera's stop to hold_path in C++, so that it reaches the
+    # path before the supervisor's tick: test_camera_distance.py.)
 
 
 def test_supervisor_on_the_lcm_interface_keeps_the_bridges_impedance(scenario):
@@ -516,9 +544,13 @@ def test_finite_guard_passes_finite_values_and_holds_the_last_one():
     dut.get_input_port().FixValue(context, [4.0, 5.0, 6.0])
     simulator.Initialize()
     np.testing.assert_array_equal(dut.get_output_port().Eval(context), [4.0, 5.0, 6.0])
+    simulator.AdvanceTo(0.001)  # the tick at 0 keeps it
     dut.get_input_port().FixValue(context, [np.inf, 0.0, 0.0])
-    simulator.AdvanceTo(0.01)
     np.testing.assert_array_equal(dut.get_output_port().Eval(context), [4.0, 5.0, 6.0])
+    simulator.AdvanceTo(0.01)  # held over the ticks, however long
+    np.testing.assert_array_equal(dut.get_output_port().Eval(context), [4.0, 5.0, 6.0])
+    dut.get_input_port().FixValue(context, [7.0, 8.0, 9.0])
+    np.testing.assert_array_equal(dut.get_output_port().Eval(context), [7.0, 8.0, 9.0])
 
 
 def test_transition_reset_reopens_the_latch():

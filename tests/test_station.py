@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from conftest import contact_pose, quiet_scenario
 from grinding.cell.ft_sensor import WrenchOnSensor
 from grinding.cell.kuka_driver import EmulatedKukaDriver, JointImpedanceTorque
-from grinding.diagrams.station import InitializeStationContext, MakeGrindingStation
+from grinding.diagrams.station import InitializeContext, MakeGrindingStation
 from grinding.model.aruco_marker import DetectMarkerIds
 from grinding.model.cell_model import ARM_JOINTS, MakeArmModel, WallFacePose
 
@@ -23,7 +23,7 @@ OUTPUTS = ["joint_position_measured", "joint_velocity_estimated", "joint_torque_
 def _start(scenario, q_cmd, tau=None, k=None, zeta=None):
     station = MakeGrindingStation(scenario)
     context = station.CreateDefaultContext()
-    InitializeStationContext(station, context, scenario)
+    InitializeContext(station, context, scenario)
     fixed = dict(zip(INPUTS, (q_cmd, np.zeros(7) if tau is None else tau,
                               np.zeros(7) if k is None else k,
                               np.zeros(7) if zeta is None else zeta), strict=True))

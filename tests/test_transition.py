@@ -177,7 +177,9 @@ def test_selector_follows_distance():
         assert S_f == pytest.approx(_Sf(D), rel=1e-12)
         assert S_v == pytest.approx(1.0 - _Sf(D), rel=1e-12)
         assert t_impact == math.inf
-        assert context.get_discrete_state(1).GetAtIndex(0) == 0.0  # not latched
+        # Not latched in what it remembers: [S_f, latched, t_impact, felt, t_contact].
+        last = dut.GetSubsystemByName("last")
+        assert last.GetMyContextFromRoot(context).get_discrete_state(0).GetAtIndex(1) == 0.0
 
 
 def test_selector_latches_on_distance():
@@ -257,17 +259,20 @@ def test_selector_nan_distance_holds():
     assert _Outputs(dut, context)[0] == pytest.approx(_Sf(0.01))
 
 
-def test_selector_unique_periodic_update_uses_tick_time():
-    # Without a Simulator: the forced periodic update at a chosen time.
+def test_selector_answers_its_tick_at_the_tick_time():
+    # Without a Simulator: the outputs at a chosen time are that tick's.
     dut = TransitionSelector(S_F_FINAL, D_FINAL, D_INITIAL, CONTACT_FORCE_N, RATE_HZ)
     context = dut.CreateDefaultContext()
-    assert _Outputs(dut, context) == (0.0, 1.0, math.inf)  # Default state.
-    dut.GetInputPort("D_wall").FixValue(context, [0.0001])
+    dut.GetInputPort("D_wall").FixValue(context, [0.03])
     dut.GetInputPort("F_normal").FixValue(context, [0.0])
-    context.SetTime(1.234)
-    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    x = [update.get_vector(i).GetAtIndex(0) for i in range(update.num_groups())]
-    np.testing.assert_array_equal(x, [1.0, 1.0, 1.234, math.inf])
+    assert _Outputs(dut, context) == (pytest.approx(_Sf(0.03)), pytest.approx(1 - _Sf(0.03)),
+                                      math.inf)  # nothing remembered: not latched
+    dut.GetInputPort("D_wall").FixValue(context, [0.0001])
+    context.SetTime(1.2341)  # between ticks: the last tick's time, 1.234
+    assert _Outputs(dut, context) == (1.0, 0.0, pytest.approx(1.234, abs=1e-12))
+    assert math.isinf(dut.GetOutputPort("t_contact").Eval(context)[0])
+    dut.GetInputPort("F_normal").FixValue(context, [CONTACT_FORCE_N])
+    assert dut.GetOutputPort("t_contact").Eval(context)[0] == pytest.approx(1.234, abs=1e-12)
 
 
 @pytest.mark.parametrize(

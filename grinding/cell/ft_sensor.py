@@ -12,7 +12,10 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder, ZeroOrderHold
+
+from grinding.framework.timing import Timed
 
 
 def WrenchOnSensor(F_CJc_Jc: np.ndarray) -> np.ndarray:
@@ -25,12 +28,44 @@ def WrenchOnSensor(F_CJc_Jc: np.ndarray) -> np.ndarray:
     return -np.asarray(F_CJc_Jc, float)
 
 
-class ForceTorqueSensor(LeafSystem):
+class WeldWrench(LeafSystem):
+    """:func:`WrenchOnSensor` of one weld's reaction, from the plant's reaction forces.
+
+    One Python callback per plant step (the reaction forces change only
+    there).
+
+    .. pydrake_system::
+
+        name: WeldWrench
+        input_ports:
+        - reaction_forces
+        output_ports:
+        - wrench_S
+    """
+
+    def __init__(self, weld_joint_index: int):
+        super().__init__()
+        self._weld = int(weld_joint_index)
+        self._reaction = self.DeclareAbstractInputPort(
+            "reaction_forces", Value[list[SpatialForce]]([]))
+        self.DeclareVectorOutputPort("wrench_S", 6, Timed(self, self._calc),
+                                     prerequisites_of_calc={self._reaction.ticket()})
+
+    def _calc(self, context, output) -> None:
+        output.SetFromVector(WrenchOnSensor(
+            self._reaction.Eval(context)[self._weld].get_coeffs()))
+
+
+class ForceTorqueSensor(Diagram):
     """Samples the reaction at the sensor weld at the sensor's rate, with noise.
 
-    The sample held in the discrete state is ``WrenchOnSensor(reaction) + noise``;
-    the noise input is expected to be zero-mean white noise already scaled to
-    the sensor's standard deviations (see ``grinding.diagrams.station``).
+    The sample held at each tick of ``rate_hz`` (offset 0) is
+    ``WrenchOnSensor(reaction) + noise`` at that tick; the noise input is
+    expected to be zero-mean white noise already scaled to the sensor's
+    standard deviations (see ``grinding.diagrams.station``). The weld's
+    wrench is :class:`WeldWrench` (one Python callback per plant step), the
+    noise's sum and the sample-and-hold are Drake's C++ Adder and
+    ZeroOrderHold.
 
     .. pydrake_system::
 
@@ -49,17 +84,13 @@ class ForceTorqueSensor(LeafSystem):
             rate_hz: Sampling rate [Hz] (1000 Hz in the paper).
         """
         super().__init__()
-        self._weld = int(weld_joint_index)
-        self._reaction = self.DeclareAbstractInputPort(
-            "reaction_forces", Value[list[SpatialForce]]([])
-        )
-        self._noise = self.DeclareVectorInputPort("noise", 6)
-        state = self.DeclareDiscreteState(6)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._sample)
-        self.DeclareStateOutputPort("wrench_S", state)
-
-    def _sample(self, context, discrete_state) -> None:
-        F = self._reaction.Eval(context)[self._weld]
-        wrench = WrenchOnSensor(F.get_coeffs()) + self._noise.Eval(context)
-        discrete_state.set_value(wrench)
-
+        builder = DiagramBuilder()
+        wrench = builder.AddNamedSystem("weld_wrench", WeldWrench(weld_joint_index))
+        noisy = builder.AddNamedSystem("plus_noise", Adder(2, 6))
+        sample = builder.AddNamedSystem("sample", ZeroOrderHold(1.0 / rate_hz, 6))
+        builder.Connect(wrench.get_output_port(), noisy.get_input_port(0))
+        builder.Connect(noisy.get_output_port(), sample.get_input_port())
+        builder.ExportInput(wrench.get_input_port(), "reaction_forces")
+        builder.ExportInput(noisy.get_input_port(1), "noise")
+        builder.ExportOutput(sample.get_output_port(), "wrench_S")
+        builder.BuildInto(self)

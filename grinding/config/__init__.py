@@ -9,6 +9,7 @@ from grinding.config.paths import ModelsDir, ResolveModelPath
 from grinding.config.scenario import (
     DEFAULT_SCENARIO_FILE,
     DEFAULT_SCENARIO_NAME,
+    DRIVER_DYNAMICS,
     BaselinesConfig,
     CameraSpec,
     ControlConfig,
@@ -34,6 +35,7 @@ __all__ = [
     "ControlConfig",
     "DEFAULT_SCENARIO_FILE",
     "DEFAULT_SCENARIO_NAME",
+    "DRIVER_DYNAMICS",
     "DriverConfig",
     "ForceTorqueSensorConfig",
     "GainsConfig",

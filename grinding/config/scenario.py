@@ -59,20 +59,32 @@ class RobotConfig:
     )
 
 
+# driver.dynamics: what the KUKA controller's f_dynamics compensates.
+DRIVER_DYNAMICS = ("gravity", "gravity_coriolis")
+
+
 @dataclass
 class DriverConfig:
     """The emulated KUKA joint-impedance controller (FRI joint impedance mode).
 
-    tau = k_j (q_FRI - q) - D_j qdot + tau_FRI + f_dyn(q), with
+    tau = k_j (q_FRI - q) - D_j qdot + tau_FRI + f_dyn(q, qdot), with
     D_j = 2 zeta_j sqrt(k_j M_jj(q)) (KUKA's normalised damping zeta_j) and
-    f_dyn the gravity of the arm plus, if ``compensate_tool_load``, of the tool
-    load data configured on the controller.
+    f_dyn what ``dynamics`` names, of the arm plus, if ``compensate_tool_load``,
+    of the tool load data configured on the controller. The controller's mu
+    (Eq. 3-5) supplies what f_dyn leaves out, so nothing is counted twice.
     """
 
     # Whether the tool's mass is entered as load data on the KUKA controller,
-    # so its gravity is compensated by the driver (True on a well set-up arm;
-    # False leaves it to the controller's mu, Eq. 3).
+    # so its dynamics are compensated by the driver (True on a well set-up arm;
+    # False leaves them to the controller's mu, Eq. 3).
     compensate_tool_load: bool = True
+    # What the KRC's f_dynamics compensates: "gravity" (the default: the LWR's
+    # joint impedance controller as DLR designed it, tau = ... + g(q),
+    # Albu-Schaeffer, Ott, Hirzinger, IJRR 26(1) 2007; KUKA's FRI papers write
+    # the term f_dynamics(q, qdot, qddot) without saying more, Schreiber et al.,
+    # ICRA 2010 workshop) or "gravity_coriolis" (gravity plus the Coriolis and
+    # centrifugal torques c(q, qdot)).
+    dynamics: str = "gravity"
 
 
 @dataclass
@@ -130,8 +142,6 @@ class ForceTorqueSensorConfig:
     # (the spindle's vibrations).
     force_noise_std_N: float = 2.0
     torque_noise_std_Nm: float = 0.05
-    # Seed of the noise (Drake's RandomSource, state in the Context).
-    seed: int = 7
 
 
 @dataclass
@@ -490,3 +500,7 @@ class Scenario:
     )
     # Extra simulated time after the path ends [s].
     settle_time_s: float = 0.5
+    # Seed of every random source of a run (the F/T noise, the distance
+    # noise: Drake's RandomSources, their state in the Context), set by one
+    # SetRandomContext of the whole diagram (grinding.diagrams.station.InitializeContext).
+    seed: int = 7

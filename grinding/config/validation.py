@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from grinding.config.scenario import Scenario, ScenarioError
+from grinding.config.scenario import DRIVER_DYNAMICS, Scenario, ScenarioError
 
 
 def _require(ok: bool, field_name: str, message: str) -> None:
@@ -55,6 +55,15 @@ def ValidateScenario(s: Scenario) -> None:
         "robot.lock_mode",
         "'weld' locks the joint in the plant, which needs "
         "plant.discrete_contact_approximation: sap",
+    )
+    _require(
+        s.driver.dynamics in DRIVER_DYNAMICS,
+        "driver.dynamics",
+        f"must be one of {', '.join(DRIVER_DYNAMICS)}, got '{s.driver.dynamics}'",
+    )
+    _require(
+        not isinstance(s.seed, bool) and isinstance(s.seed, int) and 0 <= s.seed < 2**32,
+        "seed", f"must be an integer in [0, 2^32), got {s.seed!r}",
     )
     _positive(s.robot.locked_joint_stiffness_Nm_per_rad, "robot.locked_joint_stiffness_Nm_per_rad")
     _non_negative(s.robot.locked_joint_damping, "robot.locked_joint_damping")

@@ -38,11 +38,20 @@ import math
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from grinding.control.force_loop import ForceReference
-from grinding.control.opspace import POSITIONING_JOINTS, OperationalDynamics, SaturateTorque
-from grinding.model.cell_model import JointLimits, MakeArmModel, UncompensatedGravity
+from grinding.control.force_loop import ForceReference, TickTime
+from grinding.control.opspace import (
+    DYNAMICS_LAYOUT,
+    POSITIONING_JOINTS,
+    OperationalBias,
+    SaturateTorque,
+    TaskSpaceInertia,
+)
+from grinding.control.vec3 import Inverse3
+from grinding.framework.selectors import AddMemory, AddSelectors
+from grinding.framework.timing import Timed
+from grinding.model.arm_model import DeclarePlantContext
 
 # ``grinding-sim --controller NAME``: the paper's, then the baselines.
 CONTROLLER_NAMES = ("smooth", "hard-switch", "impedance", "admittance")
@@ -171,24 +180,56 @@ def DampedLeastSquaresStep(J: np.ndarray, error: np.ndarray, damping: float) -> 
 
 
 # ---------------------------------------------------------------------------
-# Blocks.
+# Blocks. Each runs one Python callback per tick, answers the tick's inputs at
+# once (no period added) and keeps what it remembers in a C++ memory of its
+# own output (grinding.framework.selectors.AddMemory); Selectors hand out the ports.
 
-# Indices in ContactSwitch's discrete state.
-_S_F, _LATCHED, _T_IMPACT = 0, 1, 2
+# ContactLatch's output: the ports, then its memory [latched (0/1), t_impact (0 before)].
+_SWITCH_OUTPUTS = (("S_f", 1), ("S_v", 1), ("t_impact", 1), ("t_contact", 1), ("memory", 2))
 
 
-class ContactSwitch(LeafSystem):
+class ContactLatch(LeafSystem):
+    """ContactSwitch's law: the latch at the tick, from the tick's F_normal.
+
+    .. pydrake_system::
+
+        name: ContactLatch
+        input_ports:
+        - F_normal
+        - last
+        output_ports:
+        - y
+    """
+
+    def __init__(self, contact_force_N: float, rate_hz: float):
+        super().__init__()
+        self._threshold = float(contact_force_N)
+        self._rate = float(rate_hz)
+        self._F = self.DeclareVectorInputPort("F_normal", 1)
+        self._last = self.DeclareVectorInputPort("last", 2)
+        self.DeclareVectorOutputPort(
+            "y", sum(size for _, size in _SWITCH_OUTPUTS), Timed(self, self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()})
+
+    def _calc(self, context, out) -> None:
+        latched, t_impact = self._last.Eval(context).tolist()
+        if latched < 0.5 and ContactDetected(False, float(self._F.Eval(context)[0]),
+                                             self._threshold):
+            latched, t_impact = 1.0, TickTime(context.get_time(), self._rate)
+        t = t_impact if latched > 0.5 else math.inf
+        out.get_mutable_value()[:] = (latched, 1.0 - latched, t, t, latched, t_impact)
+
+
+class ContactSwitch(Diagram):
     """The hard switch: S_f = 0 until the F/T sensor feels contact, then 1.
 
-    Runs at ``rate_hz`` (a periodic discrete update at offset 0, plus the same
-    update at initialization). On the first tick where
-    ``ContactDetected(F_normal >= contact_force_N)`` the latch closes: S_f
-    jumps to 1 and t_impact (= t_contact) is the tick's time; before,
-    t_impact = t_contact = +inf. The outputs match ``TransitionSelector``'s so
-    the paper's force loop and combiner run on it unchanged. The baselines
-    that have no selection matrix use it only for the contact time.
-
-    Discrete state (one group): [S_f, latched (0/1), t_impact [s]].
+    At each tick of ``rate_hz`` (offset 0), from the tick's F_normal: on the
+    first tick where ``ContactDetected(F_normal >= contact_force_N)`` the
+    latch closes: S_f jumps to 1 and t_impact (= t_contact) is the tick's
+    time; before, t_impact = t_contact = +inf. The outputs match
+    ``TransitionSelector``'s so the paper's force loop and combiner run on
+    it unchanged. The baselines that have no selection matrix use it only
+    for the contact time. One Python callback per tick (:class:`ContactLatch`).
 
     .. pydrake_system::
 
@@ -214,41 +255,62 @@ class ContactSwitch(LeafSystem):
             raise ValueError(f"contact_force_N must be > 0, got {contact_force_N}")
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
-        self._threshold = float(contact_force_N)
-        self._F = self.DeclareVectorInputPort("F_normal", 1)
-        self._state = self.DeclareDiscreteState(np.array([0.0, 0.0, np.inf]))
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        ticket = {self.xd_ticket()}
-        for name, index, transform in (("S_f", _S_F, None), ("S_v", _S_F, "one_minus"),
-                                       ("t_impact", _T_IMPACT, None),
-                                       ("t_contact", _T_IMPACT, None)):
-            self.DeclareVectorOutputPort(
-                name, 1, lambda context, out, i=index, f=transform: out.SetAtIndex(
-                    0, self._read(context, i, f)),
-                prerequisites_of_calc=ticket)
-
-    def _read(self, context, index: int, transform: str | None) -> float:
-        value = context.get_discrete_state(self._state).get_value()[index]
-        return 1.0 - value if transform == "one_minus" else value
-
-    def _update(self, context, discrete_state) -> None:
-        x = context.get_discrete_state(self._state).get_value()
-        if x[_LATCHED] > 0.5:
-            return
-        if ContactDetected(False, float(self._F.Eval(context)[0]), self._threshold):
-            discrete_state.get_mutable_vector(self._state).SetFromVector(
-                [1.0, 1.0, context.get_time()])
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("latch", ContactLatch(contact_force_N, rate_hz))
+        ports = AddSelectors(builder, law.GetOutputPort("y"), _SWITCH_OUTPUTS)
+        builder.Connect(AddMemory(builder, ports.pop("memory"), 1.0 / rate_hz, "last"),
+                        law.GetInputPort("last"))
+        builder.ExportInput(law.GetInputPort("F_normal"), "F_normal")
+        for name, port in ports.items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)
 
 
-class WallClampedReference(LeafSystem):
+_REFERENCE_OUTPUTS = (("r_ref", 3), ("r_ref_dot", 3), ("F_d", 1))
+
+
+class WallClampedSetpointLaw(LeafSystem):
+    """WallClampedReference's law: [r_ref, r_ref_dot, F_d] from r_d, r_d_dot.
+
+    .. pydrake_system::
+
+        name: WallClampedSetpointLaw
+        input_ports:
+        - r_d
+        - r_d_dot
+        output_ports:
+        - y
+    """
+
+    def __init__(self, p_WP, n_W, L, depth, overtravel, force_N):
+        super().__init__()
+        self._p_WP, self._n_W = np.array(p_WP, float), np.array(n_W, float)
+        self._L, self._depth, self._overtravel = float(L), float(depth), float(overtravel)
+        self._F = float(force_N)
+        self._r = self.DeclareVectorInputPort("r_d", 3)
+        self._r_dot = self.DeclareVectorInputPort("r_d_dot", 3)
+        self.DeclareVectorOutputPort("y", 7, Timed(self, self._calc),
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc(self, context, out) -> None:
+        r, r_dot, depth = WallClampedSetpoint(
+            self._r.Eval(context), self._r_dot.Eval(context), self._p_WP, self._n_W,
+            self._L, self._depth, self._overtravel)
+        y = out.get_mutable_value()
+        y[0:3] = r
+        y[3:6] = r_dot
+        y[6] = self._F * depth / self._depth
+
+
+class WallClampedReference(Diagram):
     """The impedance's virtual setpoint (:func:`WallClampedSetpoint`) and its force.
 
     The depth is F_final (1 / K + c), c the contact's compliance
     (:func:`ContactCompliance`): at steady state the disc sinks F_final c
     into the wall and the spring K (depth - F_final c) presses F_final.
     ``F_d`` is that steady-state force for the setpoint's current depth,
-    F_final x penetration / depth (F_final once the path has arrived).
+    F_final x penetration / depth (F_final once the path has arrived). One
+    Python callback per change of the path (:class:`WallClampedSetpointLaw`).
 
     .. pydrake_system::
 
@@ -274,46 +336,81 @@ class WallClampedReference(LeafSystem):
             compliance_m_per_N: The contact's compliance c [m/N], >= 0.
         """
         super().__init__()
-        self._p_WP, self._n_W = np.array(p_WP, float), np.array(n_W, float)
-        self._L, self._K = float(L), float(stiffness_N_per_m)
-        self._F = float(force_N)
-        self._depth = self._F * (1.0 / self._K + float(compliance_m_per_N))
-        self._overtravel = float(overtravel_m)
-        self._r = self.DeclareVectorInputPort("r_d", 3)
-        self._r_dot = self.DeclareVectorInputPort("r_d_dot", 3)
-        cache = self.DeclareCacheEntry(
-            "setpoint", _ValueProducer(np.zeros(7), self._calc),
-            prerequisites_of_calc={self.all_input_ports_ticket()})
-        self._cache = cache
-        for name, a, b in (("r_ref", 0, 3), ("r_ref_dot", 3, 6), ("F_d", 6, 7)):
-            self.DeclareVectorOutputPort(
-                name, b - a, lambda context, out, a=a, b=b: out.SetFromVector(
-                    self._cache.Eval(context)[a:b]),
-                prerequisites_of_calc={cache.ticket()})
-
-    def _calc(self, context, value) -> None:
-        r, r_dot, depth = WallClampedSetpoint(
-            self._r.Eval(context), self._r_dot.Eval(context), self._p_WP, self._n_W,
-            self._L, self._depth, self._overtravel)
-        value.set_value(np.concatenate([r, r_dot, [self._F * depth / self._depth]]))
+        depth = float(force_N) * (1.0 / float(stiffness_N_per_m) + float(compliance_m_per_N))
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("law", WallClampedSetpointLaw(
+            p_WP, n_W, L, depth, overtravel_m, force_N))
+        for name in ("r_d", "r_d_dot"):
+            builder.ExportInput(law.GetInputPort(name), name)
+        for name, port in AddSelectors(builder, law.GetOutputPort("y"),
+                                       _REFERENCE_OUTPUTS).items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)
 
 
-class CartesianImpedance(LeafSystem):
+class CartesianImpedanceLaw(LeafSystem):
+    """CartesianImpedance's law: [tau (7), F_cmd] from the tick's inputs.
+
+    .. pydrake_system::
+
+        name: CartesianImpedanceLaw
+        input_ports:
+        - dynamics
+        - r_ref
+        - r_ref_dot
+        - P_res
+        - V_res
+        output_ports:
+        - y
+    """
+
+    def __init__(self, model, n_W: np.ndarray, stiffness_N_per_m: float,
+                 damping_Ns_per_m: float):
+        super().__init__()
+        self._gravity = model.gravity_left
+        self._limits = model.limits["effort"]
+        self._idx = list(POSITIONING_JOINTS)
+        self._others = [j for j in range(7) if j not in POSITIONING_JOINTS]
+        self._n_W = np.array(n_W, float)
+        self._K, self._D = float(stiffness_N_per_m), float(damping_Ns_per_m)
+        self._ports = [self.DeclareVectorInputPort(name, size) for name, size in (
+            ("dynamics", sum(size for _, size in DYNAMICS_LAYOUT)), ("r_ref", 3),
+            ("r_ref_dot", 3), ("P_res", 3), ("V_res", 3))]
+        self.DeclareVectorOutputPort("y", 8, Timed(self, self._calc),
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc(self, context, out) -> None:
+        d, r, r_dot, P, V = (port.Eval(context) for port in self._ports)
+        J, H, g = d[0:9].reshape(3, 3), d[9:18].reshape(3, 3), d[24:31]
+        J_inv = Inverse3(J)
+        mu = OperationalBias(J, TaskSpaceInertia(J, H, J_inv), d[18:21], d[21:24],
+                             g[self._idx], J_inv)
+        h = CartesianImpedanceForce(self._K, self._D, r, r_dot, P, V, mu)
+        y = out.get_mutable_value()
+        tau = np.zeros(7)
+        tau[self._idx] = J.T @ h
+        if self._gravity:  # the tool's weight on the joints the law does not drive
+            tau[self._others] = g[self._others]
+        y[0:7] = SaturateTorque(tau, self._limits)
+        y[7] = -float(self._n_W @ (h - mu))
+
+
+class CartesianImpedance(Diagram):
     """Constant-gain Cartesian impedance of the wrist centre, on the positioning joints.
 
     tau = J^T h with h = CartesianImpedanceForce(K, D, r_ref, r_ref_dot,
     P_res, V_res, mu), mu the Coriolis term (and the tool's gravity if the KUKA
-    controller lacks its load data) of Eq. 3-5. Zero on E1 and the wrist,
+    controller lacks its load data) of Eq. 3-5, from ``dynamics``
+    (ArmKinematics's, computed once per tick). Zero on E1 and the wrist,
     saturated at the joint torque limits, like ``OperationalSpaceCombiner``.
     ``F_cmd`` is the commanded force along the pressing direction, -n . h
-    without mu. The block has its own plant context, made once.
+    without mu. One Python callback per tick (:class:`CartesianImpedanceLaw`).
 
     .. pydrake_system::
 
         name: CartesianImpedance
         input_ports:
-        - q
-        - v
+        - dynamics
         - r_ref
         - r_ref_dot
         - P_res
@@ -323,69 +420,85 @@ class CartesianImpedance(LeafSystem):
         - F_cmd
     """
 
-    def __init__(self, scenario, n_W: np.ndarray, stiffness_N_per_m: float,
+    def __init__(self, model, n_W: np.ndarray, stiffness_N_per_m: float,
                  damping_Ns_per_m: float):
         """
         Args:
-            scenario: The scenario (arm and tool model, tool load data).
+            model: The controller's arm model (``grinding.model.arm_model.ArmModel``).
             n_W: The wall's outward normal (world).
             stiffness_N_per_m: K [N/m], > 0. damping_Ns_per_m: D [N.s/m], >= 0.
         """
         super().__init__()
-        plant, h = MakeArmModel(scenario)
-        self._plant, self._context = plant, plant.CreateDefaultContext()
-        self._wrist = h.wrist_frame
-        self._tool_gravity = (None if scenario.driver.compensate_tool_load
-                              else UncompensatedGravity(scenario))
-        self._limits = JointLimits(plant, h.arm)["effort"]
-        self._idx = np.array(POSITIONING_JOINTS)
-        self._others = np.setdiff1d(np.arange(7), self._idx)
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("law", CartesianImpedanceLaw(
+            model, n_W, stiffness_N_per_m, damping_Ns_per_m))
+        for name in ("dynamics", "r_ref", "r_ref_dot", "P_res", "V_res"):
+            builder.ExportInput(law.GetInputPort(name), name)
+        for name, port in AddSelectors(builder, law.GetOutputPort("y"),
+                                       (("tau", 7), ("F_cmd", 1))).items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)
+
+
+# NormalAdmittanceLaw's output: the ports, then its memory [x [m], x_dot [m/s], F_d [N]].
+_ADMITTANCE_OUTPUTS = (("r_ref", 3), ("F_d", 1), ("F_cmd", 1), ("memory", 3))
+
+
+class NormalAdmittanceLaw(LeafSystem):
+    """NormalAdmittance's law: one admittance step at the tick, from the tick's force.
+
+    .. pydrake_system::
+
+        name: NormalAdmittanceLaw
+        input_ports:
+        - r_d
+        - F_filtered
+        - t_impact
+        - last
+        output_ports:
+        - y
+    """
+
+    def __init__(self, n_W, M, D, F_final, w, F_0, rate_hz):
+        super().__init__()
         self._n_W = np.array(n_W, float)
-        self._K, self._D = float(stiffness_N_per_m), float(damping_Ns_per_m)
-        self._ports = [self.DeclareVectorInputPort(name, size) for name, size in (
-            ("q", 7), ("v", 7), ("r_ref", 3), ("r_ref_dot", 3), ("P_res", 3), ("V_res", 3))]
-        cache = self.DeclareCacheEntry(
-            "impedance", _ValueProducer(np.zeros(8), self._calc),
-            prerequisites_of_calc={self.all_input_ports_ticket()})
-        self._cache = cache
+        self._M, self._D = float(M), float(D)
+        self._F_final, self._w, self._F_0 = float(F_final), float(w), float(F_0)
+        self._rate = float(rate_hz)
+        self._dt = 1.0 / self._rate
+        self._r = self.DeclareVectorInputPort("r_d", 3)
+        self._F = self.DeclareVectorInputPort("F_filtered", 1)
+        self._t_impact = self.DeclareVectorInputPort("t_impact", 1)
+        self._last = self.DeclareVectorInputPort("last", 3)
         self.DeclareVectorOutputPort(
-            "tau", 7, lambda context, out: out.SetFromVector(self._cache.Eval(context)[:7]),
-            prerequisites_of_calc={cache.ticket()})
-        self.DeclareVectorOutputPort(
-            "F_cmd", 1, lambda context, out: out.SetAtIndex(0, self._cache.Eval(context)[7]),
-            prerequisites_of_calc={cache.ticket()})
+            "y", sum(size for _, size in _ADMITTANCE_OUTPUTS), Timed(self, self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()})
 
-    def _calc(self, context, value) -> None:
-        q, v, r, r_dot, P, V = (port.Eval(context) for port in self._ports)
-        plant, pc, idx = self._plant, self._context, self._idx
-        plant.SetPositions(pc, q)
-        plant.SetVelocities(pc, v)
-        g = None if self._tool_gravity is None else self._tool_gravity.tau(plant, pc)
-        J, _, mu = OperationalDynamics(plant, pc, self._wrist, idx, g)
-        h = CartesianImpedanceForce(self._K, self._D, r, r_dot, P, V, mu)
-        tau = np.zeros(7)
-        tau[idx] = J.T @ h
-        if g is not None:  # the tool's weight on the joints the law does not drive
-            tau[self._others] = g[self._others]
-        F_cmd = -float(self._n_W @ (h - mu))
-        value.set_value(np.concatenate([SaturateTorque(tau, self._limits), [F_cmd]]))
+    def _calc(self, context, out) -> None:
+        x, x_dot, F_d = self._last.Eval(context).tolist()
+        F = float(self._F.Eval(context)[0])
+        if math.isfinite(F):  # a non-finite force holds the state
+            t_impact = float(self._t_impact.Eval(context)[0])
+            F_d = ForceReference(TickTime(context.get_time(), self._rate),
+                                 math.inf if math.isnan(t_impact) else t_impact,
+                                 self._F_final, self._w, self._F_0)
+            x, x_dot = AdmittanceStep(x, x_dot, F - F_d, self._M, self._D, self._dt)
+        y = out.get_mutable_value()
+        y[0:3] = self._r.Eval(context) + x * self._n_W
+        y[3:] = (F_d, F_d, x, x_dot, F_d)
 
 
-# Indices in NormalAdmittance's discrete state.
-_X, _X_DOT, _F_D = 0, 1, 2
-
-
-class NormalAdmittance(LeafSystem):
+class NormalAdmittance(Diagram):
     """Admittance along the wall normal: the reference yields to the force error.
 
-    Each tick at t_k: F_d = ForceReference(t_k, t_impact, ...) (Eq. 13, the
-    paper's ramp from the detected contact on), then
-    (x, x_dot) = AdmittanceStep(x, x_dot, F_filtered - F_d, M, D, dt), and
-    the reference is r_ref = r_d + x n (x > 0 away from the wall). A
+    Each tick at t_k, from the tick's inputs: F_d = ForceReference(t_k,
+    t_impact, ...) (Eq. 13, the paper's ramp from the detected contact on),
+    then (x, x_dot) = AdmittanceStep(x, x_dot, F_filtered - F_d, M, D, dt),
+    and the reference is r_ref = r_d + x n (x > 0 away from the wall). A
     non-finite F_filtered holds the state. ``F_cmd`` reports F_d: the force
-    the admittance regulates to (it commands motion, not force).
-
-    Discrete state (one group): [x [m], x_dot [m/s], F_d [N]].
+    the admittance regulates to (it commands motion, not force). One Python
+    callback per tick (:class:`NormalAdmittanceLaw`), its state [x, x_dot,
+    F_d] in a C++ memory of its output.
 
     .. pydrake_system::
 
@@ -410,52 +523,78 @@ class NormalAdmittance(LeafSystem):
             rate_hz: Update rate [Hz], > 0.
         """
         super().__init__()
-        self._n_W = np.array(n_W, float)
-        self._M, self._D = float(mass_kg), float(damping_Ns_per_m)
-        self._F_final, self._w, self._F_0 = float(F_final), float(w), float(F_0)
-        self._dt = 1.0 / float(rate_hz)
-        if not (self._M > 0 and self._D >= 0 and self._D * self._dt / self._M < 2.0):
+        M, D, dt = float(mass_kg), float(damping_Ns_per_m), 1.0 / float(rate_hz)
+        if not (M > 0 and D >= 0 and D * dt / M < 2.0):
             raise ValueError(
                 f"admittance M={mass_kg} kg, D={damping_Ns_per_m} N.s/m is unstable at "
                 f"{rate_hz} Hz (needs D dt / M < 2)")
-        self._r = self.DeclareVectorInputPort("r_d", 3)
-        self._F = self.DeclareVectorInputPort("F_filtered", 1)
-        self._t_impact = self.DeclareVectorInputPort("t_impact", 1)
-        self._state = self.DeclareDiscreteState(3)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareVectorOutputPort(
-            "r_ref", 3, lambda context, out: out.SetFromVector(
-                self._r.Eval(context) + self._x(context)[_X] * self._n_W))
-        ticket = {self.xd_ticket()}
-        for name in ("F_d", "F_cmd"):
-            self.DeclareVectorOutputPort(
-                name, 1, lambda context, out: out.SetAtIndex(0, self._x(context)[_F_D]),
-                prerequisites_of_calc=ticket)
-
-    def _x(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._state).get_value()
-
-    def _update(self, context, discrete_state) -> None:
-        F = float(self._F.Eval(context)[0])
-        if not math.isfinite(F):
-            return
-        t_impact = float(self._t_impact.Eval(context)[0])
-        F_d = ForceReference(context.get_time(), math.inf if math.isnan(t_impact) else t_impact,
-                             self._F_final, self._w, self._F_0)
-        x, x_dot, _ = self._x(context)
-        x, x_dot = AdmittanceStep(x, x_dot, F - F_d, self._M, self._D, self._dt)
-        discrete_state.get_mutable_vector(self._state).SetFromVector([x, x_dot, F_d])
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("law", NormalAdmittanceLaw(
+            n_W, M, D, F_final, w, F_0, rate_hz))
+        ports = AddSelectors(builder, law.GetOutputPort("y"), _ADMITTANCE_OUTPUTS)
+        builder.Connect(AddMemory(builder, ports.pop("memory"), dt, "last"),
+                        law.GetInputPort("last"))
+        for name in ("r_d", "F_filtered", "t_impact"):
+            builder.ExportInput(law.GetInputPort(name), name)
+        for name, port in ports.items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)
 
 
-class ResolvedRateIK(LeafSystem):
+class ResolvedRateStep(LeafSystem):
+    """ResolvedRateIK's law: one damped least-squares step at the tick, toward r_ref.
+
+    ``last`` is the previous tick's q_cmd (ResolvedRateIK's memory). The
+    plant context is a cache entry of the block's own Context.
+
+    .. pydrake_system::
+
+        name: ResolvedRateStep
+        input_ports:
+        - r_ref
+        - last
+        output_ports:
+        - q_cmd
+    """
+
+    def __init__(self, model, damping_m: float):
+        super().__init__()
+        self._plant = model.plant
+        self._wrist = model.handles.wrist_frame
+        self._q0 = model.q0.copy()
+        self._idx = list(POSITIONING_JOINTS)
+        self._damping = float(damping_m)
+        self._plant_context = DeclarePlantContext(self, model.plant)
+        self._r = self.DeclareVectorInputPort("r_ref", 3)
+        self._last = self.DeclareVectorInputPort("last", 3)
+        self.DeclareVectorOutputPort("q_cmd", 3, Timed(self, self._calc),
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc(self, context, out) -> None:
+        q_cmd = self._last.Eval(context)
+        plant, pc = self._plant, self._plant_context.Eval(context)
+        q = self._q0.copy()
+        q[self._idx] = q_cmd
+        plant.SetPositions(pc, q)
+        world = plant.world_frame()
+        p = plant.CalcRelativeTransform(pc, world, self._wrist).translation()
+        J = plant.CalcJacobianTranslationalVelocity(
+            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)[:, self._idx]
+        out.SetFromVector(q_cmd + DampedLeastSquaresStep(J, self._r.Eval(context) - p,
+                                                         self._damping))
+
+
+class ResolvedRateIK(Diagram):
     """Joint setpoints of the positioning joints that put the wrist centre on r_ref.
 
     A position-controlled arm's inverse kinematics: each tick the commanded
-    joints q_cmd (in discrete state, from the initial pose) take one damped
-    least-squares step toward the reference, q_cmd += DampedLeastSquaresStep(
-    J(q_cmd), r_ref - p_wrist(q_cmd), damping), on joints 1, 2, 4 (E1 and the
-    wrist keep their initial angles in this model; the wrist centre does not
-    depend on joints 5-7). The block has its own plant context, made once.
+    joints q_cmd (from the initial pose) take one damped least-squares step
+    toward the tick's reference, q_cmd += DampedLeastSquaresStep(J(q_cmd),
+    r_ref - p_wrist(q_cmd), damping), on joints 1, 2, 4 (E1 and the wrist
+    keep their initial angles in this model; the wrist centre does not
+    depend on joints 5-7). One Python callback per tick
+    (:class:`ResolvedRateStep`, on the controller's arm model); q_cmd is
+    remembered by a C++ memory.
 
     .. pydrake_system::
 
@@ -466,43 +605,20 @@ class ResolvedRateIK(LeafSystem):
         - q_cmd
     """
 
-    def __init__(self, scenario, damping_m: float, rate_hz: float):
+    def __init__(self, model, damping_m: float, rate_hz: float):
         """
         Args:
-            scenario: The scenario (arm model and initial pose).
+            model: The controller's arm model (its initial pose q0).
             damping_m: The DLS damping lambda [m], >= 0.
             rate_hz: Update rate [Hz], > 0.
         """
         super().__init__()
-        plant, h = MakeArmModel(scenario)
-        self._plant, self._context = plant, plant.CreateDefaultContext()
-        self._wrist = h.wrist_frame
-        self._q0 = np.radians(scenario.robot.initial_q_deg)
-        self._idx = np.array(POSITIONING_JOINTS)
-        self._damping = float(damping_m)
-        self._r = self.DeclareVectorInputPort("r_ref", 3)
-        self._state = self.DeclareDiscreteState(self._q0[self._idx])
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareStateOutputPort("q_cmd", self._state)
-
-    def _update(self, context, discrete_state) -> None:
-        q_cmd = context.get_discrete_state(self._state).get_value()
-        plant, pc = self._plant, self._context
-        q = self._q0.copy()
-        q[self._idx] = q_cmd
-        plant.SetPositions(pc, q)
-        world = plant.world_frame()
-        p = plant.CalcRelativeTransform(pc, world, self._wrist).translation()
-        J = plant.CalcJacobianTranslationalVelocity(
-            pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)[:, self._idx]
-        error = self._r.Eval(context) - p
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            q_cmd + DampedLeastSquaresStep(J, error, self._damping))
-
-
-def _ValueProducer(example, calc):
-    from pydrake.common.value import Value
-    from pydrake.systems.framework import ValueProducer
-
-    return ValueProducer(allocate=Value(example).Clone, calc=calc)
-
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("step", ResolvedRateStep(model, damping_m))
+        q_cmd = law.GetOutputPort("q_cmd")
+        builder.Connect(AddMemory(builder, q_cmd, 1.0 / rate_hz, "last",
+                                  model.q0[list(POSITIONING_JOINTS)]),
+                        law.GetInputPort("last"))
+        builder.ExportInput(law.GetInputPort("r_ref"), "r_ref")
+        builder.ExportOutput(q_cmd, "q_cmd")
+        builder.BuildInto(self)

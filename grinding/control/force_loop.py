@@ -10,7 +10,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (
+    DiscreteTimeDelay,
+    LinearSystem,
+    PassThrough,
+    ZeroOrderHold,
+)
+
+from grinding.framework.selectors import AddConcatenation, AddMemory, AddSelectors
+from grinding.framework.timing import Timed
 
 
 def ForceReference(
@@ -176,21 +185,29 @@ def MovingAverageStep(
     return buffer, index, (float(mean) if buffer.ndim == 1 else mean)
 
 
-class MovingAverageFilter(LeafSystem):
-    """The paper's moving-average filter H(n) of the measured force.
+class MovingAverageFilter(Diagram):
+    """The paper's moving-average filter H(n) of the measured force, in Drake's C++ blocks.
 
     ``size`` > 1 filters a vector element by element (the ports then have
-    that size), e.g. the lateral force for the wrist's moment compensation.
+    that size), e.g. the wall's force in W.
 
-    Samples F_measured at ``rate_hz`` (a periodic discrete update at offset 0)
-    and outputs the mean of the last n samples (MovingAverageStep): n = 200 at
-    the sensor's 1000 Hz in the paper. Over the first k < n samples the output
-    is the mean of those k samples; before the first sample it is 0. A NaN (or
-    infinite) sample is skipped, holding the previous mean. For a ramp input
-    the output lags by (n - 1) / 2 samples.
+    The output at a sample tick t_k (1 / ``rate_hz``, offset 0) is the mean
+    of the sample at t_k itself and the n - 1 before (MovingAverageStep: n
+    = 200 at the sensor's 1000 Hz in the paper): the tick's sample reaches
+    it at once, no period is added. It holds between ticks. The filter
+    starts at rest (n zeros), so over the first k < n samples the output is
+    their sum over n. For a ramp input the output lags by (n - 1) / 2
+    samples.
 
-    Discrete state, three groups: F_filtered (1), the ring buffer (n), and
-    [write index, count of samples held (<= n)].
+    An FIR as Drake's C++ blocks, no Python callback: a DiscreteTimeDelay
+    (a ZeroOrderHold for n = 2) gives u_{k-n+1}, and a discrete LinearSystem
+    keeps the sum S_k of the
+    n - 1 samples before t_k, S_{k+1} = S_k + u_k - u_{k-n+1}, with the
+    output y_k = (S_k + u_k) / n (a feed-through). The running sum's
+    rounding drifts by about machine epsilon per sample (1e-12 N over a
+    run's 30000 samples). Its input must be finite (a NaN would stay in the
+    sum): the controller filters the guarded wall force
+    (``grinding.control.force_sensing.WallForceEstimate``).
 
     .. pydrake_system::
 
@@ -215,44 +232,119 @@ class MovingAverageFilter(LeafSystem):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         if int(size) != size or size < 1:
             raise ValueError(f"size must be an integer >= 1, got {size}")
-        self._n, self._size = int(n), int(size)
-        self._input = self.DeclareVectorInputPort("F_measured", self._size)
-        self._mean = self.DeclareDiscreteState(self._size)
-        self._buffer = self.DeclareDiscreteState(self._n * self._size)
-        self._index = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareStateOutputPort("F_filtered", self._mean)
-
-    def _update(self, context, discrete_state) -> None:
-        # O(1) per sample: the update's state starts as a copy of the current
-        # one, so only the new slot is written and the sum is kept up to
-        # date; it is recomputed exactly each time the ring wraps (no drift).
-        # Equal to MovingAverageStep (tested).
-        sample = self._input.Eval(context)
-        if not np.isfinite(sample).all():
-            return  # Skipped: the state, and the mean, hold.
-        n, k = self._n, self._size
-        index = int(round(discrete_state.get_vector(self._index).GetAtIndex(0)))
-        ring = discrete_state.get_mutable_vector(self._buffer).get_mutable_value()
-        mean = discrete_state.get_mutable_vector(self._mean).get_mutable_value()
-        slot = slice(index * k, (index + 1) * k)
-        old = ring[slot].copy()
-        ring[slot] = sample
-        index = (index + 1) % n
-        if index == 0:
-            mean[:] = ring.reshape(n, k).sum(axis=0) / n
-        else:
-            mean[:] = mean + (sample - old) / n
-        discrete_state.get_mutable_vector(self._index).SetAtIndex(0, index)
+        n, k = int(n), int(size)
+        period = 1.0 / rate_hz
+        builder = DiagramBuilder()
+        if n == 1:  # the mean of one sample: the sample itself
+            through = builder.AddNamedSystem("sample", PassThrough(k))
+            builder.ExportInput(through.get_input_port(), "F_measured")
+            builder.ExportOutput(through.get_output_port(), "F_filtered")
+            builder.BuildInto(self)
+            return
+        # The sample n - 1 ticks before: a ZeroOrderHold gives the one before
+        # (k - 1), a DiscreteTimeDelay of d steps the one d + 1 before.
+        delay = builder.AddNamedSystem("oldest", ZeroOrderHold(period, k) if n == 2
+                                       else DiscreteTimeDelay(period, n - 2, k))
+        eye = np.eye(k)
+        running_sum = builder.AddNamedSystem("running_sum", LinearSystem(
+            A=eye, B=np.hstack([eye, -eye]), C=eye / n, D=np.hstack([eye / n, 0.0 * eye]),
+            time_period=period))
+        entry = builder.AddNamedSystem("sample", PassThrough(k))
+        builder.Connect(entry.get_output_port(), delay.get_input_port())
+        builder.Connect(AddConcatenation(builder, [entry.get_output_port(),
+                                                   delay.get_output_port()],
+                                         "sample_and_oldest"),
+                        running_sum.get_input_port())
+        builder.ExportInput(entry.get_input_port(), "F_measured")
+        builder.ExportOutput(running_sum.get_output_port(), "F_filtered")
+        builder.BuildInto(self)
 
 
-class ForceLoop(LeafSystem):
+# ForceLoopLaw's output vector: the two outputs, then what it remembers (the same two).
+_LOOP_OUTPUTS = (("F_d", 1), ("F_cmd", 1))
+
+
+class ForceLoopLaw(LeafSystem):
+    """ForceLoop's law: [F_d, F_cmd] at the tick, from the tick's inputs.
+
+    One Python callback per tick. ``last`` is its own output at the previous
+    tick (a memory in :class:`ForceLoop`), held when an input is not finite.
+
+    .. pydrake_system::
+
+        name: ForceLoopLaw
+        input_ports:
+        - t_impact
+        - t_contact
+        - F_filtered
+        - v_normal
+        - last
+        output_ports:
+        - y
+    """
+
+    def __init__(self, F_final: float, w: float, F_0: float, K_PF: float, D_f: float,
+                 rate_hz: float, window_s: float, feedback: str, approach_damping: bool):
+        super().__init__()
+        self._F_final, self._w, self._F_0 = float(F_final), float(w), float(F_0)
+        self._K_PF, self._D_f = float(K_PF), float(D_f)
+        self._window, self._matched = float(window_s), feedback == "matched"
+        self._approach_damping = bool(approach_damping)
+        self._rate = float(rate_hz)
+        self._t_impact = self.DeclareVectorInputPort("t_impact", 1)
+        self._t_contact = self.DeclareVectorInputPort("t_contact", 1)
+        self._F_filtered = self.DeclareVectorInputPort("F_filtered", 1)
+        self._v_normal = self.DeclareVectorInputPort("v_normal", 1)
+        self._last = self.DeclareVectorInputPort("last", 2)
+        self.DeclareVectorOutputPort(
+            "y", 2, Timed(self, self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()})
+
+    def _calc(self, context, out) -> None:
+        t = TickTime(context.get_time(), self._rate)
+        t_impact = float(self._t_impact.Eval(context)[0])
+        t_contact = float(self._t_contact.Eval(context)[0])
+        F_res = float(self._F_filtered.Eval(context)[0])
+        v_n = float(self._v_normal.Eval(context)[0])
+        if not (math.isfinite(F_res) and math.isfinite(v_n)):
+            out.SetFromVector(self._last.Eval(context))  # hold the previous outputs
+            return
+        if math.isnan(t_impact):
+            t_impact = math.inf  # No impact known.
+        if math.isnan(t_contact):
+            t_contact = math.inf
+        F_d = ForceReference(t, t_impact, self._F_final, self._w, self._F_0)
+        touched = t > t_contact
+        D_f = self._D_f if (touched or self._approach_damping) else 0.0
+        if not self._matched:
+            F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n)
+        elif touched:
+            F_ref = FilteredReference(t, t_impact, t_contact, self._F_final, self._w,
+                                      self._F_0, self._window)
+            F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n, F_ref)
+        else:  # No feedback before the disc touches.
+            F_cmd = ForceCommand(F_d, 0.0, self._K_PF, D_f, v_n, 0.0)
+        out.SetAtIndex(0, F_d)
+        out.SetAtIndex(1, F_cmd)
+
+
+def TickTime(t: float, rate_hz: float) -> float:
+    """The time of the last tick of a ``rate_hz`` clock at or before t (ticks at k / rate_hz).
+
+    A tick's own time (within 1e-6 of a period, the event times' rounding)
+    is its own: a block evaluated between ticks shows the last tick's value.
+    """
+    return math.floor(t * rate_hz + 1e-6) / rate_hz
+
+
+class ForceLoop(Diagram):
     """The force loop: F_d (Eq. 13) and F_cmd (Eq. 7 with damping D_f).
 
-    Runs at ``rate_hz`` (a periodic discrete update at offset 0, plus the same
-    update at initialization); each tick at time t_k it stores
+    At each tick t_k of ``rate_hz`` (offset 0) it outputs
     F_d = ForceReference(t_k, t_impact, F_final, w, F_0) and F_cmd from
-    ForceCommand with one of two feedback errors (``feedback``):
+    ForceCommand with one of two feedback errors (``feedback``), both from
+    the tick's inputs (no period added: the F/T sample filtered at t_k
+    reaches F_cmd at t_k), held between ticks:
 
     - "matched" (default): F_ref = FilteredReference(t_k, t_impact, t_contact,
       ..., window_s) compared with F_filtered, and no feedback before the
@@ -266,11 +358,11 @@ class ForceLoop(LeafSystem):
     brakes the approach (velocity-proportional impact control, a mechanism
     of its own); without it, D_f acts from the first felt contact t_contact
     on, as a hard switch would apply it. If F_filtered or v_normal is not
-    finite the tick holds the previous outputs. The default
-    (pre-initialization) state is F_d = F_cmd = 0.
+    finite the tick holds the previous outputs (0 before the first tick).
 
-    Discrete state, two one-element groups: F_d (group 0) and F_cmd (group 1)
-    [N], output as they are (state output ports).
+    One Python callback per tick (:class:`ForceLoopLaw`); what it holds is
+    its previous output, in a C++ memory (``AddMemory``), and MatrixGains
+    hand out F_d and F_cmd.
 
     .. pydrake_system::
 
@@ -324,44 +416,13 @@ class ForceLoop(LeafSystem):
                 raise ValueError(f"{name} must be > 0, got {value}")
         if feedback not in self.FEEDBACKS:
             raise ValueError(f"feedback must be one of {self.FEEDBACKS}, got '{feedback}'")
-        self._F_final, self._w, self._F_0 = float(F_final), float(w), float(F_0)
-        self._K_PF, self._D_f = float(K_PF), float(D_f)
-        self._window, self._matched = float(window_s), feedback == "matched"
-        self._approach_damping = bool(approach_damping)
-
-        self._t_impact = self.DeclareVectorInputPort("t_impact", 1)
-        self._t_contact = self.DeclareVectorInputPort("t_contact", 1)
-        self._F_filtered = self.DeclareVectorInputPort("F_filtered", 1)
-        self._v_normal = self.DeclareVectorInputPort("v_normal", 1)
-        self._F_d = self.DeclareDiscreteState(1)
-        self._F_cmd = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        self.DeclareStateOutputPort("F_d", self._F_d)
-        self.DeclareStateOutputPort("F_cmd", self._F_cmd)
-
-    def _update(self, context, discrete_state) -> None:
-        t = context.get_time()
-        t_impact = float(self._t_impact.Eval(context)[0])
-        t_contact = float(self._t_contact.Eval(context)[0])
-        F_res = float(self._F_filtered.Eval(context)[0])
-        v_n = float(self._v_normal.Eval(context)[0])
-        if not (math.isfinite(F_res) and math.isfinite(v_n)):
-            return  # Hold the previous outputs.
-        if math.isnan(t_impact):
-            t_impact = math.inf  # No impact known.
-        if math.isnan(t_contact):
-            t_contact = math.inf
-        F_d = ForceReference(t, t_impact, self._F_final, self._w, self._F_0)
-        touched = t > t_contact
-        D_f = self._D_f if (touched or self._approach_damping) else 0.0
-        if not self._matched:
-            F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n)
-        elif touched:
-            F_ref = FilteredReference(t, t_impact, t_contact, self._F_final, self._w,
-                                      self._F_0, self._window)
-            F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n, F_ref)
-        else:  # No feedback before the disc touches.
-            F_cmd = ForceCommand(F_d, 0.0, self._K_PF, D_f, v_n, 0.0)
-        discrete_state.get_mutable_vector(self._F_d).SetAtIndex(0, F_d)
-        discrete_state.get_mutable_vector(self._F_cmd).SetAtIndex(0, F_cmd)
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("law", ForceLoopLaw(
+            F_final, w, F_0, K_PF, D_f, rate_hz, window_s, feedback, approach_damping))
+        y = law.GetOutputPort("y")
+        builder.Connect(AddMemory(builder, y, 1.0 / rate_hz, "last"), law.GetInputPort("last"))
+        for name in ("t_impact", "t_contact", "F_filtered", "v_normal"):
+            builder.ExportInput(law.GetInputPort(name), name)
+        for name, port in AddSelectors(builder, y, _LOOP_OUTPUTS).items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)

@@ -6,6 +6,8 @@ from pydrake.systems.primitives import MatrixGain
 
 from grinding.config import Scenario
 from grinding.control.force_loop import MovingAverageFilter
+from grinding.framework.selectors import AddMemory
+from grinding.framework.timing import Timed
 from grinding.model.cell_model import DiscWallDistance, ToolMass, WallFacePose
 
 G_W = np.array([0.0, 0.0, -9.81])
@@ -50,12 +52,21 @@ def _NormalRows(n_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class WallForceEstimate(LeafSystem):
     """The wall's force on the disc in W (:func:`WallForce`), from the F/T wrench.
 
+    The wrench is sampled at the sensor's rate, faster than the control
+    tick, and this block is the only one that reads it, so it also guards
+    it: a wrench with a non-finite element gives the last finite estimate
+    (``last``, this block's own output at the previous sample, fed back by
+    :class:`NormalForceEstimate`'s memory), so a NaN reaches neither the
+    filter nor the laws (the supervisor sees the raw wrench and holds). One
+    Python callback per sample.
+
     .. pydrake_system::
 
         name: WallForceEstimate
         input_ports:
         - wrench_S
         - R_WS
+        - last
         output_ports:
         - F_wall_W
     """
@@ -65,10 +76,14 @@ class WallForceEstimate(LeafSystem):
         self._m = float(tool_mass_kg)
         self._w = self.DeclareVectorInputPort("wrench_S", 6)
         self._R = self.DeclareVectorInputPort("R_WS", 9)
-        self.DeclareVectorOutputPort(
-            "F_wall_W", 3, lambda c, o: o.SetFromVector(WallForce(
-                self._w.Eval(c), self._R.Eval(c).reshape(3, 3), self._m)),
-            prerequisites_of_calc={self.all_input_ports_ticket()})
+        self._last = self.DeclareVectorInputPort("last", 3)
+        self.DeclareVectorOutputPort("F_wall_W", 3, Timed(self, self._calc),
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc(self, context, out) -> None:
+        wrench = self._w.Eval(context)
+        F = WallForce(wrench, self._R.Eval(context).reshape(3, 3), self._m)
+        out.SetFromVector(F if np.isfinite(F).all() else self._last.Eval(context))
 
 
 class NormalForceEstimate(Diagram):
@@ -76,9 +91,11 @@ class NormalForceEstimate(Diagram):
     measured lateral force (the wall's in-plane force on the disc, in W).
 
     A diagram: :class:`WallForceEstimate` computes the wall's force F_wall_W
-    (also an output) in one Python callback; MatrixGains take its component
-    along the wall normal n (F_normal, :func:`NormalForce`) and in the wall's
-    plane (F_lateral_W, :func:`LateralForce`), and v_normal = -n . v_disc_W.
+    (also an output) in one Python callback per F/T sample (its last finite
+    value held by a C++ memory at ``ft_sensor.rate_hz``); MatrixGains take
+    its component along the wall normal n (F_normal, :func:`NormalForce`)
+    and in the wall's plane (F_lateral_W, :func:`LateralForce`), and
+    v_normal = -n . v_disc_W.
 
     .. pydrake_system::
 
@@ -102,6 +119,8 @@ class NormalForceEstimate(Diagram):
         for name in ("wrench_S", "R_WS"):
             builder.ExportInput(leaf.GetInputPort(name), name)
         F_W = leaf.get_output_port()
+        builder.Connect(AddMemory(builder, F_W, 1.0 / scenario.ft_sensor.rate_hz, "last"),
+                        leaf.GetInputPort("last"))
         normal = builder.AddNamedSystem("F_normal", MatrixGain(n_row))
         lateral = builder.AddNamedSystem("F_lateral_W", MatrixGain(in_plane))
         speed = builder.AddNamedSystem("v_normal", MatrixGain(-n_row))
@@ -119,12 +138,13 @@ class WallForceFilter(Diagram):
     """The paper's moving-average filter H(n) of the measured force, normal and lateral.
 
     One :class:`grinding.control.force_loop.MovingAverageFilter` (n samples at
-    ``rate_hz``) of the wall's force F_wall_W, then its components along the
-    wall normal (F_filtered, the force loop's and the transition's F_res) and
-    in the wall's plane (F_lateral_W, for the wrist's moment compensation),
-    by MatrixGains. The mean of the projections is the projection of the
-    mean, so this equals filtering F_normal and F_lateral_W each (tested),
-    with one filter update per sample instead of two.
+    ``rate_hz``, Drake's C++ blocks) of the wall's force F_wall_W, then its
+    components along the wall normal (F_filtered, the force loop's and the
+    transition's F_res) and in the wall's plane (F_lateral_W, for the wrist's
+    moment compensation), by MatrixGains: no Python callback. The mean of
+    the projections is the projection of the mean, so this equals filtering
+    F_normal and F_lateral_W each (tested). The sample of a tick is in that
+    tick's mean (no period added).
 
     .. pydrake_system::
 
@@ -177,7 +197,10 @@ class GeometricWallDistance(LeafSystem):
         self._p = self.DeclareVectorInputPort("p_disc_W", 3)
         self._axis = self.DeclareVectorInputPort("tool_axis_W", 3)
         self._noise = self.DeclareVectorInputPort("noise", 1)
-        self.DeclareVectorOutputPort("D_wall", 1, lambda c, o: o.SetAtIndex(0, DiscWallDistance(
-            self._p.Eval(c), self._axis.Eval(c), self._R, self._p_WP, self._n_W)
-            + self._std * float(self._noise.Eval(c)[0])),
-            prerequisites_of_calc={self.all_input_ports_ticket()})
+        self.DeclareVectorOutputPort("D_wall", 1, Timed(self, self._calc),
+                                     prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc(self, context, out) -> None:
+        out.SetAtIndex(0, DiscWallDistance(
+            self._p.Eval(context), self._axis.Eval(context), self._R, self._p_WP, self._n_W)
+            + self._std * float(self._noise.Eval(context)[0]))

@@ -7,12 +7,21 @@ the spherical wrist, joints 5-7, is under joint impedance, Eq. 14).
 Eq. 4 as printed, Gamma = J^-T c J^-1 - Lambda J J^-1, is read as the standard
 operational-space Coriolis term (Khatib; Siciliano & Khatib 2016, ch. 7):
 Gamma qdot = J^-T c(q, qdot) - Lambda Jdot qdot, where c is the joint-space
-Coriolis/centrifugal vector of the positioning joints. Eq. 5's gravity only
-covers what the KUKA controller does not already compensate (its f_dyn holds
-the arm, and the tool when its load data is set). When it does not hold the
-tool, the tool's gravity torque g acts on every joint: Eq. 5 takes it on the
-positioning joints (J^T J^-T g = g), and the combiner adds it on the others
-(E1 and the wrist), which the hybrid law does not drive.
+Coriolis/centrifugal vector of the positioning joints. mu covers only what
+the KUKA controller does not already compensate (``driver.dynamics``,
+``driver.compensate_tool_load``: its f_dynamics always holds the arm's
+weight, the tool's when its load data is set, and with ``gravity_coriolis``
+the Coriolis torques of what its model holds), so nothing is counted twice:
+c is the part of the Coriolis torques the KRC leaves
+(``ArmModel.coriolis_left``), g Eq. 5's gravity it leaves. When it does not
+hold the tool, the tool's gravity torque g acts on every joint: Eq. 5 takes
+it on the positioning joints (J^T J^-T g = g), and the combiner adds it on
+the others (E1 and the wrist), which the hybrid law does not drive. The
+term -Lambda Jdot qdot is the operational space's own and always stays.
+
+The arm's kinematics and dynamics are computed once per tick, from the one
+arm model of the controller (:class:`ArmKinematics`), and shared by every
+block that needs them.
 """
 
 from __future__ import annotations
@@ -20,15 +29,17 @@ from __future__ import annotations
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain, PassThrough
 
 from grinding.config import Scenario
-from grinding.control.selectors import AddSelectors
-from grinding.control.vec3 import Inverse3
-from grinding.model.cell_model import JointLimits, MakeArmModel, UncompensatedGravity, WallFacePose
+from grinding.control.vec3 import Cross, Inverse3
+from grinding.framework.selectors import AddConcatenation, AddSelectors
+from grinding.framework.timing import Timed
+from grinding.model.arm_model import DeclarePlantContext
+from grinding.model.cell_model import WallFacePose
 
 POSITIONING_JOINTS = (0, 1, 3)  # A1, A2, A3 = joints 1, 2, 4 (0-based)
 WRIST_JOINTS = (4, 5, 6)
-WRIST_BASE_JOINT = "lwr_joint_5"  # its parent frame B (on link 4) is the wrist's base
 
 
 def TaskSpaceInertia(J: np.ndarray, H: np.ndarray, J_inv: np.ndarray | None = None
@@ -95,44 +106,114 @@ def SaturateTorque(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(tau, -limits), limits)  # np.clip's overhead is larger
 
 
-def OperationalDynamics(plant, context, frame, idx: np.ndarray,
-                        g: np.ndarray | None = None):
-    """J, Lambda (Eq. 2) and mu (Eq. 3-5) of a point on the positioning joints.
-
-    Args:
-        plant: The arm's MultibodyPlant; ``context`` holds the measured q, v.
-        frame: The operational point's frame (its origin is the point).
-        idx: The positioning joints' velocity indices.
-        g: The gravity torque (all joints) the KUKA controller leaves to us
-            (``UncompensatedGravity.tau``), or None when it compensates all.
-
-    Returns:
-        (J, Lambda, mu): the 3 x len(idx) Jacobian, the task-space inertia and
-        the operational bias force.
-    """
-    world = plant.world_frame()
-    J = plant.CalcJacobianTranslationalVelocity(
-        context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)[:, idx]
-    H = plant.CalcMassMatrix(context)[idx][:, idx]
-    J_inv = Inverse3(J) if J.shape == (3, 3) else None  # shared by Lambda and mu
-    Lambda = TaskSpaceInertia(J, H, J_inv)
-    c = plant.CalcBiasTerm(context)[idx]
-    Jdot_qdot = plant.CalcBiasTranslationalAcceleration(
-        context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)[:, 0]
-    g_idx = np.zeros(len(idx)) if g is None else np.asarray(g)[idx]
-    return J, Lambda, OperationalBias(J, Lambda, c, Jdot_qdot, g_idx, J_inv)
-
-
-# The direct kinematics' outputs, in the order of DirectKinematics's vector.
+# The direct kinematics' outputs, in the order of DirectKinematics's vector; the
+# last, "dynamics", is DYNAMICS_LAYOUT (what Eq. 1-6 need of the arm's model).
+DYNAMICS_LAYOUT = (("J", 9), ("H", 9), ("c", 3), ("Jdot_v", 3), ("g", 7))
 KINEMATICS_LAYOUT = (("p_wrist_W", 3), ("v_wrist_W", 3), ("p_disc_W", 3), ("v_disc_W", 3),
-                     ("tool_axis_W", 3), ("R_WS", 9), ("R_WB", 9), ("J_w_wrist", 9))
+                     ("tool_axis_W", 3), ("R_WS", 9), ("R_WB", 9), ("J_w_wrist", 9),
+                     ("dynamics", sum(size for _, size in DYNAMICS_LAYOUT)))
+KINEMATICS_SIZE = sum(size for _, size in KINEMATICS_LAYOUT)
+_DYNAMICS_START = KINEMATICS_SIZE - KINEMATICS_LAYOUT[-1][1]
+
+
+class ArmKinematicsCalculator:
+    """The arm's kinematics and dynamics at (q, v), for one tick of the controller.
+
+    Everything the blocks need is computed once from the model's plant
+    (:class:`grinding.model.arm_model.ArmModel`) and written into one vector
+    (KINEMATICS_LAYOUT, world frame): the wrist centre E's position and
+    velocity (P_res, V_res of Eq. 8), the disc face centre T's position and
+    velocity, the tool axis Tz, the orientations R_WS (F/T sensor) and R_WB
+    (the wrist's base frame B, for its inverse kinematics), both row-major,
+    J_w_wrist (the tool's angular-velocity Jacobian over joints 5-7,
+    row-major), and ``dynamics`` (DYNAMICS_LAYOUT): the wrist centre's 3x3
+    translational Jacobian J over the positioning joints, their 3x3 inertia
+    H, the Coriolis torques c the KUKA controller leaves to us
+    (``ArmModel.coriolis_left``), the bias acceleration Jdot qdot of E, and
+    Eq. 5's g on all 7 joints (``ArmModel.UncompensatedGravity``).
+
+    The flange link L7 carries E, the sensor S and the tool T at fixed
+    offsets, so one pose (X_WL7), one 6x7 spatial Jacobian (of the point E)
+    and one bias acceleration give all of them: J_v(T) = J_v(E) - [p_ET]x J_w.
+    """
+
+    def __init__(self, model):
+        plant, h = model.plant, model.handles
+        self._model, self._plant = model, plant
+        self._L7 = model.link7
+        self._L7_frame = model.link7.body_frame()
+        self._B = model.wrist_base_frame
+        context = plant.CreateDefaultContext()
+        X_L7E = plant.CalcRelativeTransform(context, self._L7_frame, h.wrist_frame)
+        X_L7T = plant.CalcRelativeTransform(context, self._L7_frame, h.tool_frame)
+        X_L7S = plant.CalcRelativeTransform(context, self._L7_frame, h.sensor_frame)
+        self._p_L7E = X_L7E.translation().copy()
+        self._p_L7T = X_L7T.translation().copy()
+        self._R_L7T = X_L7T.rotation().matrix().copy()
+        self._R_L7S = X_L7S.rotation().matrix().copy()
+        self._X_L4B = self._B.GetFixedPoseInBodyFrame()
+        self._L4 = self._B.body()
+        self._world = plant.world_frame()
+        self._idx = list(POSITIONING_JOINTS)
+        self._ix = np.ix_(self._idx, self._idx)
+        self._wrist = list(WRIST_JOINTS)
+        self._coriolis = model.coriolis_left
+        self._gravity = model.gravity_left
+
+    def Calc(self, pc, v: np.ndarray, out: np.ndarray, arm_only=None) -> None:
+        """Writes the vector for the state in ``pc`` into ``out`` (KINEMATICS_SIZE).
+
+        Args:
+            pc: The model's plant context, holding q and v.
+            v: The same v (joint velocities [rad/s]).
+            out: The output vector, written in place.
+            arm_only: For ``coriolis_left == "tool"``: a context from
+                ``ArmModel.CreateArmOnlyContext`` holding the same q and v.
+        """
+        plant, world = self._plant, self._world
+        X_WL7 = plant.EvalBodyPoseInWorld(pc, self._L7)
+        R = X_WL7.rotation().matrix()
+        p = X_WL7.translation()
+        p_E = p + R @ self._p_L7E
+        p_T = p + R @ self._p_L7T
+        R_WT = R @ self._R_L7T
+        R_WB = (plant.EvalBodyPoseInWorld(pc, self._L4) @ self._X_L4B).rotation().matrix()
+        J6 = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, self._L7_frame,
+                                               self._p_L7E, world, world)
+        w = J6[:3] @ v
+        v_E = J6[3:] @ v
+        v_T = v_E + Cross(w, p_T - p_E)
+        Jdot_v = plant.CalcBiasTranslationalAcceleration(
+            pc, JacobianWrtVariable.kV, self._L7_frame, self._p_L7E, world, world)[:, 0]
+        H = plant.CalcMassMatrix(pc)[self._ix]
+        out[0:3] = p_E
+        out[3:6] = v_E
+        out[6:9] = p_T
+        out[9:12] = v_T
+        out[12:15] = R_WT[:, 2]
+        out[15:24] = (R @ self._R_L7S).ravel()
+        out[24:33] = R_WB.ravel()
+        out[33:42] = J6[:3, self._wrist].ravel()
+        d = _DYNAMICS_START
+        out[d:d + 9] = J6[3:, self._idx].ravel()
+        out[d + 9:d + 18] = H.ravel()
+        if self._coriolis == "none":
+            out[d + 18:d + 21] = 0.0
+        else:
+            c = plant.CalcBiasTerm(pc)
+            if arm_only is not None:
+                c = c - plant.CalcBiasTerm(arm_only)
+            out[d + 18:d + 21] = c[self._idx]
+        out[d + 21:d + 24] = Jdot_v
+        out[d + 24:d + 31] = (self._model.UncompensatedGravity(pc) if self._gravity else 0.0)
 
 
 class DirectKinematics(LeafSystem):
     """The outputs of :class:`ArmKinematics` as one vector (KINEMATICS_LAYOUT).
 
-    It has its own plant context, made once; the output is computed when q
-    or v change (prerequisites: the inputs only).
+    One Python callback per change of q or v (prerequisites: the inputs
+    only); the plant context is a cache entry of the block's own Context
+    (``DeclarePlantContext``).
 
     .. pydrake_system::
 
@@ -144,54 +225,46 @@ class DirectKinematics(LeafSystem):
         - kinematics
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, model):
         super().__init__()
-        self._plant, h = MakeArmModel(scenario)
-        self._context = self._plant.CreateDefaultContext()
-        wrist_base = self._plant.GetJointByName(WRIST_BASE_JOINT, h.arm).frame_on_parent()
-        self._frames = (h.wrist_frame, h.tool_frame, wrist_base)
-        self._wrist_joints = list(WRIST_JOINTS)
-        # The sensor S is welded to the tool T: R_WS = R_WT R_TS, R_TS fixed.
-        self._R_TS = self._plant.CalcRelativeTransform(
-            self._context, h.tool_frame, h.sensor_frame).rotation().matrix()
+        self._model = model
+        self._calculator = ArmKinematicsCalculator(model)
+        self._plant_context = DeclarePlantContext(self, model.plant)
+        self._arm_only = (DeclarePlantContext(self, model.plant, "arm_only",
+                                              model.CreateArmOnlyContext)
+                          if model.coriolis_left == "tool" else None)
         self._q = self.DeclareVectorInputPort("q", 7)
         self._v = self.DeclareVectorInputPort("v", 7)
         self.DeclareVectorOutputPort(
-            "kinematics", sum(size for _, size in KINEMATICS_LAYOUT), self._calc,
+            "kinematics", KINEMATICS_SIZE, Timed(self, self._calc),
             prerequisites_of_calc={self.all_input_ports_ticket()})
 
+    def plant_context(self, context):
+        """The block's plant context in ``context`` (its workspace)."""
+        return self._plant_context.Eval(context)
+
     def _calc(self, context, output) -> None:
-        plant, pc = self._plant, self._context
-        plant.SetPositions(pc, self._q.Eval(context))
-        plant.SetVelocities(pc, self._v.Eval(context))
-        world = plant.world_frame()
-        wrist, tool, wrist_base = self._frames
-        X_WE = plant.CalcRelativeTransform(pc, world, wrist)
-        X_WT = plant.CalcRelativeTransform(pc, world, tool)
-        V_WE = wrist.CalcSpatialVelocityInWorld(pc).translational()
-        V_WT = tool.CalcSpatialVelocityInWorld(pc).translational()
-        R_WT = X_WT.rotation().matrix()
-        R_WB = plant.CalcRelativeTransform(pc, world, wrist_base).rotation().matrix()
-        J_w = plant.CalcJacobianAngularVelocity(
-            pc, JacobianWrtVariable.kV, tool, world, world)[:, self._wrist_joints]
-        output.SetFromVector(np.concatenate([
-            X_WE.translation(), V_WE, X_WT.translation(), V_WT,
-            R_WT[:, 2], (R_WT @ self._R_TS).ravel(), R_WB.ravel(), J_w.ravel(),
-        ]))
+        plant = self._model.plant
+        q, v = self._q.Eval(context), self._v.Eval(context)
+        pc = self._plant_context.Eval(context)
+        plant.SetPositions(pc, q)
+        plant.SetVelocities(pc, v)
+        arm_only = None
+        if self._arm_only is not None:
+            arm_only = self._arm_only.Eval(context)
+            plant.SetPositions(arm_only, q)
+            plant.SetVelocities(arm_only, v)
+        self._calculator.Calc(pc, v, output.get_mutable_value(), arm_only)
 
 
 class ArmKinematics(Diagram):
-    """Direct kinematics of the measured arm, for the controller's blocks.
+    """Direct kinematics and dynamics of the measured arm, for the controller's blocks.
 
-    Outputs (world frame): the wrist centre's position and velocity (P_res,
-    V_res of Eq. 8), the disc face centre's position and velocity, the tool
-    axis Tz, the F/T sensor's orientation R_WS and that of the wrist's base
-    frame B (joint 5's parent frame, for the wrist's inverse kinematics), both
-    row-major (9), and J_w_wrist, the tool's angular-velocity Jacobian with
-    respect to the wrist joints 5-7 (3x3, row-major).
-
-    A diagram: :class:`DirectKinematics` computes them all in one Python
-    callback, and MatrixGains (grinding.control.selectors) hand out the named slices.
+    Outputs (world frame), computed once per tick by :class:`DirectKinematics`
+    (one Python callback; :class:`ArmKinematicsCalculator` says what each is)
+    and handed out by a Selector (grinding.framework.selectors): p_wrist_W,
+    v_wrist_W, p_disc_W, v_disc_W, tool_axis_W, R_WS, R_WB, J_w_wrist and
+    ``dynamics`` (J, H, c, Jdot_v, g: DYNAMICS_LAYOUT, for Eq. 1-6).
 
     .. pydrake_system::
 
@@ -208,12 +281,13 @@ class ArmKinematics(Diagram):
         - R_WS
         - R_WB
         - J_w_wrist
+        - dynamics
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, model):
         super().__init__()
         builder = DiagramBuilder()
-        leaf = builder.AddNamedSystem("direct_kinematics", DirectKinematics(scenario))
+        leaf = builder.AddNamedSystem("direct_kinematics", DirectKinematics(model))
         for name in ("q", "v"):
             builder.ExportInput(leaf.GetInputPort(name), name)
         for name, port in AddSelectors(builder, leaf.get_output_port(),
@@ -222,8 +296,12 @@ class ArmKinematics(Diagram):
         builder.BuildInto(self)
 
 
-class PositionLoopSystem(LeafSystem):
-    """The position loop (Eq. 8) on the wrist centre.
+class PositionLoopSystem(Diagram):
+    """The position loop (Eq. 8) on the wrist centre, as Drake's C++ blocks.
+
+    Eq. 8 is linear in its inputs: alpha_v = [K_Pr I, K_Dr I, I, -K_Pr I,
+    -K_Dr I] [r_d; r_d_dot; r_d_ddot; P_res; V_res], one MatrixGain on the
+    five inputs joined by a Selector: no Python callback at all.
 
     .. pydrake_system::
 
@@ -240,15 +318,19 @@ class PositionLoopSystem(LeafSystem):
 
     def __init__(self, K_Pr: float, K_Dr: float):
         super().__init__()
-        self._K_Pr, self._K_Dr = float(K_Pr), float(K_Dr)
-        self._ports = [self.DeclareVectorInputPort(n, 3)
-                       for n in ("r_d", "r_d_dot", "r_d_ddot", "P_res", "V_res")]
-        self.DeclareVectorOutputPort("alpha_v", 3, self._calc,
-                                     prerequisites_of_calc={self.all_input_ports_ticket()})
-
-    def _calc(self, context, out) -> None:
-        r, rd, rdd, p, v = (port.Eval(context) for port in self._ports)
-        out.SetFromVector(PositionLoop(r, rd, rdd, p, v, self._K_Pr, self._K_Dr))
+        K_Pr, K_Dr = float(K_Pr), float(K_Dr)
+        I3 = np.eye(3)
+        builder = DiagramBuilder()
+        names = ("r_d", "r_d_dot", "r_d_ddot", "P_res", "V_res")
+        entries = [builder.AddNamedSystem(name, PassThrough(3)) for name in names]
+        joined = AddConcatenation(builder, [e.get_output_port() for e in entries], "inputs")
+        gain = builder.AddNamedSystem("eq8", MatrixGain(
+            np.hstack([K_Pr * I3, K_Dr * I3, I3, -K_Pr * I3, -K_Dr * I3])))
+        builder.Connect(joined, gain.get_input_port())
+        for name, entry in zip(names, entries, strict=True):
+            builder.ExportInput(entry.get_input_port(), name)
+        builder.ExportOutput(gain.get_output_port(), "alpha_v")
+        builder.BuildInto(self)
 
 
 class OperationalSpaceCombiner(LeafSystem):
@@ -256,17 +338,19 @@ class OperationalSpaceCombiner(LeafSystem):
 
     S_f acts along the wall normal n (from the scenario's wall pose); F_cmd is
     the force command along the pressing direction -n (positive presses).
-    The output is the additive torque tau_FRI for all 7 joints (zero on E1 and
-    the wrist), saturated at the joint torque limits (the emulated or real
-    KUKA controller saturates the total again). The block has its own plant
-    context, made once.
+    The arm's model enters through ``dynamics`` (ArmKinematics's, computed
+    once per tick for every block: J, H, c, Jdot qdot and Eq. 5's g), from
+    which Lambda (Eq. 2) and mu (Eq. 3-5) follow. The output is the additive
+    torque tau_FRI for all 7 joints (zero on E1 and the wrist, except the
+    tool's weight when the KUKA controller lacks its load data), saturated
+    at the joint torque limits (the emulated or real KUKA controller
+    saturates the total again). One Python callback per tick.
 
     .. pydrake_system::
 
         name: OperationalSpaceCombiner
         input_ports:
-        - q
-        - v
+        - dynamics
         - alpha_v
         - S_f
         - F_cmd
@@ -274,37 +358,34 @@ class OperationalSpaceCombiner(LeafSystem):
         - tau
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, model):
         super().__init__()
-        plant, h = MakeArmModel(scenario)
-        self._plant, self._context = plant, plant.CreateDefaultContext()
-        self._wrist = h.wrist_frame
-        self._n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
-        self._tool_gravity = (None if scenario.driver.compensate_tool_load
-                              else UncompensatedGravity(scenario))
-        self._limits = JointLimits(plant, h.arm)["effort"]
-        self._idx = np.array(POSITIONING_JOINTS)
-        self._others = np.setdiff1d(np.arange(7), self._idx)
-        self._q = self.DeclareVectorInputPort("q", 7)
-        self._v = self.DeclareVectorInputPort("v", 7)
+        self._n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2].copy()
+        self._gravity = model.gravity_left
+        self._limits = model.limits["effort"]
+        self._idx = list(POSITIONING_JOINTS)
+        self._others = [j for j in range(7) if j not in POSITIONING_JOINTS]
+        self._dynamics = self.DeclareVectorInputPort(
+            "dynamics", sum(size for _, size in DYNAMICS_LAYOUT))
         self._alpha = self.DeclareVectorInputPort("alpha_v", 3)
         self._S_f = self.DeclareVectorInputPort("S_f", 1)
         self._F = self.DeclareVectorInputPort("F_cmd", 1)
-        self.DeclareVectorOutputPort("tau", 7, self._calc,
+        self.DeclareVectorOutputPort("tau", 7, Timed(self, self._calc),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, out) -> None:
-        plant, pc, idx = self._plant, self._context, self._idx
-        q, v = self._q.Eval(context), self._v.Eval(context)
-        plant.SetPositions(pc, q)
-        plant.SetVelocities(pc, v)
-        g = None if self._tool_gravity is None else self._tool_gravity.tau(plant, pc)
-        J, Lambda, mu = OperationalDynamics(plant, pc, self._wrist, idx, g)
+        d = self._dynamics.Eval(context)
+        J, H = d[0:9].reshape(3, 3), d[9:18].reshape(3, 3)
+        g = d[24:31]
+        J_inv = Inverse3(J)
+        Lambda = TaskSpaceInertia(J, H, J_inv)
+        mu = OperationalBias(J, Lambda, d[18:21], d[21:24], g[self._idx], J_inv)
         S_f, S_v = SelectionMatrices(float(self._S_f.Eval(context)[0]), self._n_W)
         F_vec = -self._n_W * float(self._F.Eval(context)[0])
         h_c = HybridForce(Lambda, S_v, self._alpha.Eval(context), S_f, F_vec, mu)
-        tau = np.zeros(7)
-        tau[idx] = J.T @ h_c
-        if g is not None:  # the tool's weight on the joints the hybrid law does not drive
-            tau[self._others] = g[self._others]
-        out.SetFromVector(SaturateTorque(tau, self._limits))
+        tau = out.get_mutable_value()
+        tau[self._idx] = J.T @ h_c
+        # The tool's weight on the joints the hybrid law does not drive (zero
+        # when the KUKA controller holds it).
+        tau[self._others] = g[self._others] if self._gravity else 0.0
+        tau[:] = SaturateTorque(tau, self._limits)

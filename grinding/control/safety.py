@@ -61,15 +61,21 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field, fields
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ZeroOrderHold
 
 from grinding.config import Scenario
 from grinding.control.opspace import POSITIONING_JOINTS
-from grinding.model.cell_model import JointLimits, MakeArmModel, WallFacePose
+from grinding.framework.selectors import AddSelectors
+from grinding.framework.timing import Timed
+from grinding.model.arm_model import ArmModel, DeclarePlantContext
+from grinding.model.cell_model import WallFacePose
 
 
 class Mode(enum.IntEnum):
@@ -146,12 +152,25 @@ class SafetyLimits:
     act: bool = True  # false: only record
     reapproach: bool = True  # false: contact loss holds
 
+    def __post_init__(self):
+        # The per-tick checks run on Python floats.
+        self.q_lower_list = np.asarray(self.q_lower, float).tolist()
+        self.q_upper_list = np.asarray(self.q_upper, float).tolist()
+        self.v_max_list = np.asarray(self.v_max, float).tolist()
+        self.tau_max_list = np.asarray(self.tau_max, float).tolist()
+
     @classmethod
-    def FromScenario(cls, scenario: Scenario, reapproach: bool = True) -> SafetyLimits:
-        """The limits of ``scenario.safety`` and the arm model's joint limits."""
+    def FromScenario(cls, scenario: Scenario, reapproach: bool = True,
+                     model: ArmModel | None = None) -> SafetyLimits:
+        """The limits of ``scenario.safety`` and the arm model's joint limits.
+
+        Args:
+            scenario: The scenario.
+            reapproach: Contact loss re-approaches (false: holds).
+            model: The controller's arm model (default: one built here).
+        """
         f = scenario.safety
-        plant, h = MakeArmModel(scenario, with_tool=False)
-        limits = JointLimits(plant, h.arm)
+        limits = (model if model is not None else ArmModel(scenario)).limits
         margin = math.radians(f.joint_limit_margin_deg)
         return cls(
             F_max=f.max_force_ratio * scenario.task.force_N, F_final=scenario.task.force_N,
@@ -169,14 +188,18 @@ class SafetyLimits:
             act=f.enabled, reapproach=reapproach)
 
 
-@dataclass
-class SupervisorInputs:
-    """One tick's inputs (raw measurements, controller signals, raw commands)."""
+class SupervisorInputs(NamedTuple):
+    """One tick's inputs (raw measurements, controller signals, raw commands).
+
+    The vectors may be numpy arrays or lists; the supervisor's own update
+    passes Python lists (numpy's per-call overhead dominates at this size).
+    ``u._replace(...)`` gives a modified copy.
+    """
 
     t: float
-    q: np.ndarray
-    v: np.ndarray
-    wrench: np.ndarray  # [tx ty tz fx fy fz] in S
+    q: Sequence[float]
+    v: Sequence[float]
+    wrench: Sequence[float]  # [tx ty tz fx fy fz] in S
     F_normal: float  # raw normal force [N], + pressing
     F_filtered: float
     F_cmd: float
@@ -185,92 +208,89 @@ class SupervisorInputs:
     t_impact: float  # +inf before the latch
     t_contact: float
     approach_stop: bool | None  # the camera's stop_approach; None: no camera
-    q_cmd: np.ndarray
-    tau_cmd: np.ndarray
-    k_cmd: np.ndarray
-    d_cmd: np.ndarray
+    q_cmd: Sequence[float]
+    tau_cmd: Sequence[float]
+    k_cmd: Sequence[float]
+    d_cmd: Sequence[float]
 
 
-def _vec(n: int, value: float = 0.0):
-    return field(default_factory=lambda: np.full(n, value))
+# The supervisor's memory: one plain vector of discrete state, (field, size).
+# safety_status is its first STATUS_SIZE elements.
+STATE_LAYOUT = (
+    ("mode", 1), ("reason", 1), ("trip_time", 1),  # of the current (or last) trip
+    ("trips", 1), ("first_reason", 1), ("first_trip_time", 1),
+    ("low_since", 1),  # the force below the contact-loss level since [s]
+    ("same_since", 1),  # the F/T reading (ft_last) first seen at [s]
+    ("mismatch_since", 1),
+    ("F_hist", 3),  # the raw normal force of the last 3 ticks
+    ("ft_last", 6), ("q_valid", 7), ("v_valid", 7),
+    ("q_target", 7),  # the hold's or the retract's setpoint
+    ("hold_path", 1), ("reset", 1),
+    ("flushed", 1),  # the force filter has dropped below contact since the trip
+)
+STATE_SIZE = sum(size for _, size in STATE_LAYOUT)
+# Field -> its index (size 1) or slice (vectors) in the state.
+STATE_INDEX: dict[str, int | slice] = {}
+_start = 0
+for _name, _size in STATE_LAYOUT:
+    STATE_INDEX[_name] = _start if _size == 1 else slice(_start, _start + _size)
+    _start += _size
+(_MODE, _REASON, _TRIP_TIME, _TRIPS, _FIRST_REASON, _FIRST_TRIP_TIME, _LOW_SINCE, _SAME_SINCE,
+ _MISMATCH_SINCE, _HOLD_PATH, _RESET, _FLUSHED) = (STATE_INDEX[n] for n in (
+    "mode", "reason", "trip_time", "trips", "first_reason", "first_trip_time", "low_since",
+    "same_since", "mismatch_since", "hold_path", "reset", "flushed"))
+_F_HIST, _FT_LAST, _Q_VALID, _V_VALID, _Q_TARGET = (STATE_INDEX[n] for n in (
+    "F_hist", "ft_last", "q_valid", "v_valid", "q_target"))
+assert STATE_LAYOUT[STATUS_SIZE - 1][0] == "first_trip_time"
 
 
-@dataclass
-class SupervisorState:
-    """The supervisor's memory (its Context's discrete state, as a dataclass)."""
-
-    mode: float = float(Mode.RUN)
-    reason: float = float(Reason.NONE)
-    trip_time: float = math.nan  # of the current (or last) trip
-    trips: float = 0.0
-    first_reason: float = float(Reason.NONE)
-    first_trip_time: float = math.nan
-    low_since: float = math.inf  # the force below the contact-loss level since [s]
-    same_since: float = math.inf  # the F/T reading (ft_last) first seen at [s]
-    mismatch_since: float = math.inf
-    F_hist: np.ndarray = _vec(3, math.nan)  # the raw normal force of the last 3 ticks
-    ft_last: np.ndarray = _vec(6, math.nan)
-    q_valid: np.ndarray = _vec(7)
-    v_valid: np.ndarray = _vec(7)
-    q_target: np.ndarray = _vec(7)  # the hold's or the retract's setpoint
-    hold_path: float = 0.0
-    reset: float = 0.0
-    flushed: float = 0.0  # the force filter has dropped below contact since the trip
-
-    def ToVector(self) -> np.ndarray:
-        """The state as one vector (the layout of :meth:`FromVector`)."""
-        values = []
-        for name, _, size in _LAYOUT:  # Python lists: far cheaper than numpy for ~50 values
-            if size == 1:
-                values.append(getattr(self, name))
-            else:
-                values.extend(np.asarray(getattr(self, name), float).tolist())
-        return np.array(values, float)
-
-    @classmethod
-    def FromVector(cls, x: np.ndarray) -> SupervisorState:
-        """The inverse of :meth:`ToVector`."""
-        x = np.array(x, float)  # a copy: the arrays below are views of it
-        values = x.tolist()
-        state = object.__new__(cls)  # every field is set below: no defaults needed
-        state.__dict__.update({name: values[start] if size == 1 else x[start:start + size]
-                               for name, start, size in _LAYOUT})
-        return state
-
-    def Copy(self) -> SupervisorState:
-        """A shallow copy (its arrays shared: they are replaced, never written in place)."""
-        state = object.__new__(type(self))
-        state.__dict__.update(self.__dict__)
-        return state
+def InitialState(q0: Sequence[float]) -> list[float]:
+    """The state before any tick: running, no trip, the last valid pose ``q0`` (at rest)."""
+    x = [0.0] * STATE_SIZE
+    x[_MODE], x[_REASON] = float(Mode.RUN), float(Reason.NONE)
+    x[_TRIP_TIME] = x[_FIRST_TRIP_TIME] = math.nan
+    x[_FIRST_REASON] = float(Reason.NONE)
+    x[_LOW_SINCE] = x[_SAME_SINCE] = x[_MISMATCH_SINCE] = math.inf
+    x[_F_HIST] = [math.nan] * 3
+    x[_FT_LAST] = [math.nan] * 6
+    x[_Q_VALID] = list(map(float, q0))
+    x[_Q_TARGET] = list(map(float, q0))
+    return x
 
 
-_SIZES = tuple(np.atleast_1d(np.asarray(getattr(SupervisorState(), f.name))).size
-               for f in fields(SupervisorState))
-STATE_SIZE = sum(_SIZES)
-# (field, start, size) in the state vector, in the dataclass's field order.
-_LAYOUT = tuple((f.name, int(sum(_SIZES[:i])), n)
-                for i, (f, n) in enumerate(zip(fields(SupervisorState), _SIZES, strict=True)))
-_START = {name: start for name, start, _ in _LAYOUT}
+def StateFields(x: Sequence[float]) -> dict:
+    """The state's fields by name (floats, and lists for the vectors): for reading, not per tick."""
+    x = list(map(float, x))
+    return {name: x[index] for name, index in STATE_INDEX.items()}
 
 
-def _finite(*arrays) -> bool:
-    """Whether every element of the 1-D arrays is finite."""
+def WithFields(x: Sequence[float], **fields) -> list[float]:
+    """A copy of the state with some fields replaced (for tests and tools, not per tick)."""
+    y = list(map(float, x))
+    for name, value in fields.items():
+        index = STATE_INDEX[name]
+        y[index] = list(map(float, value)) if isinstance(index, slice) else float(value)
+    return y
+
+
+def _finite(*vectors) -> bool:
+    """Whether every element of the vectors is finite."""
     # On Python floats: for a few short vectors several times cheaper than numpy's.
-    return all(all(map(math.isfinite, np.asarray(a, float).tolist())) for a in arrays)
+    isfinite = math.isfinite
+    return all(all(map(isfinite, vector)) for vector in vectors)
 
 
-def _outside(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+def _outside(x: Sequence[float], lower: Sequence[float], upper: Sequence[float]) -> bool:
     """Whether an element of x is below its lower or above its upper bound."""
-    return any(v < lo or v > hi for v, lo, hi in zip(
-        np.asarray(x, float).tolist(), lower.tolist(), upper.tolist(), strict=True))
+    return any(v < lo or v > hi for v, lo, hi in zip(x, lower, upper, strict=True))
 
 
-def Median3(values: np.ndarray) -> float:
+def Median3(values: Sequence[float]) -> float:
     """The median of the last three samples: one outlier cannot move it past the other two.
 
     NaN entries (no sample yet) are left out; with fewer than two samples it is NaN.
     """
-    finite = sorted(v for v in np.asarray(values, float).tolist() if math.isfinite(v))
+    finite = sorted(v for v in values if math.isfinite(v))
     if len(finite) < 2:
         return math.nan
     return finite[1] if len(finite) == 3 else 0.5 * (finite[0] + finite[1])
@@ -281,7 +301,7 @@ def Grinding(u: SupervisorInputs, lim: SafetyLimits) -> bool:
     return math.isfinite(u.t_impact) and u.t >= u.t_impact + lim.ramp_time
 
 
-def HardFault(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits,
+def HardFault(x: list[float], u: SupervisorInputs, lim: SafetyLimits,
               commands: bool = True) -> Reason:
     """The first fault that retracts or holds, on this tick's inputs (NONE if none).
 
@@ -297,28 +317,28 @@ def HardFault(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits,
     raw = (u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd) if commands else ()
     if not _finite(u.q, u.v, u.wrench, *raw):
         return Reason.NON_FINITE
-    if _outside(u.q, lim.q_lower, lim.q_upper):
+    if _outside(u.q, lim.q_lower_list, lim.q_upper_list):
         return Reason.JOINT_POSITION
-    if _outside(u.v, -lim.v_max, lim.v_max):
+    if any(abs(v) > limit for v, limit in zip(u.v, lim.v_max_list, strict=True)):
         return Reason.JOINT_VELOCITY
     if commands and any(abs(tau) >= limit for tau, limit in zip(
-            np.asarray(u.tau_cmd, float).tolist(), lim.tau_max.tolist(), strict=True)):
+            u.tau_cmd, lim.tau_max_list, strict=True)):
         return Reason.JOINT_TORQUE
-    F = Median3(x.F_hist)
+    F = Median3(x[_F_HIST])
     if F > lim.F_max:
         return Reason.OVERFORCE
     if lim.force_error > 0 and Grinding(u, lim) and math.isfinite(u.F_d) and (
             F > u.F_d + lim.force_error):
         return Reason.FORCE_ERROR
     at_wall = math.isfinite(u.t_impact) or math.isfinite(u.t_contact)
-    if lim.ft_stale_time > 0 and at_wall and u.t - x.same_since >= lim.ft_stale_time - 1e-9:
+    if lim.ft_stale_time > 0 and at_wall and u.t - x[_SAME_SINCE] >= lim.ft_stale_time - 1e-9:
         return Reason.FT_STALE
-    if lim.ft_mismatch > 0 and u.t - x.mismatch_since >= lim.ft_mismatch_time - 1e-9:
+    if lim.ft_mismatch > 0 and u.t - x[_MISMATCH_SINCE] >= lim.ft_mismatch_time - 1e-9:
         return Reason.FT_MISMATCH
     return Reason.NONE
 
 
-def SoftFault(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits) -> Reason:
+def SoftFault(x: list[float], u: SupervisorInputs, lim: SafetyLimits) -> Reason:
     """A recoverable fault in the current mode (NONE if none).
 
     In ``run``: contact lost while grinding, or the distance invalid before
@@ -326,16 +346,16 @@ def SoftFault(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits) -> Rea
     ``max_penetration`` without a contact force (median below the
     contact-loss level): no wall there.
     """
-    mode = Mode(int(x.mode))
+    mode = x[_MODE]
     if mode == Mode.RUN:
-        if Grinding(u, lim) and u.t - x.low_since >= lim.contact_loss_time - 1e-9:
+        if Grinding(u, lim) and u.t - x[_LOW_SINCE] >= lim.contact_loss_time - 1e-9:
             return Reason.CONTACT_LOST
         if DistanceInvalid(u):
             return Reason.DISTANCE_INVALID
     # No wall: deep beyond the face with no real contact force (t_contact
     # alone cannot tell: the F/T also feels the arm's push on the tool).
     if mode == Mode.REAPPROACH and math.isfinite(u.D_wall) and (
-            u.D_wall < -lim.max_penetration) and not Median3(x.F_hist) >= lim.F_contact_loss:
+            u.D_wall < -lim.max_penetration) and not Median3(x[_F_HIST]) >= lim.F_contact_loss:
         return Reason.NO_WALL
     return Reason.NONE
 
@@ -349,22 +369,21 @@ def DistanceInvalid(u: SupervisorInputs) -> bool:
     return not math.isfinite(u.D_wall)
 
 
-def Recovered(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits) -> bool:
+def Recovered(x: list[float], u: SupervisorInputs, lim: SafetyLimits) -> bool:
     """Whether a recoverable mode goes back to ``run`` on this tick."""
-    mode = Mode(int(x.mode))
+    mode = x[_MODE]
     if mode == Mode.STOP_APPROACH:
         return not DistanceInvalid(u)
     if mode == Mode.REAPPROACH:
         # Contact felt again under the new latch, the ramp over, and a real
         # contact force (the F/T also feels the tool's own acceleration).
-        return (x.reset < 0.5 and math.isfinite(u.t_contact) and math.isfinite(u.t_impact)
-                and u.t_impact >= x.trip_time and u.t >= u.t_impact + lim.ramp_time
-                and Median3(x.F_hist) >= lim.F_contact_loss)
+        return (x[_RESET] < 0.5 and math.isfinite(u.t_contact) and math.isfinite(u.t_impact)
+                and u.t_impact >= x[_TRIP_TIME] and u.t >= u.t_impact + lim.ramp_time
+                and Median3(x[_F_HIST]) >= lim.F_contact_loss)
     return False
 
 
-def SupervisorStep(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits
-                   ) -> SupervisorState:
+def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits) -> list[float]:
     """One tick of the supervisor: its bookkeeping, then the mode (pure).
 
     Bookkeeping: the last valid q, v (kept when this tick's are not finite);
@@ -385,28 +404,34 @@ def SupervisorStep(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits
     new latch). With ``lim.act`` false the modes are tracked and
     recorded but the path and the latch are never touched.
 
+    Args:
+        x: The state (STATE_LAYOUT), not modified.
+        u: The tick's inputs.
+        lim: The limits.
+
     Returns:
-        The new state (``q_target`` is the last valid q on a trip into
-        ``hold`` or ``retract``: the caller adds the retract offset).
+        The new state, a list (``q_target`` is the last valid q on a trip
+        into ``hold`` or ``retract``: the caller adds the retract offset).
     """
-    x = x.Copy()  # the arrays below are replaced, never written in place
+    x = list(x)
     t = u.t
     if _finite(u.q, u.v):
-        x.q_valid, x.v_valid = np.array(u.q, float), np.array(u.v, float)
+        x[_Q_VALID] = list(u.q)
+        x[_V_VALID] = list(u.v)
     if math.isfinite(u.F_normal):
-        x.F_hist = np.array([x.F_hist[1], x.F_hist[2], u.F_normal])
+        x[_F_HIST] = [x[_F_HIST.start + 1], x[_F_HIST.start + 2], u.F_normal]
     in_contact = math.isfinite(u.t_contact)
-    wrench = np.asarray(u.wrench, float)
-    if not (_finite(wrench) and wrench.tolist() == np.asarray(x.ft_last, float).tolist()):
-        x.same_since, x.ft_last = t, wrench.copy()
-    x.low_since = (min(x.low_since, t) if Median3(x.F_hist) < lim.F_contact_loss
-                   else math.inf)
+    wrench = list(u.wrench)
+    if not (_finite(wrench) and wrench == x[_FT_LAST]):
+        x[_SAME_SINCE], x[_FT_LAST] = t, wrench
+    x[_LOW_SINCE] = (min(x[_LOW_SINCE], t) if Median3(x[_F_HIST]) < lim.F_contact_loss
+                     else math.inf)
     settled = in_contact and t >= u.t_contact + lim.filter_window
     off = (math.isfinite(u.F_cmd) and math.isfinite(u.F_filtered)
            and abs(u.F_cmd - u.F_filtered) > lim.ft_mismatch)
-    x.mismatch_since = min(x.mismatch_since, t) if (settled and off) else math.inf
+    x[_MISMATCH_SINCE] = min(x[_MISMATCH_SINCE], t) if (settled and off) else math.inf
 
-    mode = Mode(int(x.mode))
+    mode = Mode(int(x[_MODE]))
     hard = HardFault(x, u, lim, commands=mode not in (Mode.RETRACT, Mode.HOLD))
     new_mode, reason = mode, Reason.NONE
     if hard != Reason.NONE and REASON_MODE[hard] > mode:
@@ -417,8 +442,8 @@ def SupervisorStep(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits
             new_mode, reason = REASON_MODE[soft], soft
         elif Recovered(x, u, lim):
             new_mode = Mode.RUN
-            x.reason = float(Reason.NONE)
-            x.low_since = math.inf
+            x[_REASON] = float(Reason.NONE)
+            x[_LOW_SINCE] = math.inf
     elif mode == Mode.RUN:
         soft = SoftFault(x, u, lim)
         if soft == Reason.CONTACT_LOST and not lim.reapproach:
@@ -426,43 +451,46 @@ def SupervisorStep(x: SupervisorState, u: SupervisorInputs, lim: SafetyLimits
         elif soft != Reason.NONE:
             new_mode, reason = REASON_MODE[soft], soft
     if reason != Reason.NONE:
-        x.reason, x.trip_time = float(reason), t
-        x.flushed = 0.0
-        x.trips += 1.0
-        if x.first_reason == Reason.NONE:
-            x.first_reason, x.first_trip_time = float(reason), t
+        x[_REASON], x[_TRIP_TIME] = float(reason), t
+        x[_FLUSHED] = 0.0
+        x[_TRIPS] += 1.0
+        if x[_FIRST_REASON] == Reason.NONE:
+            x[_FIRST_REASON], x[_FIRST_TRIP_TIME] = float(reason), t
         if new_mode in (Mode.HOLD, Mode.RETRACT):
-            x.q_target = x.q_valid.copy()
-    x.mode = float(new_mode)
+            x[_Q_TARGET] = x[_Q_VALID]
+    x[_MODE] = float(new_mode)
     act = lim.act
-    x.hold_path = float(act and new_mode != Mode.RUN)
+    x[_HOLD_PATH] = float(act and new_mode != Mode.RUN)
     if not u.F_filtered >= lim.contact_force:
-        x.flushed = 1.0
-    old_latch = math.isfinite(u.t_impact) and u.t_impact < x.trip_time
-    x.reset = float(act and new_mode == Mode.REAPPROACH and (old_latch or x.flushed < 0.5))
+        x[_FLUSHED] = 1.0
+    old_latch = math.isfinite(u.t_impact) and u.t_impact < x[_TRIP_TIME]
+    x[_RESET] = float(act and new_mode == Mode.REAPPROACH and (old_latch or x[_FLUSHED] < 0.5))
     return x
 
 
-def SafeCommands(x: SupervisorState, u: SupervisorInputs, k_hold: np.ndarray,
+def SafeCommands(x: Sequence[float], u: SupervisorInputs, k_hold: np.ndarray,
                  d_hold: np.ndarray, act: bool = True, hold_torque: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                 ) -> tuple:
     """The commands sent in the state's mode: (q, tau, stiffness, damping).
 
     ``run``, ``stop_approach``, ``reapproach`` (and any mode with ``act``
-    false): the raw commands, unless one of them is not finite, which is
-    never sent (the hold is sent instead). ``retract`` and ``hold``: the
-    setpoint ``q_target``, zero additive torque (or ``hold_torque``, the LCM
-    interface's torque hold, with the raw impedance) and the hold impedance.
+    false): the raw commands (as given, not copied), unless one of them is
+    not finite, which is never sent (the hold is sent instead). ``retract``
+    and ``hold``: the setpoint ``q_target``, zero additive torque (or
+    ``hold_torque``, the LCM interface's torque hold, with the raw
+    impedance) and the hold impedance.
     """
     raw_ok = _finite(u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd)
-    latched = Mode(int(x.mode)) in (Mode.RETRACT, Mode.HOLD)
+    latched = x[_MODE] in (Mode.RETRACT, Mode.HOLD)
     if raw_ok and not (act and latched):
-        return (np.array(u.q_cmd, float), np.array(u.tau_cmd, float),
-                np.array(u.k_cmd, float), np.array(u.d_cmd, float))
-    q = np.array(x.q_target if latched else x.q_valid, float)
+        return u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd
+    q = x[_Q_TARGET] if latched else x[_Q_VALID]
     if hold_torque is not None and _finite(u.k_cmd, u.d_cmd, hold_torque):
-        return q, np.array(hold_torque, float), np.array(u.k_cmd, float), np.array(u.d_cmd, float)
-    return q, np.zeros(7), np.array(k_hold, float), np.array(d_hold, float)
+        return q, hold_torque, u.k_cmd, u.d_cmd
+    return q, _ZERO7, k_hold, d_hold
+
+
+_ZERO7 = (0.0,) * 7
 
 
 def RetractSetpoint(q: np.ndarray, J_v: np.ndarray, n_W: np.ndarray, distance_m: float,
@@ -493,46 +521,114 @@ def HoldTorque(q_target: np.ndarray, q: np.ndarray, v: np.ndarray, k_cmd: np.nda
     return k_extra * (np.asarray(q_target) - np.asarray(q)) - damping * np.asarray(v)
 
 
-class FiniteGuard(LeafSystem):
-    """Passes a measurement through, or its last finite value when it is not finite.
 
-    Output ``y`` = ``u`` if every element of u is finite, else the last finite
-    u (``initial`` before any): the controller's laws never see a NaN, the
-    supervisor (fed the raw measurement) holds. The last finite value is
-    sampled at ``rate_hz`` (discrete state, plus an initialization update).
+
+class LastFinite(LeafSystem):
+    """FiniteGuard's law: y = [u_1, ..., u_n] if every element is finite, else the last y.
+
+    One input port per guarded signal (``inputs``: (name, size) pairs), so
+    that no C++ Multiplexer comes before it (a Multiplexer's output depends
+    on time, and everything computed from it would be computed again at
+    every step). The output is [y, y - initial]: its second half is what the
+    guard's memory keeps (a ZeroOrderHold, whose default is zero), fed back
+    as ``last`` (so last + initial is the last y, ``initial`` before any).
+
+    The output's prerequisites are the guarded inputs only, not ``last``:
+    y depends on ``last`` only while an input is not finite, and then
+    ``last`` does not change (it samples y itself, which is ``last``), so
+    the cached y is always this calculation's result. Declaring ``last``
+    would make the memory's own sample, at each tick, invalidate y and the
+    arm's kinematics after it, computed again before the next measurement
+    (the wall-force filter reads them at the F/T's rate).
+
+    .. pydrake_system::
+
+        name: LastFinite
+        input_ports:
+        - <inputs' names>
+        - last
+        output_ports:
+        - y
+    """
+
+    def __init__(self, inputs: tuple[tuple[str, int], ...], initial: np.ndarray):
+        super().__init__()
+        self._u = [self.DeclareVectorInputPort(name, size) for name, size in inputs]
+        n = sum(size for _, size in inputs)
+        self._initial = np.asarray(initial, float)
+        self._last = self.DeclareVectorInputPort("last", n)
+        self._n = n
+        self.DeclareVectorOutputPort("y", 2 * n, Timed(self, self._calc),
+                                     prerequisites_of_calc={u.ticket() for u in self._u})
+
+    def _calc(self, context, output) -> None:
+        values = [port.Eval(context) for port in self._u]
+        y = output.get_mutable_value()
+        n = self._n
+        if all(_finite(u.tolist()) for u in values):
+            start = 0
+            for u in values:
+                y[start:start + u.size] = u
+                start += u.size
+            y[n:] = y[:n] - self._initial
+        else:
+            last = self._last.Eval(context)
+            y[n:] = last
+            y[:n] = last + self._initial
+
+
+class FiniteGuard(Diagram):
+    """Passes measurements through, or their last finite values when one is not finite.
+
+    Output ``y`` = ``u`` (the inputs, concatenated) if every element is
+    finite, else the last finite value (``initial`` before any): the
+    controller's laws never see a NaN, the supervisor (fed the raw
+    measurement) holds. With several inputs (``inputs``), a tick where any
+    is not finite holds them all, as the supervisor's last valid state does
+    for q and v (the controller guards them with one: ``GuardMeasurements``).
+
+    One Python callback per change of the inputs (:class:`LastFinite`). The
+    last finite value is y itself, sampled at each tick of ``rate_hz`` by a
+    C++ ZeroOrderHold and fed back.
 
     .. pydrake_system::
 
         name: FiniteGuard
         input_ports:
-        - u
+        - u (or the names of ``inputs``)
         output_ports:
         - y
     """
 
-    def __init__(self, size: int, rate_hz: float, initial=None):
+    def __init__(self, size: int, rate_hz: float, initial=None,
+                 inputs: tuple[tuple[str, int], ...] | None = None):
+        """
+        Args:
+            size: The size of y (the inputs' sizes add up to it).
+            rate_hz: The tick rate of the measurements [Hz].
+            initial: y before any finite input (default zeros).
+            inputs: (name, size) of the input ports (default one, "u").
+        """
         super().__init__()
-        self._u = self.DeclareVectorInputPort("u", size)
-        x0 = np.zeros(size) if initial is None else np.asarray(initial, float)
-        self._last = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        # The output depends on u alone: the held value only changes (by an
-        # update) while u is finite, and then y is u. So the guard's own
-        # updates do not invalidate y and what is computed from it (a state
-        # set by hand while u is not finite shows once u changes).
-        self.DeclareVectorOutputPort("y", size, self._calc,
-                                     prerequisites_of_calc={self._u.ticket()})
-
-    def _update(self, context, discrete_state) -> None:
-        u = self._u.Eval(context)
-        if np.isfinite(u).all():
-            discrete_state.get_mutable_vector(self._last).SetFromVector(u)
-
-    def _calc(self, context, output: BasicVector) -> None:
-        u = self._u.Eval(context)
-        output.SetFromVector(u if np.isfinite(u).all()
-                             else context.get_discrete_state(self._last).get_value())
+        inputs = (("u", size),) if inputs is None else tuple(inputs)
+        if sum(n for _, n in inputs) != size:
+            raise ValueError(f"the inputs' sizes add up to {sum(n for _, n in inputs)}, "
+                             f"not {size}")
+        initial = np.zeros(size) if initial is None else np.asarray(initial, float)
+        if initial.shape != (size,) or not np.all(np.isfinite(initial)):
+            raise ValueError(f"initial must be {size} finite values")
+        builder = DiagramBuilder()
+        leaf = builder.AddNamedSystem("last_finite", LastFinite(inputs, initial))
+        ports = AddSelectors(builder, leaf.GetOutputPort("y"),
+                             (("y", size), ("from_initial", size)))
+        period = 1.0 / rate_hz
+        last = builder.AddNamedSystem("last", ZeroOrderHold(period, size))
+        builder.Connect(ports["from_initial"], last.get_input_port())
+        builder.Connect(last.get_output_port(), leaf.GetInputPort("last"))
+        for name, _ in inputs:
+            builder.ExportInput(leaf.GetInputPort(name), name)
+        builder.ExportOutput(ports["y"], "y")
+        builder.BuildInto(self)
 
 
 COMMAND_PORTS = ("joint_position_command", "joint_torque_command", "joint_stiffness",
@@ -544,9 +640,16 @@ class SafetySupervisor(LeafSystem):
     """The safety supervisor (module docstring): raw commands in, safe commands out.
 
     Runs at ``control.rate_hz`` (periodic discrete update at offset 0, plus one
-    at initialization): :func:`SupervisorStep`, the retract setpoint on a trip
-    into ``retract`` (:func:`RetractSetpoint`, with its own plant context,
-    made once), then :func:`SafeCommands` into the command state.
+    at initialization), one Python callback per tick: :func:`SupervisorStep`
+    on the state vector (STATE_LAYOUT, Python floats), the retract setpoint
+    on a trip into ``retract`` (:func:`RetractSetpoint`, J at the last valid
+    q), then :func:`SafeCommands` into the command state. Every output is a
+    state output port (no callback of its own).
+
+    The arm's model (J for the retract, the mass matrix's diagonal for the
+    LCM interface's torque hold) is the controller's one
+    (:class:`grinding.model.arm_model.ArmModel`); its plant context is a
+    cache entry of this block's Context, used only on those ticks.
 
     Inputs: the raw measurements (joint_position_measured,
     joint_velocity_estimated, ft_wrench_S), the controller's F_normal (raw),
@@ -554,13 +657,15 @@ class SafetySupervisor(LeafSystem):
     approach_stop (the camera's), and the raw commands position_command,
     torque_command, stiffness, damping.
 
-    Outputs: the four commands (state), ``safety_status`` (state: [mode,
-    reason, trip_time, trips, first_reason, first_trip_time]), ``hold_path``
-    (the supervisor's path hold, or the camera's approach_stop: feed-through
-    of that input only) and ``reset_transition`` (state).
+    Outputs: the four commands, ``safety_status`` ([mode, reason, trip_time,
+    trips, first_reason, first_trip_time]), ``hold_path`` (the supervisor's
+    path hold: 1 in every mode but ``run``, from the tick that trips it on;
+    the camera's stop_approach trips ``stop_approach`` on its tick, and the
+    controller adds it to this port in C++ so that it reaches the trajectory
+    on that very tick) and ``reset_transition``.
 
-    Discrete state: the :class:`SupervisorState` vector, and one group per
-    command.
+    Discrete state: the state vector (STATE_LAYOUT), one group per command,
+    and the status, hold and reset groups the outputs show.
 
     .. pydrake_system::
 
@@ -591,12 +696,13 @@ class SafetySupervisor(LeafSystem):
         - reset_transition
     """
 
-    def __init__(self, scenario: Scenario, reapproach: bool = True,
-                 hold_impedance: bool | None = None):
+    def __init__(self, scenario: Scenario, model: ArmModel | None = None,
+                 reapproach: bool = True, hold_impedance: bool | None = None):
         """
         Args:
             scenario: The safety limits, the wall normal, the hold impedance,
                 the initial pose (the last valid one before any measurement).
+            model: The controller's arm model (default: one built here).
             reapproach: Contact loss re-approaches (the controller's path
                 and transition take hold_path and reset_transition); false
                 holds instead.
@@ -605,7 +711,8 @@ class SafetySupervisor(LeafSystem):
                 interface); default from ``hardware.interface``.
         """
         super().__init__()
-        self._limits = SafetyLimits.FromScenario(scenario, reapproach)
+        model = ArmModel(scenario) if model is None else model
+        self._limits = SafetyLimits.FromScenario(scenario, reapproach, model)
         h = scenario.hardware
         self._k_hold = np.asarray(h.hold_stiffness_Nm_per_rad, float)
         self._d_hold = np.full(7, h.hold_damping)
@@ -613,11 +720,10 @@ class SafetySupervisor(LeafSystem):
             else bool(hold_impedance)
         self._n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2].copy()
         self._retract = scenario.safety.retract_distance_m
-        self._plant, handles = MakeArmModel(scenario)
-        self._plant_context = self._plant.CreateDefaultContext()
-        self._wrist = handles.wrist_frame
-        q0 = np.radians(scenario.robot.initial_q_deg)
-        x0 = SupervisorState(q_valid=q0.copy(), q_target=q0.copy())
+        self._plant = model.plant
+        self._wrist = model.handles.wrist_frame
+        self._plant_context = DeclarePlantContext(self, model.plant)
+        x0 = InitialState(np.radians(scenario.robot.initial_q_deg))
 
         self._meas = [self.DeclareVectorInputPort(n, s) for n, s in (
             ("joint_position_measured", 7), ("joint_velocity_estimated", 7), ("ft_wrench_S", 6))]
@@ -626,83 +732,77 @@ class SafetySupervisor(LeafSystem):
         self._approach_stop = self.DeclareVectorInputPort("approach_stop", 1)
         self._raw = [self.DeclareVectorInputPort(n, 7) for n in _RAW]
 
-        self._state = self.DeclareDiscreteState(x0.ToVector())
+        self._state = self.DeclareDiscreteState(x0)
         # The commands before the first update: the hold at the initial pose.
         self._commands = [self.DeclareDiscreteState(v) for v in (
-            q0, np.zeros(7), self._k_hold, self._d_hold)]
-        self._status = self.DeclareDiscreteState(self._Status(x0))
+            x0[_Q_VALID], np.zeros(7), self._k_hold, self._d_hold)]
+        self._status = self.DeclareDiscreteState(x0[:STATUS_SIZE])
+        self._hold = self.DeclareDiscreteState([x0[_HOLD_PATH]])
+        self._reset = self.DeclareDiscreteState([x0[_RESET]])
         period = 1.0 / scenario.control.rate_hz
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        update = Timed(self, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, update)
+        self.DeclareInitializationDiscreteUpdateEvent(update)
         for name, group in zip(COMMAND_PORTS, self._commands, strict=True):
             self.DeclareStateOutputPort(name, group)
         self.DeclareStateOutputPort("safety_status", self._status)
-        xd = self.xd_ticket()
-        self.DeclareVectorOutputPort("hold_path", 1, self._calc_hold,
-                                     prerequisites_of_calc={xd, self._approach_stop.ticket()})
-        self.DeclareVectorOutputPort(
-            "reset_transition", 1,
-            lambda c, o: o.SetAtIndex(0, self._field(c, "reset")), prerequisites_of_calc={xd})
+        self.DeclareStateOutputPort("hold_path", self._hold)
+        self.DeclareStateOutputPort("reset_transition", self._reset)
 
     def limits(self) -> SafetyLimits:
         """The limits checked."""
         return self._limits
 
-    @staticmethod
-    def _Status(x: SupervisorState) -> np.ndarray:
-        return np.array([x.mode, x.reason, x.trip_time, x.trips, x.first_reason,
-                         x.first_trip_time])
-
-    def _x(self, context) -> SupervisorState:
-        return SupervisorState.FromVector(context.get_discrete_state(self._state).get_value())
-
-    def _field(self, context, name: str) -> float:
-        """One scalar field of the state, read without building the dataclass."""
-        return float(context.get_discrete_state(self._state).GetAtIndex(_START[name]))
-
-    def _inputs(self, context) -> SupervisorInputs:
-        q, v, wrench = (p.Eval(context) for p in self._meas)
-        F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact, t_contact = (
-            float(p.Eval(context)[0]) for p in self._signals)
-        stop = (bool(self._approach_stop.Eval(context)[0] > 0.5)
-                if self._approach_stop.HasValue(context) else None)
-        q_cmd, tau_cmd, k_cmd, d_cmd = (p.Eval(context) for p in self._raw)
-        return SupervisorInputs(
-            context.get_time(), q, v, wrench, F_normal, F_filtered, F_cmd, F_d, D_wall,
-            math.inf if math.isnan(t_impact) else t_impact,
-            math.inf if math.isnan(t_contact) else t_contact, stop, q_cmd, tau_cmd, k_cmd, d_cmd)
+    def state(self, context) -> list[float]:
+        """The state vector in ``context`` (STATE_LAYOUT; ``StateFields`` names it)."""
+        return context.get_discrete_state(self._state).get_value().tolist()
 
     def _update(self, context, discrete_state) -> None:
-        x_old = self._x(context)
-        u = self._inputs(context)
+        x_old = context.get_discrete_state(self._state).get_value().tolist()
+        q, v, wrench = (p.Eval(context).tolist() for p in self._meas)
+        F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact, t_contact = (
+            p.Eval(context)[0] for p in self._signals)
+        stop = (bool(self._approach_stop.Eval(context)[0] > 0.5)
+                if self._approach_stop.HasValue(context) else None)
+        q_cmd, tau_cmd, k_cmd, d_cmd = (p.Eval(context).tolist() for p in self._raw)
+        u = SupervisorInputs(
+            context.get_time(), q, v, wrench, F_normal, F_filtered, F_cmd, F_d, D_wall,
+            math.inf if t_impact != t_impact else t_impact,  # NaN: no latch
+            math.inf if t_contact != t_contact else t_contact, stop,
+            q_cmd, tau_cmd, k_cmd, d_cmd)
         x = SupervisorStep(x_old, u, self._limits)
-        entered = int(x.mode) != int(x_old.mode)
-        if entered and Mode(int(x.mode)) == Mode.RETRACT:
-            x.q_target = RetractSetpoint(x.q_valid, self._Jacobian(x.q_valid), self._n_W,
-                                         self._retract)
+        mode = x[_MODE]
+        latched = mode in (Mode.RETRACT, Mode.HOLD)
+        if mode != x_old[_MODE] and mode == Mode.RETRACT:
+            x[_Q_TARGET] = RetractSetpoint(x[_Q_VALID], self._Jacobian(context, x[_Q_VALID]),
+                                           self._n_W, self._retract).tolist()
         hold_torque = None
-        if not self._impedance and Mode(int(x.mode)) in (Mode.RETRACT, Mode.HOLD):
-            hold_torque = HoldTorque(x.q_target, x.q_valid, x.v_valid, u.k_cmd, self._k_hold,
-                                     self._d_hold, self._MassDiagonal(x.q_valid))
+        if not self._impedance and latched:
+            hold_torque = HoldTorque(x[_Q_TARGET], x[_Q_VALID], x[_V_VALID], k_cmd,
+                                     self._k_hold, self._d_hold,
+                                     self._MassDiagonal(context, x[_Q_VALID]))
         commands = SafeCommands(x, u, self._k_hold, self._d_hold, self._limits.act, hold_torque)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x.ToVector())
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
         for group, value in zip(self._commands, commands, strict=True):
             discrete_state.get_mutable_vector(group).SetFromVector(value)
-        discrete_state.get_mutable_vector(self._status).SetFromVector(self._Status(x))
+        # The status, hold and reset groups only change on a trip or a recovery.
+        if (mode != x_old[_MODE] or x[_REASON] != x_old[_REASON]
+                or x[_TRIPS] != x_old[_TRIPS]):
+            discrete_state.get_mutable_vector(self._status).SetFromVector(x[:STATUS_SIZE])
+        if x[_HOLD_PATH] != x_old[_HOLD_PATH]:
+            discrete_state.get_mutable_vector(self._hold).SetAtIndex(0, x[_HOLD_PATH])
+        if x[_RESET] != x_old[_RESET]:
+            discrete_state.get_mutable_vector(self._reset).SetAtIndex(0, x[_RESET])
 
-    def _Jacobian(self, q: np.ndarray) -> np.ndarray:
-        plant, pc = self._plant, self._plant_context
+    def _Jacobian(self, context, q) -> np.ndarray:
+        plant, pc = self._plant, self._plant_context.Eval(context)
         plant.SetPositions(pc, q)
         world = plant.world_frame()
         J = plant.CalcJacobianTranslationalVelocity(
             pc, JacobianWrtVariable.kV, self._wrist, np.zeros(3), world, world)
         return J[:, list(POSITIONING_JOINTS)]
 
-    def _MassDiagonal(self, q: np.ndarray) -> np.ndarray:
-        self._plant.SetPositions(self._plant_context, q)
-        return np.diag(self._plant.CalcMassMatrix(self._plant_context)).copy()
-
-    def _calc_hold(self, context, output: BasicVector) -> None:
-        camera = (float(self._approach_stop.Eval(context)[0])
-                  if self._approach_stop.HasValue(context) else 0.0)
-        output.SetAtIndex(0, max(self._field(context, "hold_path"), camera))
+    def _MassDiagonal(self, context, q) -> np.ndarray:
+        pc = self._plant_context.Eval(context)
+        self._plant.SetPositions(pc, q)
+        return self._plant.CalcMassMatrix(pc).diagonal().copy()

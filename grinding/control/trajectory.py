@@ -34,7 +34,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from grinding.config import Scenario, ScenarioError
-from grinding.model.cell_model import MakeArmModel, WallFacePose, WristToDiscFace
+from grinding.framework.timing import Timed
+from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import WallFacePose, WristToDiscFace
 
 
 def _check_positive(name: str, value: float) -> float:
@@ -382,8 +384,8 @@ class TrajectoryGenerator(LeafSystem):
             self.DeclareDiscreteState(a0),
             self.DeclareDiscreteState([float(path.segment_at(0.0))]),
         ]
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, Timed(self, self._update))
+        self.DeclareInitializationDiscreteUpdateEvent(Timed(self, self._initialize))
         for name, group in zip(
             ("r_d", "r_d_dot", "r_d_ddot", "segment"), self._groups, strict=True
         ):
@@ -441,22 +443,28 @@ def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float
     return tau + 0.5 * (s + s_new) * dt, s_new, s_dot
 
 
-def MakePath(scenario: Scenario) -> PathTrajectory:
+def MakePath(scenario: Scenario, model: ArmModel | None = None) -> PathTrajectory:
     """The wrist centre's path: the approach, then the grinding waypoints.
 
     The disc's targets are the scenario's waypoints on the wall, each
     ``approach_overtravel_m`` behind the face (the force loop, not the path,
     sets the depth); the wrist centre lies ``WristToDiscFace`` in front of
     the disc, along the wall normal (the disc faces the wall).
+
+    Args:
+        scenario: The task, the wall and the start pose.
+        model: The controller's arm model (default: one built here).
     """
     task = scenario.task
     X_WP = WallFacePose(scenario.wall)
     n_W = X_WP.rotation().matrix()[:, 2]
     L = WristToDiscFace(scenario)
-    plant, h = MakeArmModel(scenario)
+    model = ArmModel(scenario) if model is None else model
+    plant = model.plant
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, np.radians(scenario.robot.initial_q_deg))
-    p0 = plant.CalcRelativeTransform(context, plant.world_frame(), h.wrist_frame).translation()
+    p0 = plant.CalcRelativeTransform(context, plant.world_frame(),
+                                     model.handles.wrist_frame).translation()
     targets = [X_WP.multiply([x, y, -task.approach_overtravel_m]) + L * n_W
                for x, y in task.waypoints_m]
     D0 = float((X_WP.inverse().multiply(p0 - L * n_W))[2])

@@ -28,8 +28,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+
+from grinding.control.force_loop import TickTime
+from grinding.framework.selectors import AddMemory, AddSelectors
+from grinding.framework.timing import Timed
 
 
 def ValidateTransition(S_f_final: float, D_final: float, D_initial: float) -> None:
@@ -108,17 +111,81 @@ def VelocitySelection(S_f: float) -> float:
     return 1.0 - float(S_f)
 
 
-# TransitionSelector's discrete state groups.
-_S_F, _LATCHED, _T_IMPACT, _T_CONTACT = 0, 1, 2, 3
+# TransitionLatch's output vector: the outputs, then what it remembers (all finite:
+# its memory multiplies, and the zero default is "not latched, no contact").
+_OUTPUTS = (("S_f", 1), ("S_v", 1), ("t_impact", 1), ("t_contact", 1), ("memory", 5))
+# The memory: [S_f, latched (0/1), t_impact (0 if not latched), contact felt (0/1),
+# t_contact (0 if not felt)].
+_M_S_F, _M_LATCHED, _M_T_IMPACT, _M_FELT, _M_T_CONTACT = range(5)
 
 
-class TransitionSelector(LeafSystem):
+class TransitionLatch(LeafSystem):
+    """TransitionSelector's law: its outputs at the tick, from the tick's inputs.
+
+    One Python callback per tick. ``last`` is its own memory part at the
+    previous tick (fed back by :class:`TransitionSelector`'s C++ memory).
+
+    .. pydrake_system::
+
+        name: TransitionLatch
+        input_ports:
+        - D_wall
+        - F_normal
+        - reset (optional)
+        - last
+        output_ports:
+        - y
+    """
+
+    def __init__(self, S_f_final: float, D_final: float, D_initial: float,
+                 contact_force_N: float, rate_hz: float, reset_input: bool):
+        super().__init__()
+        self._S_f_final = float(S_f_final)
+        self._D_final = float(D_final)
+        self._D_initial = float(D_initial)
+        self._contact_force = float(contact_force_N)
+        self._rate = float(rate_hz)
+        self._D_wall = self.DeclareVectorInputPort("D_wall", 1)
+        self._F_normal = self.DeclareVectorInputPort("F_normal", 1)
+        self._reset = self.DeclareVectorInputPort("reset", 1) if reset_input else None
+        self._last = self.DeclareVectorInputPort("last", 5)
+        self.DeclareVectorOutputPort(
+            "y", sum(size for _, size in _OUTPUTS), Timed(self, self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()})
+
+    def _calc(self, context, out) -> None:
+        S_f, latched, t_impact, felt, t_contact = self._last.Eval(context).tolist()
+        t = TickTime(context.get_time(), self._rate)
+        if (self._reset is not None and self._reset.HasValue(context)
+                and float(self._reset.Eval(context)[0]) > 0.5):
+            D_wall = float(self._D_wall.Eval(context)[0])
+            if math.isfinite(D_wall):
+                S_f = ForceSelection(D_wall, self._S_f_final, self._D_final, self._D_initial)
+            latched = t_impact = felt = t_contact = 0.0
+        else:
+            touching = float(self._F_normal.Eval(context)[0]) >= self._contact_force  # NaN: no
+            if touching and felt < 0.5:
+                felt, t_contact = 1.0, t
+            if latched < 0.5:
+                D_wall = float(self._D_wall.Eval(context)[0])
+                if math.isfinite(D_wall):
+                    S_f = ForceSelection(
+                        D_wall, self._S_f_final, self._D_final, self._D_initial)
+                # else: hold the previous S_f.
+                if S_f >= 1.0 or touching:
+                    S_f, latched, t_impact = 1.0, 1.0, t
+        y = out.get_mutable_value()
+        y[:] = (S_f, VelocitySelection(S_f), t_impact if latched > 0.5 else math.inf,
+                t_contact if felt > 0.5 else math.inf, S_f, latched, t_impact, felt, t_contact)
+
+
+class TransitionSelector(Diagram):
     """S_f and S_v of the force-controlled direction, the impact and contact times.
 
-    Runs at ``rate_hz`` (a periodic discrete update at offset 0, plus the same
-    update at initialization). Each tick, before the latch,
-    S_f = ForceSelection(D_wall) (Eq. 9). The latch closes, and t_impact is set
-    to the tick's time, on the first tick where either S_f reaches 1
+    At each tick t_k of ``rate_hz`` (offset 0) it answers the tick's inputs
+    at once (no period added) and holds between ticks. Before the latch,
+    S_f = ForceSelection(D_wall) (Eq. 9). The latch closes, and t_impact is
+    set to the tick's time, on the first tick where either S_f reaches 1
     (D_wall <= D_final) or the filtered normal force F_normal >=
     contact_force_N (contact felt before the distance says so, e.g. with a
     biased distance). From then on S_f holds 1: the disc is on the wall
@@ -133,8 +200,8 @@ class TransitionSelector(LeafSystem):
 
     Non-finite measurements: a NaN (or infinite) D_wall, e.g. a lost marker,
     holds the previous S_f rather than propagating it; a NaN F_normal never
-    closes the latch. The default (pre-initialization) state is S_f = 0,
-    unlatched, t_impact = t_contact = +inf.
+    closes the latch. Before the first tick S_f = 0, unlatched, t_impact =
+    t_contact = +inf.
 
     Optional ``reset`` input (declared with ``reset_input=True``): a tick
     where it is > 0.5 opens the latch (t_impact = t_contact = +inf, S_f =
@@ -143,10 +210,10 @@ class TransitionSelector(LeafSystem):
     restarts its ramp at the next latch (the safety supervisor drives it,
     grinding.control.safety). Undeclared or unconnected, the latch never opens.
 
-    Discrete state, four groups of one element: S_f, latched (0/1),
-    t_impact [s], t_contact [s]. S_f, t_impact and t_contact are output
-    as state (no Python callback per evaluation); S_v = 1 - S_f (Eq. 10) is
-    computed from S_f.
+    One Python callback per tick (:class:`TransitionLatch`): S_v = 1 - S_f
+    (Eq. 10) comes out of the same callback, and what the latch remembers
+    is part of its output, sampled by a C++ memory (``AddMemory``) and fed
+    back; MatrixGains hand out the ports.
 
     .. pydrake_system::
 
@@ -186,54 +253,14 @@ class TransitionSelector(LeafSystem):
             raise ValueError(f"contact_force_N must be > 0, got {contact_force_N}")
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
-        self._S_f_final = float(S_f_final)
-        self._D_final = float(D_final)
-        self._D_initial = float(D_initial)
-        self._contact_force = float(contact_force_N)
-
-        self._D_wall = self.DeclareVectorInputPort("D_wall", 1)
-        self._F_normal = self.DeclareVectorInputPort("F_normal", 1)
-        self._reset = self.DeclareVectorInputPort("reset", 1) if reset_input else None
-        # One group per element of [S_f, latched, t_impact, t_contact] (the
-        # indices below), so S_f, t_impact and t_contact are state outputs.
-        self._groups = [self.DeclareDiscreteState([x]) for x in (0.0, 0.0, np.inf, np.inf)]
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        self.DeclareStateOutputPort("S_f", self._groups[_S_F])
-        self.DeclareVectorOutputPort(
-            "S_v", 1, lambda context, out: out.SetAtIndex(0, VelocitySelection(
-                context.get_discrete_state(self._groups[_S_F]).GetAtIndex(0))),
-            prerequisites_of_calc={self.discrete_state_ticket(self._groups[_S_F])})
-        self.DeclareStateOutputPort("t_impact", self._groups[_T_IMPACT])
-        self.DeclareStateOutputPort("t_contact", self._groups[_T_CONTACT])
-
-    def _store(self, discrete_state, x: np.ndarray) -> None:
-        for group, value in zip(self._groups, x, strict=True):
-            discrete_state.get_mutable_vector(group).SetAtIndex(0, value)
-
-    def _update(self, context, discrete_state) -> None:
-        x = np.array([context.get_discrete_state(g).GetAtIndex(0) for g in self._groups])
-        if (self._reset is not None and self._reset.HasValue(context)
-                and float(self._reset.Eval(context)[0]) > 0.5):
-            D_wall = float(self._D_wall.Eval(context)[0])
-            if math.isfinite(D_wall):
-                x[_S_F] = ForceSelection(D_wall, self._S_f_final, self._D_final, self._D_initial)
-            x[_LATCHED], x[_T_IMPACT], x[_T_CONTACT] = 0.0, np.inf, np.inf
-            self._store(discrete_state, x)
-            return
-        F_normal = float(self._F_normal.Eval(context)[0])
-        touching = F_normal >= self._contact_force  # NaN: False.
-        if touching and math.isinf(x[_T_CONTACT]):
-            x[_T_CONTACT] = context.get_time()
-        if x[_LATCHED] < 0.5:
-            D_wall = float(self._D_wall.Eval(context)[0])
-            if math.isfinite(D_wall):
-                x[_S_F] = ForceSelection(
-                    D_wall, self._S_f_final, self._D_final, self._D_initial
-                )
-            # else: hold the previous S_f.
-            if x[_S_F] >= 1.0 or touching:
-                x[_S_F] = 1.0
-                x[_LATCHED] = 1.0
-                x[_T_IMPACT] = context.get_time()
-        self._store(discrete_state, x)
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("latch", TransitionLatch(
+            S_f_final, D_final, D_initial, contact_force_N, rate_hz, reset_input))
+        ports = AddSelectors(builder, law.GetOutputPort("y"), _OUTPUTS)
+        builder.Connect(AddMemory(builder, ports.pop("memory"), 1.0 / rate_hz, "last"),
+                        law.GetInputPort("last"))
+        for name in ("D_wall", "F_normal") + (("reset",) if reset_input else ()):
+            builder.ExportInput(law.GetInputPort(name), name)
+        for name, port in ports.items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)

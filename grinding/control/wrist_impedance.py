@@ -43,9 +43,9 @@ from pydrake.systems.framework import LeafSystem
 from grinding.config import Scenario
 from grinding.control.opspace import WRIST_JOINTS
 from grinding.control.vec3 import Cross
-from grinding.model.cell_model import MakeArmModel, WallFacePose
-
-FLANGE_LINK = "lwr_link_7"
+from grinding.framework.timing import Timed
+from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import WallFacePose
 
 
 def _Wrap(angle: float, near: float) -> float:
@@ -137,7 +137,13 @@ class WristImpedance(LeafSystem):
         - damping
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, model: ArmModel | None = None):
+        """
+        Args:
+            scenario: The gains (k_i, d_i, ``gains.wrist_setpoint``), the
+                locked joint, the start pose and the wall.
+            model: The controller's arm model (default: one built here).
+        """
         super().__init__()
         self._setpoint, k, d = JointImpedanceCommands(scenario)
         self._follow = np.isnan(self._setpoint)
@@ -147,20 +153,22 @@ class WristImpedance(LeafSystem):
         if not self._track:  # Eq. 14 as printed: q_FRI fixed at the start pose's wrist
             self._setpoint[self._wrist] = np.radians(scenario.robot.initial_q_deg)[self._wrist]
         # R_WL7 for the desired tool orientation: R_WT (R_L7T)^T, R_L7T constant.
-        plant, h = MakeArmModel(scenario)
-        context = plant.CreateDefaultContext()
-        link7 = plant.GetBodyByName(FLANGE_LINK, h.arm).body_frame()
-        R_L7T = plant.CalcRelativeTransform(context, link7, h.tool_frame).rotation().matrix()
+        model = ArmModel(scenario) if model is None else model
+        plant = model.plant
+        R_L7T = plant.CalcRelativeTransform(
+            plant.CreateDefaultContext(), model.link7.body_frame(),
+            model.handles.tool_frame).rotation().matrix()
         self._R_WL7_desired = DesiredToolOrientation(scenario) @ R_L7T.T
         self._q = self.DeclareVectorInputPort("q", 7)
         self._R_WB = self.DeclareVectorInputPort("R_WB", 9)
-        self.DeclareVectorOutputPort("position_command", 7, self._calc_setpoint,
+        self.DeclareVectorOutputPort("position_command", 7, Timed(self, self._calc_setpoint),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
+        # Constant: computed once per Context (no prerequisite), never again.
         self.DeclareVectorOutputPort(
-            "stiffness", 7, lambda context, out: out.SetFromVector(k),
+            "stiffness", 7, Timed(self, lambda context, out: out.SetFromVector(k)),
             prerequisites_of_calc={self.nothing_ticket()})
         self.DeclareVectorOutputPort(
-            "damping", 7, lambda context, out: out.SetFromVector(d),
+            "damping", 7, Timed(self, lambda context, out: out.SetFromVector(d)),
             prerequisites_of_calc={self.nothing_ticket()})
 
     def _calc_setpoint(self, context, out) -> None:
@@ -215,11 +223,11 @@ class WristMomentCompensation(LeafSystem):
         super().__init__()
         self._ports = [self.DeclareVectorInputPort(name, size) for name, size in (
             ("F_lateral_W", 3), ("p_wrist_W", 3), ("p_disc_W", 3), ("J_w_wrist", 9))]
-        self._wrist = np.array(WRIST_JOINTS)
-        self.DeclareVectorOutputPort("tau", 7, self._calc,
+        self._wrist = list(WRIST_JOINTS)
+        self.DeclareVectorOutputPort("tau", 7, Timed(self, self._calc),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, out) -> None:
-        tau = np.zeros(7)
+        tau = out.get_mutable_value()
+        tau[:] = 0.0
         tau[self._wrist] = WristMomentTorques(*(p.Eval(context) for p in self._ports))
-        out.SetFromVector(tau)

@@ -10,7 +10,6 @@ simulation writes (``grinding.evaluation.run``), from what the LCM side sees.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from pydrake.lcm import DrakeLcm
 
 from grinding.config import Scenario, ScenarioError
 from grinding.diagrams.hardware_loopback import HardwareLoopback
-from grinding.diagrams.lcm_loop import LcmControllerLoop
+from grinding.diagrams.lcm_loop import FrozenGc, LcmControllerLoop
 from grinding.evaluation.metrics import P50P99, WriteStrictJson
 from grinding.evaluation.run import MakeLog, RunMetrics, WriteRunOutputs
 from grinding.hardware.lcm_log import ReadLcmLog, StartRunRecording
@@ -106,7 +105,7 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
         lcm: The bus; default a DrakeLcm on ``hardware.lcm_url``.
         status_timeout_s: Stop if no status arrives for this long [s].
         figures: Write the figures.
-        progress: Print the controller's time on stderr.
+        progress: Print the controller's progress on stderr.
         controller: The controller diagram's name.
 
     Returns:
@@ -120,26 +119,21 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
     lcm = lcm if lcm is not None else DrakeLcm(url)
     out_dir = Path(out_dir) if out_dir is not None else None
     recorder = StartRunRecording(lcm, out_dir, scenario)
-    runner = LcmControllerLoop(scenario, lcm, controller=controller)
+    runner = LcmControllerLoop(scenario, lcm, controller=controller, progress=progress)
     failure = None
-    start = last = shown = time.monotonic()
+    start = last = time.monotonic()
     try:
-        while not runner.done:
-            if lcm.HandleSubscriptions(10):
-                last = time.monotonic()
-            elif time.monotonic() - last > status_timeout_s:
-                failure = (f"no status message on {scenario.hardware.status_channel} for "
-                           f"{status_timeout_s:g} s")
-                break
-            if progress and time.monotonic() - shown > 0.5:
-                shown = time.monotonic()
-                print(f"\rcontroller time {runner.time_s:7.2f} / {runner.end_s:.2f} s",
-                      end="", file=sys.stderr, flush=True)
+        with FrozenGc():
+            while not runner.done:
+                if lcm.HandleSubscriptions(10):
+                    last = time.monotonic()
+                elif time.monotonic() - last > status_timeout_s:
+                    failure = (f"no status message on {scenario.hardware.status_channel} for "
+                               f"{status_timeout_s:g} s")
+                    break
     finally:
         if recorder is not None:
             recorder.Close()
-    if progress:
-        print(file=sys.stderr)
     wall = time.monotonic() - start
     failure = runner.failure or failure
     raw, t = runner.Log()
@@ -187,15 +181,16 @@ def ReplayLog(scenario: Scenario, log_path: Path, out_dir: Path | None,
     recorded: dict[int, np.ndarray] = {}
     statuses = 0
     start = time.monotonic()
-    for _, channel, data in ReadLcmLog(log_path):
-        if channel == h.command_channel:
-            msg = lcmt_iiwa_command.decode(data)
-            recorded[msg.utime] = np.concatenate([msg.joint_position, msg.joint_torque])
-            continue
-        statuses += channel == h.status_channel
-        lcm.Publish(channel, data)
-        while lcm.HandleSubscriptions(0):
-            pass
+    with FrozenGc():
+        for _, channel, data in ReadLcmLog(log_path):
+            if channel == h.command_channel:
+                msg = lcmt_iiwa_command.decode(data)
+                recorded[msg.utime] = np.concatenate([msg.joint_position, msg.joint_torque])
+                continue
+            statuses += channel == h.status_channel
+            lcm.Publish(channel, data)
+            while lcm.HandleSubscriptions(0):
+                pass
     if statuses == 0:
         raise ValueError(f"{log_path} holds no message on {h.status_channel}")
     common = sorted(set(recorded) & set(replayed))
@@ -251,20 +246,24 @@ def RunHardwareLoopback(
     """
     if replay and meshcat is None and out_dir is not None:
         meshcat = Meshcat()
-    chain = HardwareLoopback(scenario, meshcat, duration_s, controller)
+    chain = HardwareLoopback(scenario, meshcat, duration_s, controller, progress=progress)
     scenario = chain.scenario
     out_dir = Path(out_dir) if out_dir is not None else None
     recorder = StartRunRecording(chain.lcm, out_dir, scenario)
     if meshcat is not None and replay:
         meshcat.StartRecording(set_visualizations_while_recording=False)
     try:
-        failure, wall = chain.Run(progress)
+        with FrozenGc():
+            failure, wall = chain.Run()
     finally:
         if recorder is not None:
             recorder.Close()
     runner, krc, core = chain.runner, chain.krc, chain.core
     truth, t_krc = krc.Log()
     signals, t_ctrl = runner.Log()
+    if t_ctrl.size:  # the controller's log starts at its first tick's sample (ReadLog)
+        keep = t_krc >= t_ctrl[0] - 1e-9
+        truth, t_krc = {k: v[keep] for k, v in truth.items()}, t_krc[keep]
     n = min(t_krc.size, t_ctrl.size)
     if n and not np.allclose(t_krc[:n], t_ctrl[:n], atol=1e-9):
         raise RuntimeError("loopback: the KRC's and the controller's logs are not aligned")
@@ -288,6 +287,7 @@ def RunHardwareLoopback(
         "bridge_final_state": core.state.name,
         "bridge_reply_latency_p50_s": latency[0], "bridge_reply_latency_p99_s": latency[1],
         "controller_tick_p50_s": tick[0], "controller_tick_p99_s": tick[1],
+        "controller_tick_max_s": max(runner.tick_s, default=math.nan),
         "krc_cycles": krc.cycles, "krc_misses": krc.misses,
         "krc_round_trip_p50_s": round_trip[0], "krc_round_trip_p99_s": round_trip[1],
         "lcm_messages_logged": recorder.count if recorder is not None else 0,

@@ -13,7 +13,6 @@ between the controller and the station.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -22,10 +21,8 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from grinding.config import Scenario
-from grinding.control.safety import Mode
-from grinding.diagrams.closed_loop import BuildClosedLoop, UnpackLog
-from grinding.diagrams.controller_parts import SeedController
-from grinding.diagrams.station import InitializeStationContext
+from grinding.diagrams.closed_loop import BuildClosedLoop, ReadLog, RunMonitor
+from grinding.diagrams.station import InitializeContext
 from grinding.evaluation.metrics import ComputeMetrics, SafetyMetrics, WriteStrictJson
 from grinding.model.cell_model import DiscWallDistance, WallFacePose, WristToDiscFace
 from grinding.perception.camera_calibration import CameraCalibrationFor, WriteCalibration
@@ -117,47 +114,36 @@ def RunScenario(
                            distance=distance, faults=faults)
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
-    InitializeStationContext(loop.station, context, scenario)
-    SeedController(loop.controller, context, scenario)
+    InitializeContext(loop.diagram, context, scenario)
     end = loop.path.duration + scenario.settle_time_s if duration_s is None else duration_s
+    # The monitor reports the progress and ends the run after a trip into hold
+    # or retract (the safe state recorded); one AdvanceTo runs it all.
+    monitor = RunMonitor(loop.controller, context, scenario, end, progress=progress)
+    simulator.set_monitor(monitor)
     if meshcat is not None and replay:
         meshcat.StartRecording(set_visualizations_while_recording=False)
     wall_start = time.perf_counter()
-    chunk = 0.25
-    t = 0.0
     failure = None
     interrupted = None
-    status = loop.controller.GetOutputPort("safety_status")
     try:
         simulator.Initialize()
-        while t < end - 1e-9:
-            t = min(end, t + chunk)
-            simulator.AdvanceTo(t)
-            if progress:
-                _Progress(t, end, time.perf_counter() - wall_start)
-            # After a trip into hold or retract, record the safe state, then stop (a
-            # supervisor that only records, safety.enabled false, lets the run go on).
-            mode, _, trip_time = status.Eval(loop.controller.GetMyContextFromRoot(context))[:3]
-            if scenario.safety.enabled and Mode(int(mode)) in (Mode.RETRACT, Mode.HOLD):
-                end = min(end, max(t, trip_time + scenario.safety.stop_after_s))
+        simulator.AdvanceTo(end)
     except KeyboardInterrupt as e:  # write what was logged, then stop
         failure, interrupted = "interrupted (KeyboardInterrupt)", e
     except Exception as e:  # noqa: BLE001 (a diverging simulation: keep what was logged)
         failure = f"{type(e).__name__}: {(str(e).strip().splitlines() or [''])[0]}"
     wall = time.perf_counter() - wall_start
-    if progress:
-        print(file=sys.stderr)
+    monitor.Finish()
     sim_time = context.get_time()
-    data = loop.logger.FindLog(context)
-    raw = UnpackLog(data.data(), loop.logged)
+    raw, times = ReadLog(loop.logger, context, loop.logged)
     try:
-        log = MakeLog(raw, data.sample_times(), scenario)
+        log = MakeLog(raw, times, scenario)
         metrics = RunMetrics(log, scenario, loop.path, sim_time, wall, failure)
     except Exception as e:  # noqa: BLE001 (a log too short for the metrics: keep it raw)
-        log = {"t": data.sample_times(), **raw}
+        log = {"t": times, **raw}
         metrics = {"sim_time_s": sim_time, "wall_time_s": wall, "completed": False,
                    "failure": failure or f"metrics: {type(e).__name__}: {e}",
-                   **SafetyMetrics(MakeSafetyLog(raw, data.sample_times()))}
+                   **SafetyMetrics(MakeSafetyLog(raw, times))}
         figures = False
     if faults:
         metrics["faults"] = [f.Describe() for f in faults]
@@ -214,11 +200,3 @@ def WriteRunOutputs(out_dir: Path, metrics: dict, log: dict, figures: bool = Tru
         except Exception as e:  # noqa: BLE001 (the log and the metrics are on disk)
             metrics["figures_failure"] = f"{type(e).__name__}: {e}"
             WriteStrictJson(out_dir / "metrics.json", metrics)
-
-def _Progress(t: float, end: float, wall: float) -> None:
-    width = 30
-    done = int(width * t / end) if end > 0 else width
-    bar = "#" * done + "-" * (width - done)
-    rate = t / wall if wall > 0 else 0.0
-    print(f"\r[{bar}] {t:6.2f}/{end:.2f} s sim, {rate:4.2f}x real time", end="",
-          file=sys.stderr, flush=True)

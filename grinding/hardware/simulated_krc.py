@@ -31,7 +31,6 @@ previous command.
 from __future__ import annotations
 
 import socket
-import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -200,18 +199,19 @@ class SimulatedKrc:
                 return None  # the KRC refuses it
             return reply
 
-    def Run(self, end_s: float, progress: bool = False, stop=None) -> None:
+    def Run(self, end_s: float, stop=None) -> None:
         """Runs cycles until the simulated time reaches ``end_s``.
+
+        (The run's progress is the controller's to report: its monitor,
+        ``grinding.diagrams.closed_loop.RunMonitor``.)
 
         Args:
             end_s: Simulated time to reach [s].
-            progress: Print progress on stderr.
             stop: A threading.Event that ends the run early.
         """
         sim = self.simulator
         sim.Initialize()
         steps = round(self._cycle / self._tick)
-        wall0 = time.perf_counter()
         k = 0
         while self.time_s < end_s - 1e-9 or k == 0:
             if stop is not None and stop.is_set():
@@ -256,12 +256,6 @@ class SimulatedKrc:
                 sim.AdvanceTo(t_next)
             k += 1
             self.time_s = k * self._cycle
-            if progress and k % 250 == 0:
-                rate = self.time_s / (time.perf_counter() - wall0)
-                print(f"\rKRC {self.time_s:6.2f}/{end_s:.2f} s sim, {rate:4.2f}x real time",
-                      end="", file=sys.stderr, flush=True)
-        if progress:
-            print(file=sys.stderr)
 
     @property
     def station_context(self):

@@ -48,10 +48,12 @@ import math
 import cv2
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from grinding.config import CameraSpec, Scenario
+from grinding.framework.selectors import AddSelectors
+from grinding.framework.timing import Timed
 from grinding.model.aruco_marker import ArucoDictionary
 from grinding.model.cell_model import DiscWallDistance
 from grinding.perception.camera_calibration import CameraCalibration, UndistortPoints
@@ -319,7 +321,12 @@ _C, _HAVE, _T_MEAS, _LOST, _GOOD = 0, 1, 2, 3, 4
 _SIZE = 5
 
 
-class CameraWallDistance(LeafSystem):
+# CameraDistanceEstimator's "distance" output, in order.
+_DISTANCE_OUTPUTS = (("D_wall", 1), ("D_cam", 1), ("distance_valid", 1),
+                     ("measurement_age_s", 1), ("marker_lost_frames", 1))
+
+
+class CameraWallDistance(Diagram):
     """D_wall from the ArUco marker seen by the tool camera, predicted between frames.
 
     At ``camera.rate_hz`` (periodic discrete update, plus one at
@@ -351,7 +358,12 @@ class CameraWallDistance(LeafSystem):
       predicted distance, and the transition's F/T contact force latches the
       contact if the distance is off.
 
-    Discrete state (one group): [c, have_plane, t_meas, lost_frames, good_frames].
+    :class:`CameraDistanceEstimator` does it all: its frame update (one
+    Python callback per frame) and, per control tick, one callback for the
+    five distance outputs (handed out by a Selector) and one for
+    ``stop_approach``, which depends on the latch (``t_impact``), which
+    depends on D_wall: in the same callback as D_wall it would close an
+    algebraic loop.
 
     .. pydrake_system::
 
@@ -379,6 +391,45 @@ class CameraWallDistance(LeafSystem):
             calibration: The camera's intrinsics and distortion.
         """
         super().__init__()
+        builder = DiagramBuilder()
+        leaf = builder.AddNamedSystem("estimator", CameraDistanceEstimator(scenario, calibration))
+        self._estimator = leaf
+        for name in ("camera_rgb", "p_disc_W", "R_WT", "t_impact"):
+            builder.ExportInput(leaf.GetInputPort(name), name)
+        for name, port in AddSelectors(builder, leaf.GetOutputPort("distance"),
+                                       _DISTANCE_OUTPUTS).items():
+            builder.ExportOutput(port, name)
+        builder.ExportOutput(leaf.GetOutputPort("stop_approach"), "stop_approach")
+        builder.BuildInto(self)
+
+    def calibration(self) -> CameraCalibration:
+        """The camera calibration in use."""
+        return self._estimator.calibration()
+
+
+class CameraDistanceEstimator(LeafSystem):
+    """CameraWallDistance's work: the frames, the wall offset, the distances.
+
+    Outputs: ``distance`` [D_wall, D_cam, distance_valid,
+    measurement_age_s, marker_lost_frames] and ``stop_approach``.
+
+    Discrete state (one group): [c, have_plane, t_meas, lost_frames, good_frames].
+
+    .. pydrake_system::
+
+        name: CameraDistanceEstimator
+        input_ports:
+        - camera_rgb
+        - p_disc_W
+        - R_WT
+        - t_impact
+        output_ports:
+        - distance
+        - stop_approach
+    """
+
+    def __init__(self, scenario: Scenario, calibration: CameraCalibration):
+        super().__init__()
         from grinding.model.cell_model import WallFacePose
 
         c, m = scenario.camera, scenario.wall.marker
@@ -402,22 +453,17 @@ class CameraWallDistance(LeafSystem):
         # initialization instant, before the first frame, sees a valid distance).
         x0 = np.zeros(_SIZE)
         self._state = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / c.rate_hz, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        update = Timed(self, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / c.rate_hz, 0.0, update)
+        self.DeclareInitializationDiscreteUpdateEvent(update)
 
         xd, time = self.xd_ticket(), self.time_ticket()
         pose = {xd, self._p.ticket(), self._R_WT.ticket()}
-        self.DeclareVectorOutputPort("D_wall", 1, self._calc_D_wall, prerequisites_of_calc=pose)
-        self.DeclareVectorOutputPort("D_cam", 1, self._calc_D_cam, prerequisites_of_calc=pose)
-        self.DeclareVectorOutputPort("distance_valid", 1, self._calc_valid,
-                                     prerequisites_of_calc={xd, time})
-        self.DeclareVectorOutputPort("measurement_age_s", 1, self._calc_age,
-                                     prerequisites_of_calc={xd, time})
+        self.DeclareVectorOutputPort("distance", len(_DISTANCE_OUTPUTS),
+                                     Timed(self, self._calc_distance),
+                                     prerequisites_of_calc=pose | {time})
         self.DeclareVectorOutputPort(
-            "marker_lost_frames", 1, lambda ctx, out: out.SetAtIndex(0, self._x(ctx)[_LOST]),
-            prerequisites_of_calc={xd})
-        self.DeclareVectorOutputPort(
-            "stop_approach", 1, self._calc_stop,
+            "stop_approach", 1, Timed(self, self._calc_stop),
             prerequisites_of_calc=pose | {time, self._t_impact.ticket()})
 
     def calibration(self) -> CameraCalibration:
@@ -465,20 +511,14 @@ class CameraWallDistance(LeafSystem):
         D_cam = float(n_W @ (X_WT @ self._X_TC).translation() - c)
         return D_wall, D_cam
 
-    def _calc_D_wall(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._distances(context)[0])
-
-    def _calc_D_cam(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._distances(context)[1])
-
     def _age(self, context) -> float:
         return context.get_time() - self._x(context)[_T_MEAS]
 
-    def _calc_valid(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, float(self._age(context) <= self._max_age))
-
-    def _calc_age(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._age(context))
+    def _calc_distance(self, context, output: BasicVector) -> None:
+        D_wall, D_cam = self._distances(context)
+        age = self._age(context)
+        output.get_mutable_value()[:] = (D_wall, D_cam, float(age <= self._max_age), age,
+                                         self._x(context)[_LOST])
 
     def _calc_stop(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, float(ApproachMustStop(
