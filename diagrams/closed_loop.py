@@ -226,7 +226,7 @@ class RunMonitor:
         scenario: The scenario (``safety``).
         end_s: The run's end [s] (for the progress bar).
         progress: Print the bar.
-        stream: Where to print it.
+        stream: Where to print it (default: sys.stderr when printing).
         label: The bar's prefix.
 
     Attributes:
@@ -235,7 +235,7 @@ class RunMonitor:
     """
 
     def __init__(self, controller: Diagram, root_context, scenario: Scenario, end_s: float,
-                 progress: bool = True, stream=sys.stderr, label: str = "",
+                 progress: bool = True, stream=None, label: str = "",
                  progress_every_s: float = 0.25):
         self._status = controller.GetOutputPort("safety_status")
         self._context = controller.GetMyContextFromRoot(root_context)
@@ -247,6 +247,7 @@ class RunMonitor:
         self._label = label
         self._every = progress_every_s
         self._next = 0.0
+        self._last_t: float | None = None
         self._start: float | None = None
         self.stopped_by_safety = False
         self.wall_s = 0.0
@@ -257,6 +258,7 @@ class RunMonitor:
         if self._start is None:
             self._start = now
         self.wall_s = now - self._start
+        self._last_t = t
         if self._progress and t >= self._next:
             self._next = t + self._every
             self._Print(t)
@@ -271,9 +273,11 @@ class RunMonitor:
         return EventStatus.DidNothing()
 
     def Finish(self) -> None:
-        """Ends the progress bar's line (call after the run)."""
+        """Shows the bar at the run's end and ends its line (call after the run)."""
         if self._progress:
-            print(file=self._stream)
+            if self._last_t is not None:
+                self._Print(self._last_t)
+            print(file=self._stream or sys.stderr)
 
     def _Print(self, t: float) -> None:
         width, end = 30, self._end
@@ -281,7 +285,7 @@ class RunMonitor:
         bar = "#" * done + "-" * (width - done)
         rate = t / self.wall_s if self.wall_s > 0 else 0.0
         print(f"\r{self._label}[{bar}] {t:6.2f}/{end:.2f} s sim, {rate:4.2f}x real time",
-              end="", file=self._stream, flush=True)
+              end="", file=self._stream or sys.stderr, flush=True)
 
 
 def UnpackLog(data: np.ndarray, logged: tuple = LOGGED) -> dict[str, np.ndarray]:

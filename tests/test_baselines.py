@@ -26,10 +26,10 @@ from grinding.control.baselines import (
     WallClampedSetpoint,
 )
 from grinding.control.opspace import POSITIONING_JOINTS
-from grinding.model.arm_model import ArmModel
 from grinding.diagrams.controller import CONTROLLERS, MakeController
 from grinding.evaluation.bench import NearWallOverrides
 from grinding.evaluation.run import RunScenario
+from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import MakeArmModel, WallFacePose, WristToDiscFace
 
 

@@ -16,7 +16,6 @@ from conftest import quiet_scenario
 from grinding.apps.bench import main
 from grinding.control.baselines import CONTROLLER_NAMES
 from grinding.control.trajectory import SmoothTrapezoid
-from grinding.framework.timing import CallbackTimes, Timed
 from grinding.evaluation.bench import (
     QUALITY_COLUMNS,
     BrakingDistance,
@@ -25,6 +24,7 @@ from grinding.evaluation.bench import (
     SweepOverrides,
     _Fastest,
 )
+from grinding.framework.timing import CallbackTimes, Timed
 
 
 def test_fastest_keeps_the_fastest_run_and_every_factor():

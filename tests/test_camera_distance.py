@@ -509,3 +509,33 @@ def test_closed_loop_on_the_camera_distance():
 def test_camera_scenario_fields_are_validated(override, field):
     with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
         _scenario(override)
+
+
+def test_the_cameras_stop_reaches_the_path_on_its_own_tick():
+    """A lost marker stops the approach before the supervisor's next tick (C++ max of both)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.sensors import ImageRgba8U
+
+    from grinding.diagrams.controller import MakeController
+    from grinding.diagrams.station import InitializeContext
+
+    s = quiet_scenario("camera.enabled=true", name="Short")
+    dut = MakeController(s, distance="camera")
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    InitializeContext(dut, context, s)
+    dut.GetInputPort("joint_position_measured").FixValue(
+        context, np.radians(s.robot.initial_q_deg))
+    dut.GetInputPort("joint_velocity_estimated").FixValue(context, np.zeros(7))
+    dut.GetInputPort("ft_wrench_S").FixValue(context, np.zeros(6))
+    dut.GetInputPort("camera_rgb").FixValue(context, ImageRgba8U(s.camera.width,
+                                                                 s.camera.height))
+    simulator.Initialize()
+    hold = dut.GetSubsystemByName("hold_path")  # the trajectory's hold input
+    supervisor = dut.GetSubsystemByName("safety")
+    age = s.camera.max_measurement_age_s
+    simulator.AdvanceTo(age + 1e-4)  # no marker in a blank image: the distance is lost
+    assert dut.GetOutputPort("stop_approach").Eval(context)[0] == 1.0
+    assert supervisor.GetOutputPort("hold_path").Eval(
+        supervisor.GetMyContextFromRoot(context))[0] == 0.0  # its next tick is to come
+    assert hold.get_output_port().Eval(hold.GetMyContextFromRoot(context))[0] == 1.0

@@ -111,3 +111,23 @@ def test_bad_input_exits_2_with_one_line(capsys):
     assert len(err) == 1 and "gains.K_Pr" in err[0]
     assert main(["--set", "gains.KPr=5", "--quiet"]) == 2
     assert main(["--scenario", "/nonexistent.yaml", "--quiet"]) == 2
+
+
+def test_one_advance_with_its_progress_from_the_monitor(capsys):
+    s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
+    m, _ = RunScenario(s, out_dir=None, replay=False, figures=False, progress=True,
+                       duration_s=0.6)
+    err = capsys.readouterr().err
+    assert "0.50/0.60 s sim" in err and "x real time" in err
+    assert err.rstrip("\n").endswith("x real time") and "0.60/0.60 s sim" in err
+    assert err.endswith("\n")
+    assert m["sim_time_s"] == pytest.approx(0.6)
+
+
+def test_a_driver_that_cancels_coriolis_meets_the_bounds():
+    """driver.dynamics: gravity_coriolis: the KRC cancels c, mu leaves it out."""
+    s, m, _ = _run("Short", "driver.dynamics=gravity_coriolis")
+    assert m["completed"]
+    assert m["impact_overshoot_N"] <= 2.0 and m["contact_force_max_N"] <= 1.05 * s.task.force_N
+    assert m["force_error_max_N"] <= 5.0 and m["force_error_rms_N"] <= 2.0
+    assert m["path_error_max_mm"] <= 5.0

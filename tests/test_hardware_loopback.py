@@ -39,6 +39,8 @@ def test_loopback_matches_the_direct_simulation(runs):
 
 def test_the_chain_ran_clean(runs):
     _, _, m, _, _ = runs
+    assert m["controller_tick_max_s"] >= m["controller_tick_p99_s"] >= \
+        m["controller_tick_p50_s"] > 0
     assert m["bridge_holds"] == 0 and m["bridge_final_state"] == "ARMED"
     assert m["krc_misses"] == 0 and m["bridge_lost_packets"] == 0
     assert m["bridge_replies"] == m["krc_cycles"] > 4000
@@ -115,3 +117,15 @@ def test_a_controller_whose_impedance_the_bridge_does_not_send_fails_safe(tmp_pa
     assert m["failure"].startswith("ImpedanceMismatchError") and "joint_stiffness" in m["failure"]
     assert m["bridge_final_state"] == "WAITING"  # never armed: the arm was held
     assert json.loads((tmp_path / "metrics.json").read_text())["failure"] == m["failure"]
+
+
+def test_the_hardware_runs_freeze_the_gc_after_their_setup():
+    import gc
+
+    from grinding.diagrams.lcm_loop import FrozenGc
+
+    assert gc.get_freeze_count() == 0
+    with FrozenGc():
+        assert gc.get_freeze_count() > 1000  # the setup's objects: out of every collection
+        gc.collect()  # a collection scans only what was made since
+    assert gc.get_freeze_count() == 0

@@ -699,3 +699,54 @@ def test_wall_force_filter_is_the_normal_and_lateral_averages(scenario, rng):
             np.mean(normals[-n_samples:]), abs=1e-9)
         np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(context),
                                    np.mean(laterals[-n_samples:], axis=0), atol=1e-9)
+
+
+@pytest.mark.parametrize("dynamics", ["gravity", "gravity_coriolis"])
+@pytest.mark.parametrize("load", [True, False])
+def test_the_controller_supplies_what_the_driver_leaves_and_nothing_twice(dynamics, load):
+    """The KRC's f_dynamics plus the combiner's torque drive the arm as Eq. 1 commands.
+
+    With the non-positioning joints locked, the reduced arm under gravity, driven by
+    the driver's f_dyn (its model's weight, and its Coriolis torques with
+    gravity_coriolis) plus the combiner's tau, accelerates its wrist centre at
+    alpha_v, for every driver: mu leaves out exactly what the driver compensates.
+    """
+    s = quiet_scenario(f"driver.dynamics={dynamics}",
+                       f"driver.compensate_tool_load={str(load).lower()}",
+                       "wall.yaw_deg=20", "wall.pitch_deg=10")
+    full, handles = MakeArmModel(s)
+    krc, _ = MakeArmModel(s, with_tool=load)
+    fc, kc = full.CreateDefaultContext(), krc.CreateDefaultContext()
+    q = np.radians(s.robot.initial_q_deg)
+    v = positioning_velocity([0.4, -0.3, 0.5])
+    a = np.array([0.3, -0.5, 0.8])
+    tau = eval_combiner(s, q, v, a, 0.0, 0.0)
+    for plant, context in ((full, fc), (krc, kc)):
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+
+    def f_dyn(coriolis: bool):
+        out = -krc.CalcGravityGeneralizedForces(kc)
+        return out + krc.CalcBiasTerm(kc) if coriolis else out
+
+    # The plant: H qddot + c(q, v) = tau + f_dyn + tau_gravity (all of the arm and tool).
+    H = full.CalcMassMatrix(fc)[np.ix_(IDX, IDX)]
+    load_side = full.CalcGravityGeneralizedForces(fc) - full.CalcBiasTerm(fc)
+
+    def wrist_acceleration(f):
+        qddot = np.zeros(7)
+        qddot[IDX] = np.linalg.solve(H, (tau + f + load_side)[IDX])
+        h = 1e-4
+        p = lambda t: wrist_position(full, handles, fc, q + v * t + 0.5 * qddot * t**2)  # noqa: E731
+        return (p(h) - 2 * p(0.0) + p(-h)) / h**2
+
+    np.testing.assert_allclose(wrist_acceleration(f_dyn(dynamics == "gravity_coriolis")), a,
+                               atol=2e-5)
+    # The other driver, the same controller: the Coriolis torques counted twice (or not at
+    # all) miss the commanded acceleration.
+    miss = wrist_acceleration(f_dyn(dynamics != "gravity_coriolis"))
+    assert np.linalg.norm(miss - a) > 1e-3
+    model = ArmModel(s)
+    expected = {("gravity", True): "all", ("gravity", False): "all",
+                ("gravity_coriolis", True): "none", ("gravity_coriolis", False): "tool"}
+    assert model.coriolis_left == expected[(dynamics, load)]

@@ -17,6 +17,7 @@ from grinding.control.opspace import POSITIONING_JOINTS
 from grinding.control.safety import (
     FiniteGuard,
     HoldTorque,
+    InitialState,
     Median3,
     Mode,
     Reason,
@@ -25,7 +26,6 @@ from grinding.control.safety import (
     SafeCommands,
     SafetyLimits,
     SafetySupervisor,
-    InitialState,
     StateFields,
     SupervisorInputs,
     SupervisorStep,
@@ -180,7 +180,8 @@ def test_contact_loss_needs_its_time_then_reapproaches(scenario, limits):
         if Mode(int(f(x).mode)) != Mode.RUN:
             break
         t += PERIOD
-    assert Reason(int(f(x).reason)) == Reason.CONTACT_LOST and Mode(int(f(x).mode)) == Mode.REAPPROACH
+    assert Reason(int(f(x).reason)) == Reason.CONTACT_LOST
+    assert Mode(int(f(x).mode)) == Mode.REAPPROACH
     assert t - 5.0 == pytest.approx(limits.contact_loss_time + PERIOD, abs=1e-9)
     assert f(x).hold_path == 1.0 and f(x).reset == 1.0  # the old latch must open
     # The same low force before the ramp is over is no contact loss (touch-down).

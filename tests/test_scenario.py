@@ -66,6 +66,10 @@ def test_misspelled_key_is_an_error_naming_it(kwargs, field):
     ("plant.time_step=0.0015", "plant.time_step"),
     ("ft_sensor.rate_hz=0", "ft_sensor.rate_hz"),
     ("transition.contact_force_N=0.5", "transition.contact_force_N"),
+    ("driver.dynamics=full", "driver.dynamics"),
+    ("seed=-1", "seed"),
+    ("seed=4294967296", "seed"),
+    ("seed=1.5", "seed"),
 ])
 def test_invalid_value_is_an_error_naming_the_field(override, field):
     with pytest.raises(ScenarioError, match=f"'{field.replace('[', '.').replace(']', '.')}"):
@@ -100,3 +104,11 @@ def test_missing_and_malformed_files(tmp_path):
 
 def test_default_file_exists():
     assert DEFAULT_SCENARIO_FILE.is_file()
+
+
+def test_the_seed_is_one_field_for_the_whole_run():
+    assert LoadScenario(overrides=["seed=123"]).seed == 123
+    with pytest.raises(ScenarioError, match="ft_sensor.seed"):  # moved to the top level
+        LoadScenario(overrides=["ft_sensor.seed=3"])
+    assert LoadScenario(overrides=["driver.dynamics=gravity_coriolis"]).driver.dynamics == \
+        "gravity_coriolis"

@@ -335,3 +335,31 @@ def test_only_drakes_deformable_half_space_notice_is_dropped():
     assert not _DeformableHalfSpaceNotice().filter(record(notice))
     assert _DeformableHalfSpaceNotice().filter(record("half spaces elsewhere"))
     assert _DeformableHalfSpaceNotice().filter(record("any other warning"))
+
+
+@pytest.mark.parametrize("load", [True, False])
+def test_driver_with_gravity_coriolis_adds_its_models_coriolis_torques(load):
+    # driver.dynamics: gravity_coriolis: f_dyn holds the model's weight and cancels its
+    # Coriolis and centrifugal torques c(q, v) (the KRC's model: the tool with its load data).
+    s = quiet_scenario(f"driver.compensate_tool_load={str(load).lower()}")
+    model, _ = MakeArmModel(s, with_tool=load)
+    q = np.radians(s.robot.initial_q_deg)
+    v = np.array([0.4, -0.3, 0.2, 0.5, -0.6, 0.7, 0.3])
+    taus = {}
+    for dynamics in ("gravity", "gravity_coriolis"):
+        dut = EmulatedKukaDriver(model, np.full(7, 1e4), dynamics)
+        context = dut.CreateDefaultContext()
+        dut.GetInputPort("state").FixValue(context, np.concatenate([q, v]))
+        for port in ("position_command", "torque_command", "stiffness", "damping"):
+            dut.GetInputPort(port).FixValue(context, q if port == "position_command"
+                                            else np.zeros(7))
+        taus[dynamics] = dut.GetOutputPort("actuation").Eval(context).copy()
+    # Independent: inverse dynamics at zero acceleration without gravity is c(q, v).
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, q)
+    model.SetVelocities(mc, v)
+    c = model.CalcInverseDynamics(mc, np.zeros(7), MultibodyForces(model))
+    assert np.linalg.norm(c) > 0.1
+    np.testing.assert_allclose(taus["gravity_coriolis"] - taus["gravity"], c, atol=1e-9)
+    with pytest.raises(ValueError, match="dynamics"):
+        EmulatedKukaDriver(model, np.full(7, 1e4), "full")

@@ -142,70 +142,58 @@ class ArmKinematicsCalculator:
         self._model, self._plant = model, plant
         self._L7 = model.link7
         self._L7_frame = model.link7.body_frame()
-        self._B = model.wrist_base_frame
+        B = model.wrist_base_frame
         context = plant.CreateDefaultContext()
         X_L7E = plant.CalcRelativeTransform(context, self._L7_frame, h.wrist_frame)
-        X_L7T = plant.CalcRelativeTransform(context, self._L7_frame, h.tool_frame)
-        X_L7S = plant.CalcRelativeTransform(context, self._L7_frame, h.sensor_frame)
         self._p_L7E = X_L7E.translation().copy()
-        self._p_L7T = X_L7T.translation().copy()
-        self._R_L7T = X_L7T.rotation().matrix().copy()
-        self._R_L7S = X_L7S.rotation().matrix().copy()
-        self._X_L4B = self._B.GetFixedPoseInBodyFrame()
-        self._L4 = self._B.body()
+        self._h_L7E = np.r_[self._p_L7E, 1.0]  # homogeneous
+        self._X_L7T = plant.CalcRelativeTransform(
+            context, self._L7_frame, h.tool_frame).GetAsMatrix4()
+        self._R_L7S = plant.CalcRelativeTransform(
+            context, self._L7_frame, h.sensor_frame).rotation().matrix().copy()
+        self._X_L4B = B.GetFixedPoseInBodyFrame().GetAsMatrix4()
+        self._L4 = B.body()
         self._world = plant.world_frame()
+        self._kV = JacobianWrtVariable.kV
         self._idx = list(POSITIONING_JOINTS)
         self._ix = np.ix_(self._idx, self._idx)
-        self._wrist = list(WRIST_JOINTS)
         self._coriolis = model.coriolis_left
         self._gravity = model.gravity_left
+        self._no_gravity = np.zeros(7)
+        assert WRIST_JOINTS == (4, 5, 6)  # a slice of J below
 
-    def Calc(self, pc, v: np.ndarray, out: np.ndarray, arm_only=None) -> None:
-        """Writes the vector for the state in ``pc`` into ``out`` (KINEMATICS_SIZE).
+    def Calc(self, pc, v: np.ndarray, arm_only=None) -> np.ndarray:
+        """The vector (KINEMATICS_LAYOUT) for the state in ``pc``.
 
         Args:
             pc: The model's plant context, holding q and v.
             v: The same v (joint velocities [rad/s]).
-            out: The output vector, written in place.
             arm_only: For ``coriolis_left == "tool"``: a context from
                 ``ArmModel.CreateArmOnlyContext`` holding the same q and v.
         """
-        plant, world = self._plant, self._world
-        X_WL7 = plant.EvalBodyPoseInWorld(pc, self._L7)
-        R = X_WL7.rotation().matrix()
-        p = X_WL7.translation()
-        p_E = p + R @ self._p_L7E
-        p_T = p + R @ self._p_L7T
-        R_WT = R @ self._R_L7T
-        R_WB = (plant.EvalBodyPoseInWorld(pc, self._L4) @ self._X_L4B).rotation().matrix()
-        J6 = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, self._L7_frame,
-                                               self._p_L7E, world, world)
-        w = J6[:3] @ v
-        v_E = J6[3:] @ v
-        v_T = v_E + Cross(w, p_T - p_E)
+        plant, world, kV = self._plant, self._world, self._kV
+        X_WL7 = plant.EvalBodyPoseInWorld(pc, self._L7).GetAsMatrix4()
+        p_E = (X_WL7 @ self._h_L7E)[:3]
+        X_WT = X_WL7 @ self._X_L7T
+        p_T = X_WT[:3, 3]
+        R_WB = (plant.EvalBodyPoseInWorld(pc, self._L4).GetAsMatrix4() @ self._X_L4B)[:3, :3]
+        J6 = plant.CalcJacobianSpatialVelocity(pc, kV, self._L7_frame, self._p_L7E, world, world)
+        V_E = J6 @ v  # [w; v_E]
+        v_E = V_E[3:]
         Jdot_v = plant.CalcBiasTranslationalAcceleration(
-            pc, JacobianWrtVariable.kV, self._L7_frame, self._p_L7E, world, world)[:, 0]
-        H = plant.CalcMassMatrix(pc)[self._ix]
-        out[0:3] = p_E
-        out[3:6] = v_E
-        out[6:9] = p_T
-        out[9:12] = v_T
-        out[12:15] = R_WT[:, 2]
-        out[15:24] = (R @ self._R_L7S).ravel()
-        out[24:33] = R_WB.ravel()
-        out[33:42] = J6[:3, self._wrist].ravel()
-        d = _DYNAMICS_START
-        out[d:d + 9] = J6[3:, self._idx].ravel()
-        out[d + 9:d + 18] = H.ravel()
+            pc, kV, self._L7_frame, self._p_L7E, world, world)[:, 0]
         if self._coriolis == "none":
-            out[d + 18:d + 21] = 0.0
+            c = self._no_gravity[:3]
         else:
             c = plant.CalcBiasTerm(pc)
             if arm_only is not None:
                 c = c - plant.CalcBiasTerm(arm_only)
-            out[d + 18:d + 21] = c[self._idx]
-        out[d + 21:d + 24] = Jdot_v
-        out[d + 24:d + 31] = (self._model.UncompensatedGravity(pc) if self._gravity else 0.0)
+            c = c[self._idx]
+        g = self._model.UncompensatedGravity(pc) if self._gravity else self._no_gravity
+        return np.concatenate((
+            p_E, v_E, p_T, v_E + Cross(V_E[:3], p_T - p_E), X_WT[:3, 2],
+            (X_WL7[:3, :3] @ self._R_L7S).ravel(), R_WB.ravel(), J6[:3, 4:7].ravel(),
+            J6[3:, self._idx].ravel(), plant.CalcMassMatrix(pc)[self._ix].ravel(), c, Jdot_v, g))
 
 
 class DirectKinematics(LeafSystem):
@@ -254,7 +242,7 @@ class DirectKinematics(LeafSystem):
             arm_only = self._arm_only.Eval(context)
             plant.SetPositions(arm_only, q)
             plant.SetVelocities(arm_only, v)
-        self._calculator.Calc(pc, v, output.get_mutable_value(), arm_only)
+        output.SetFromVector(self._calculator.Calc(pc, v, arm_only))
 
 
 class ArmKinematics(Diagram):

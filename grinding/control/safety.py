@@ -60,6 +60,7 @@ systems call them.
 from __future__ import annotations
 
 import enum
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -276,8 +277,7 @@ def WithFields(x: Sequence[float], **fields) -> list[float]:
 def _finite(*vectors) -> bool:
     """Whether every element of the vectors is finite."""
     # On Python floats: for a few short vectors several times cheaper than numpy's.
-    isfinite = math.isfinite
-    return all(all(map(isfinite, vector)) for vector in vectors)
+    return all(map(math.isfinite, itertools.chain(*vectors)))
 
 
 def _outside(x: Sequence[float], lower: Sequence[float], upper: Sequence[float]) -> bool:

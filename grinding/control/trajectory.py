@@ -401,8 +401,7 @@ class TrajectoryGenerator(LeafSystem):
 
     def _initialize(self, context, discrete_state) -> None:
         if self._clock is not None:
-            discrete_state.get_mutable_vector(self._clock).SetFromVector(
-                [0.0, 1.0, context.get_time()])
+            discrete_state.set_value(self._clock, np.array([0.0, 1.0, context.get_time()]))
         self._sample(context.get_time(), 1.0, 0.0, discrete_state)
 
     def _update(self, context, discrete_state) -> None:
@@ -410,17 +409,21 @@ class TrajectoryGenerator(LeafSystem):
         if self._hold is None or not self._hold.HasValue(context):
             self._sample(t, 1.0, 0.0, discrete_state)
             return
-        tau, s, t_last = context.get_discrete_state(self._clock).get_value()
+        tau, s, t_last = context.get_discrete_state(self._clock).get_value().tolist()
         tau, s, s_dot = HoldClock(tau, s, t - t_last,
-                                  float(self._hold.Eval(context)[0]) > 0.5, self._hold_ramp)
-        discrete_state.get_mutable_vector(self._clock).SetFromVector([tau, s, t])
+                                  self._hold.Eval(context)[0] > 0.5, self._hold_ramp)
+        discrete_state.set_value(self._clock, np.array([tau, s, t]))
         self._sample(tau, s, s_dot, discrete_state)
 
     def _sample(self, tau: float, s: float, s_dot: float, discrete_state) -> None:
         r, v, a = self._path.eval(tau)
-        values = (r, s * v, s * s * a + s_dot * v, [float(self._path.segment_at(tau))])
-        for group, value in zip(self._groups, values, strict=True):
-            discrete_state.get_mutable_vector(group).SetFromVector(value)
+        if s != 1.0 or s_dot != 0.0:  # the clock slows or speeds (a hold)
+            v, a = s * v, s * s * a + s_dot * v
+        position, velocity, acceleration, segment = self._groups
+        discrete_state.set_value(position, r)
+        discrete_state.set_value(velocity, v)
+        discrete_state.set_value(acceleration, a)
+        discrete_state.set_value(segment, np.array([float(self._path.segment_at(tau))]))
 
 
 def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float
