@@ -44,7 +44,6 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, RandomSource
 
 from grinding.cell.camera_sim import AddCamera
-from grinding.cell.external_torque import ExternalTorqueEstimate
 from grinding.cell.faults import FaultSchedule
 from grinding.cell.ft_sensor import ForceTorqueSensor
 from grinding.cell.kuka_driver import EmulatedKukaDriver
@@ -107,10 +106,12 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
         )
     plant.SetDefaultPositions(arm, q0)
 
-    # The KUKA controller's joint-impedance law, with its own dynamic model.
-    model, _ = MakeArmModel(scenario, with_tool=scenario.driver.compensate_tool_load)
+    # The KUKA controller's joint-impedance law and external torques, with its own
+    # dynamic model.
+    model, model_handles = MakeArmModel(scenario)
     driver = builder.AddNamedSystem("kuka_driver", EmulatedKukaDriver(
-        model, limits["effort"], scenario.driver.dynamics))
+        model, model_handles, limits["effort"], scenario.driver.dynamics,
+        scenario.driver.compensate_tool_load))
     builder.Connect(plant.get_state_output_port(arm), driver.GetInputPort("state"))
     builder.Connect(driver.GetOutputPort("actuation"), plant.get_actuation_input_port(arm))
     for port, name in (("position_command", "joint_position_command"),
@@ -149,13 +150,11 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
     for name, port in truth.items():
         builder.ExportOutput(port, "true_" + name)
 
-    external = builder.AddNamedSystem("external_torque", ExternalTorqueEstimate(scenario))
-    builder.Connect(plant.get_state_output_port(arm), external.GetInputPort("state"))
     builder.Connect(plant.get_generalized_contact_forces_output_port(arm),
-                    external.GetInputPort("contact_torque"))
-    builder.Connect(truth["process_force_W"], external.GetInputPort("process_force_W"))
-    builder.Connect(truth["contact_centroid_W"], external.GetInputPort("process_point_W"))
-    builder.ExportOutput(external.get_output_port(), "joint_torque_external")
+                    driver.GetInputPort("contact_torque"))
+    builder.Connect(truth["process_force_W"], driver.GetInputPort("process_force_W"))
+    builder.Connect(truth["contact_centroid_W"], driver.GetInputPort("process_point_W"))
+    builder.ExportOutput(driver.GetOutputPort("joint_torque_external"), "joint_torque_external")
 
     # The F/T sensor: the reaction at the sensor-tool weld, sampled, with noise.
     ft = scenario.ft_sensor

@@ -177,7 +177,7 @@ def test_quick_bench_writes_well_formed_results(quick):
         ticks["controller"]["p50_us"] > 0
     assert ticks["isolated"]["n"] > 0
     blocks = ticks["blocks_us_per_period"]
-    assert {"controller:OperationalSpaceCombiner", "station:EmulatedKukaDriver"} <= set(blocks)
+    assert {"controller:OperationalSpaceCombiner", "station:KukaJointImpedance"} <= set(blocks)
     assert set(ticks["blocks_calls_per_period"]) == set(blocks)
     hw = cost["hardware_1khz"]
     assert hw["cycles"] > 0 and hw["controller_tick_max_s"] >= hw["controller_tick_s"][1] > 0

@@ -20,6 +20,7 @@ from grinding.control.opspace import (
     POSITIONING_JOINTS,
     ArmKinematics,
     HybridForce,
+    HybridForceOnNormal,
     OperationalBias,
     OperationalSpaceCombiner,
     PositionLoop,
@@ -230,6 +231,18 @@ def test_operational_bias_satisfies_its_definition(scenario, model):
 
 
 # --- HybridForce, SelectionMatrices, PositionLoop, SaturateTorque ---------------
+
+
+def test_hybrid_force_on_the_normal_is_eq1_with_the_selection_matrices(rng):
+    A = rng.normal(size=(3, 3))
+    Lambda, alpha, mu = A @ A.T + np.eye(3), rng.normal(size=3), rng.normal(size=3)
+    n = rng.normal(size=3)
+    n /= np.linalg.norm(n)
+    for s_f, F in ((0.0, 30.0), (0.37, 55.0), (1.0, 80.0)):
+        S_f, S_v = SelectionMatrices(s_f, n)
+        np.testing.assert_allclose(HybridForceOnNormal(Lambda, alpha, s_f, F, n, mu),
+                                   HybridForce(Lambda, S_v, alpha, S_f, -F * n, mu),
+                                   rtol=1e-12, atol=1e-12)
 
 
 def test_hybrid_force_by_hand():

@@ -60,9 +60,9 @@ def test_joint_impedance_law_by_hand():
 
 def test_driver_compensates_gravity_of_its_model():
     s = quiet_scenario()
-    model, _ = MakeArmModel(s)
+    model, handles = MakeArmModel(s)
     effort = np.full(7, 1e4)
-    dut = EmulatedKukaDriver(model, effort)
+    dut = EmulatedKukaDriver(model, handles, effort)
     context = dut.CreateDefaultContext()
     q = np.radians(s.robot.initial_q_deg)
     v = np.linspace(-0.1, 0.1, 7)
@@ -84,7 +84,7 @@ def test_driver_compensates_gravity_of_its_model():
     expected = k * 0.01 - 2 * zeta * np.sqrt(k * np.diag(M)) * v + 0.5 + g_comp
     assert np.allclose(tau, expected)
     # Saturation at the torque limits.
-    dut_limited = EmulatedKukaDriver(model, np.full(7, 1.0))
+    dut_limited = EmulatedKukaDriver(model, handles, np.full(7, 1.0))
     c2 = dut_limited.CreateDefaultContext()
     for port in ("state", "position_command", "torque_command", "stiffness", "damping"):
         dut_limited.GetInputPort(port).FixValue(c2, dut.GetInputPort(port).Eval(context))
@@ -342,12 +342,13 @@ def test_driver_with_gravity_coriolis_adds_its_models_coriolis_torques(load):
     # driver.dynamics: gravity_coriolis: f_dyn holds the model's weight and cancels its
     # Coriolis and centrifugal torques c(q, v) (the KRC's model: the tool with its load data).
     s = quiet_scenario(f"driver.compensate_tool_load={str(load).lower()}")
-    model, _ = MakeArmModel(s, with_tool=load)
+    full, handles = MakeArmModel(s)
+    model, _ = MakeArmModel(s, with_tool=load)  # what the KRC's model holds
     q = np.radians(s.robot.initial_q_deg)
     v = np.array([0.4, -0.3, 0.2, 0.5, -0.6, 0.7, 0.3])
     taus = {}
     for dynamics in ("gravity", "gravity_coriolis"):
-        dut = EmulatedKukaDriver(model, np.full(7, 1e4), dynamics)
+        dut = EmulatedKukaDriver(full, handles, np.full(7, 1e4), dynamics, load_data=load)
         context = dut.CreateDefaultContext()
         dut.GetInputPort("state").FixValue(context, np.concatenate([q, v]))
         for port in ("position_command", "torque_command", "stiffness", "damping"):
@@ -362,4 +363,34 @@ def test_driver_with_gravity_coriolis_adds_its_models_coriolis_torques(load):
     assert np.linalg.norm(c) > 0.1
     np.testing.assert_allclose(taus["gravity_coriolis"] - taus["gravity"], c, atol=1e-9)
     with pytest.raises(ValueError, match="dynamics"):
-        EmulatedKukaDriver(model, np.full(7, 1e4), "full")
+        EmulatedKukaDriver(full, handles, np.full(7, 1e4), "full")
+
+
+def test_driver_reports_the_external_torques_of_contact_and_process_force(rng):
+    # Independent: the work of the process force F at the point Q of the tool body over a
+    # virtual joint displacement, by central differences of Q's position: J_v(Q)^T F.
+    s = quiet_scenario()
+    model, handles = MakeArmModel(s)
+    dut = EmulatedKukaDriver(model, handles, np.full(7, 1e4))
+    context = dut.CreateDefaultContext()
+    q = np.radians(s.robot.initial_q_deg) + rng.uniform(-0.2, 0.2, 7)
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, q)
+    X_WB = model.EvalBodyPoseInWorld(mc, handles.tool_body)
+    p_BQ = np.array([0.01, -0.02, 0.2])
+    p_WQ = X_WB.multiply(p_BQ)
+    F, tau_c = rng.normal(size=3) * 20.0, rng.normal(size=7)
+    for name, value in (("state", np.r_[q, np.zeros(7)]), ("position_command", q),
+                        ("torque_command", np.zeros(7)), ("stiffness", np.zeros(7)),
+                        ("damping", np.zeros(7)), ("contact_torque", tau_c),
+                        ("process_force_W", F), ("process_point_W", p_WQ)):
+        dut.GetInputPort(name).FixValue(context, value)
+
+    def point(qq):
+        model.SetPositions(mc, qq)
+        return model.EvalBodyPoseInWorld(mc, handles.tool_body).multiply(p_BQ)
+
+    h = 1e-6
+    work = np.array([(point(q + h * e) - point(q - h * e)) @ F / (2 * h) for e in np.eye(7)])
+    np.testing.assert_allclose(dut.GetOutputPort("joint_torque_external").Eval(context),
+                               tau_c + work, atol=1e-6)

@@ -16,7 +16,6 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from conftest import contact_pose, quiet_scenario
-from grinding.cell.external_torque import ExternalTorqueEstimate
 from grinding.cell.kuka_driver import EmulatedKukaDriver
 from grinding.control.baselines import (
     CartesianImpedance,
@@ -67,7 +66,8 @@ CALLBACKS = {
     "admittance": {**COMMON, "ContactLatch": 1, "NormalAdmittanceLaw": 1,
                    "ResolvedRateStep": 1},
 }
-STATION = {"EmulatedKukaDriver": 1, "ExternalTorqueEstimate": 1, "WeldWrench": 1}
+# The station's: the KRC's law and its external torques in one, the F/T's weld reaction.
+STATION = {"KukaJointImpedance": 1, "WeldWrench": 1}
 
 
 @pytest.mark.parametrize("controller", list(CALLBACKS))
@@ -196,7 +196,7 @@ def _Blocks(s, model, rng):
 
     v3 = lambda: rng.normal(size=3)  # noqa: E731
     path = MakePath(s, model)
-    plant, _ = MakeArmModel(s)
+    plant, handles = MakeArmModel(s)
     wrench = lambda: rng.normal(size=6) * 10  # noqa: E731
     blocks = [
         (FiniteGuard(7, 500.0, q), {"u": qa}, {"u": qb}),
@@ -238,16 +238,14 @@ def _Blocks(s, model, rng):
          {"r_d": v3(), "F_filtered": [10.0], "t_impact": [0.0]},
          {"r_d": v3(), "F_filtered": [60.0], "t_impact": [math.inf]}),
         (ResolvedRateIK(model, 0.001, 500.0), {"r_ref": v3()}, {"r_ref": v3()}),
-        (EmulatedKukaDriver(plant, np.full(7, 1e3), "gravity_coriolis"),
+        (EmulatedKukaDriver(plant, handles, np.full(7, 1e3), "gravity_coriolis"),
          {"state": np.r_[qa, va], "position_command": qa + 0.01,
-          "torque_command": rng.normal(size=7),
-          "stiffness": np.full(7, 100.0), "damping": np.full(7, 0.7)},
+          "torque_command": rng.normal(size=7), "stiffness": np.full(7, 100.0),
+          "damping": np.full(7, 0.7), "contact_torque": rng.normal(size=7),
+          "process_force_W": v3(), "process_point_W": v3()},
          {"state": np.r_[qb, vb], "position_command": qb - 0.01, "torque_command": np.zeros(7),
-          "stiffness": np.full(7, 10.0), "damping": np.full(7, 0.3)}),
-        (ExternalTorqueEstimate(s),
-         {"state": np.r_[qa, va], "contact_torque": rng.normal(size=7), "process_force_W": v3(),
-          "process_point_W": v3()},
-         {"state": np.r_[qb, vb], "contact_torque": rng.normal(size=7), "process_force_W": v3(),
+          "stiffness": np.full(7, 10.0), "damping": np.full(7, 0.3),
+          "contact_torque": rng.normal(size=7), "process_force_W": v3(),
           "process_point_W": v3()}),
         (SafetySupervisor(s, model), _SupervisorInputs(qa, va, 30.0),
          _SupervisorInputs(qb, vb, 200.0)),

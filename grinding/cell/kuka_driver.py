@@ -11,7 +11,9 @@ D_j = 2 zeta_j sqrt(k_j M_jj(q)), with zeta_j the commanded damping and M_jj
 the diagonal of the joint-space inertia. The simulated cell runs this law
 itself so that the controller above it sees the same interface in simulation
 and on hardware and never compensates anything twice (its mu supplies what
-f_dyn leaves, ``grinding.model.arm_model.ArmModel``).
+f_dyn leaves, ``grinding.model.arm_model.ArmModel``). The KRC also reports
+the external joint torques (:func:`ExternalTorque`), computed here in the
+same pass over its model.
 
 Gravity stays in the simulated plant and the driver's f_dyn cancels it: the
 driver's model is built from the same model file and numbers as the plant,
@@ -26,9 +28,11 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from grinding.config import DRIVER_DYNAMICS
+from grinding.framework.selectors import AddSelectors
 from grinding.framework.timing import Timed
 from grinding.model.arm_model import DeclarePlantContext
 
@@ -64,60 +68,79 @@ def JointImpedanceTorque(
     return stiffness * (q_cmd - q) - D * v + tau_ff + gravity_comp
 
 
-class EmulatedKukaDriver(LeafSystem):
-    """The KUKA controller's joint-impedance mode, run on the simulated arm.
+def ExternalTorque(tau_contact: np.ndarray, J_v: np.ndarray, F_process: np.ndarray
+                   ) -> np.ndarray:
+    """KUKA-style external joint torques: tau_contact + J_v(Bq)^T F_process.
 
-    The output is the actuation of the arm's 7 joints, saturated at the
-    joints' torque limits. (The drives' viscous friction is the plant's joint
-    damping, not part of this law.) One Python callback per change of its
-    inputs (the plant's step, the command tick); the model's context is a
-    cache entry of the block's own Context.
+    Args:
+        tau_contact: The contact's generalized forces on the 7 joints [N.m].
+        J_v: 3x7 translational Jacobian of the point Bq where the process
+            force acts (the contact centroid, on the tool body).
+        F_process: The grinding process's force on the tool, in W [N].
+    """
+    return tau_contact + J_v.T @ F_process
+
+
+_OUTPUTS = (("actuation", 7), ("joint_torque_external", 7))
+
+
+class KukaJointImpedance(LeafSystem):
+    """EmulatedKukaDriver's work: the joint-impedance law and the external torques.
+
+    One Python callback per change of its inputs (the plant's step, the
+    command tick): its output is [actuation (7), joint_torque_external (7)]
+    (the external torques NaN while their inputs are not connected). The
+    KRC model's context is a cache entry of the block's own Context.
 
     .. pydrake_system::
 
-        name: EmulatedKukaDriver
+        name: KukaJointImpedance
         input_ports:
         - state
         - position_command
         - torque_command
         - stiffness
         - damping
+        - contact_torque
+        - process_force_W
+        - process_point_W
         output_ports:
-        - actuation
+        - y
     """
 
-    def __init__(
-        self,
-        model: MultibodyPlant,
-        effort_limits: np.ndarray,
-        dynamics: str = "gravity",
-    ):
-        """
-        Args:
-            model: The KUKA controller's dynamic model (arm, plus tool load if
-                it has its load data), finalized, 7 dofs.
-            effort_limits: Torque limits of the 7 drives [N.m].
-            dynamics: What its f_dyn compensates (``driver.dynamics``):
-                "gravity" or "gravity_coriolis".
-        """
+    def __init__(self, model: MultibodyPlant, effort_limits: np.ndarray, dynamics: str,
+                 tool_body, load_data: bool):
         super().__init__()
-        if model.num_positions() != 7 or model.num_velocities() != 7:
-            raise ValueError("EmulatedKukaDriver: the model must have 7 dofs")
-        if dynamics not in DRIVER_DYNAMICS:
-            raise ValueError(f"dynamics must be one of {DRIVER_DYNAMICS}, got '{dynamics}'")
         self._model = model
         self._coriolis = dynamics == "gravity_coriolis"
-        self._model_context = DeclarePlantContext(self, model)
+        self._tool_body = tool_body
+        self._tool_frame = tool_body.body_frame()
+        unknown = [] if load_data else list(model.GetBodyIndices(tool_body.model_instance()))
+
+        def Krc():
+            # The KRC's model: the arm, and the tool only with its load data (the
+            # kinematics, for the external torques' Jacobian, are the same).
+            context = model.CreateDefaultContext()
+            for index in unknown:
+                model.get_body(index).SetSpatialInertiaInBodyFrame(context,
+                                                                   SpatialInertia.Zero())
+            return context
+
+        self._model_context = DeclarePlantContext(self, model, "krc_model", Krc)
         self._effort = np.asarray(effort_limits, float)
         self._state = self.DeclareVectorInputPort("state", 14)
         self._q_cmd = self.DeclareVectorInputPort("position_command", 7)
         self._tau_ff = self.DeclareVectorInputPort("torque_command", 7)
         self._k = self.DeclareVectorInputPort("stiffness", 7)
         self._zeta = self.DeclareVectorInputPort("damping", 7)
-        self.DeclareVectorOutputPort("actuation", 7, Timed(self, self._calc_actuation),
+        self._tau_contact = self.DeclareVectorInputPort("contact_torque", 7)
+        self._f = self.DeclareVectorInputPort("process_force_W", 3)
+        self._p = self.DeclareVectorInputPort("process_point_W", 3)
+        self._nan7 = np.full(7, np.nan)
+        self.DeclareVectorOutputPort("y", 14, Timed(self, self._calc),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
 
-    def _calc_actuation(self, context, output: BasicVector) -> None:
+    def _calc(self, context, output) -> None:
         x = self._state.Eval(context)
         model, mc = self._model, self._model_context.Eval(context)
         model.SetPositionsAndVelocities(mc, x)
@@ -129,4 +152,72 @@ class EmulatedKukaDriver(LeafSystem):
             self._k.Eval(context), self._zeta.Eval(context),
             model.CalcMassMatrix(mc).diagonal(), f_dyn)
         effort = self._effort
-        output.SetFromVector(np.minimum(np.maximum(tau, -effort), effort))
+        actuation = np.minimum(np.maximum(tau, -effort), effort)
+        if not self._tau_contact.HasValue(context):
+            output.SetFromVector(np.concatenate((actuation, self._nan7)))
+            return
+        X_WB = model.EvalBodyPoseInWorld(mc, self._tool_body)
+        p_BQ = X_WB.rotation().matrix().T @ (self._p.Eval(context) - X_WB.translation())
+        world = model.world_frame()
+        J = model.CalcJacobianTranslationalVelocity(
+            mc, JacobianWrtVariable.kV, self._tool_frame, p_BQ, world, world)
+        output.SetFromVector(np.concatenate((
+            actuation, ExternalTorque(self._tau_contact.Eval(context), J, self._f.Eval(context)))))
+
+
+class EmulatedKukaDriver(Diagram):
+    """The KUKA controller's joint-impedance mode, run on the simulated arm.
+
+    The output ``actuation`` is the law's torque on the arm's 7 joints,
+    saturated at the joints' torque limits. (The drives' viscous friction is
+    the plant's joint damping, not part of this law.) ``joint_torque_external``
+    is what the KRC reports as external torques: the contact's generalized
+    forces plus the process force's (:func:`ExternalTorque`), from the same
+    pass over the model. One Python callback per plant step
+    (:class:`KukaJointImpedance`); a Selector hands out the two ports.
+
+    .. pydrake_system::
+
+        name: EmulatedKukaDriver
+        input_ports:
+        - state
+        - position_command
+        - torque_command
+        - stiffness
+        - damping
+        - contact_torque (optional)
+        - process_force_W (optional)
+        - process_point_W (optional)
+        output_ports:
+        - actuation
+        - joint_torque_external
+    """
+
+    def __init__(self, model: MultibodyPlant, handles, effort_limits: np.ndarray,
+                 dynamics: str = "gravity", load_data: bool = True):
+        """
+        Args:
+            model: The arm with its F/T sensor and tool (``MakeArmModel``),
+                finalized, 7 dofs: the KRC's dynamic model, its tool massless
+                without ``load_data``.
+            handles: Its ``CellHandles`` (the tool body, for the external torques).
+            effort_limits: Torque limits of the 7 drives [N.m].
+            dynamics: What its f_dyn compensates (``driver.dynamics``):
+                "gravity" or "gravity_coriolis".
+            load_data: Whether the KRC has the tool's load data
+                (``driver.compensate_tool_load``).
+        """
+        super().__init__()
+        if model.num_positions() != 7 or model.num_velocities() != 7:
+            raise ValueError("EmulatedKukaDriver: the model must have 7 dofs")
+        if dynamics not in DRIVER_DYNAMICS:
+            raise ValueError(f"dynamics must be one of {DRIVER_DYNAMICS}, got '{dynamics}'")
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("law", KukaJointImpedance(
+            model, effort_limits, dynamics, handles.tool_body, load_data))
+        for i in range(law.num_input_ports()):
+            port = law.get_input_port(i)
+            builder.ExportInput(port, port.get_name())
+        for name, port in AddSelectors(builder, law.GetOutputPort("y"), _OUTPUTS).items():
+            builder.ExportOutput(port, name)
+        builder.BuildInto(self)

@@ -194,7 +194,9 @@ class MovingAverageFilter(Diagram):
     The output at a sample tick t_k (1 / ``rate_hz``, offset 0) is the mean
     of the sample at t_k itself and the n - 1 before (MovingAverageStep: n
     = 200 at the sensor's 1000 Hz in the paper): the tick's sample reaches
-    it at once, no period is added. It holds between ticks. The filter
+    it at once, no period is added. (Read between two ticks, it answers the
+    input of that moment as the next tick would; the controller reads it at
+    the ticks.) The filter
     starts at rest (n zeros), so over the first k < n samples the output is
     their sum over n. For a ramp input the output lags by (n - 1) / 2
     samples.
@@ -332,7 +334,7 @@ def TickTime(t: float, rate_hz: float) -> float:
     """The time of the last tick of a ``rate_hz`` clock at or before t (ticks at k / rate_hz).
 
     A tick's own time (within 1e-6 of a period, the event times' rounding)
-    is its own: a block evaluated between ticks shows the last tick's value.
+    is its own: a block evaluated between ticks uses the last tick's time.
     """
     return math.floor(t * rate_hz + 1e-6) / rate_hz
 
@@ -344,7 +346,8 @@ class ForceLoop(Diagram):
     F_d = ForceReference(t_k, t_impact, F_final, w, F_0) and F_cmd from
     ForceCommand with one of two feedback errors (``feedback``), both from
     the tick's inputs (no period added: the F/T sample filtered at t_k
-    reaches F_cmd at t_k), held between ticks:
+    reaches F_cmd at t_k; evaluated between ticks, it answers the inputs of
+    that moment with the last tick's time t_k):
 
     - "matched" (default): F_ref = FilteredReference(t_k, t_impact, t_contact,
       ..., window_s) compared with F_filtered, and no feedback before the

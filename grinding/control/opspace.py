@@ -84,6 +84,20 @@ def HybridForce(
     return Lambda @ (S_v @ alpha_v) + S_f @ F_cmd + mu
 
 
+def HybridForceOnNormal(Lambda: np.ndarray, alpha_v: np.ndarray, S_f_normal: float,
+                        F_cmd: float, n_W: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """h_c of Eq. 1 with only the wall normal force controlled, in closed form.
+
+    With S_f = s n n^T and S_v = I - S_f (:func:`SelectionMatrices`) and the
+    force command F_cmd along the pressing direction -n: S_v alpha_v =
+    alpha_v - s (n . alpha_v) n and S_f (-F_cmd n) = -s F_cmd n, so h_c =
+    Lambda (alpha_v - s (n . alpha_v) n) - s F_cmd n + mu (equal to
+    :func:`HybridForce`, tested).
+    """
+    s = float(S_f_normal)
+    return Lambda @ (alpha_v - (s * float(n_W @ alpha_v)) * n_W) - (s * float(F_cmd)) * n_W + mu
+
+
 def SelectionMatrices(S_f_normal: float, n_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """S_f and S_v (Eq. 9-10) in the world frame, diagonal in the wall frame.
 
@@ -352,7 +366,6 @@ class OperationalSpaceCombiner(LeafSystem):
         self._gravity = model.gravity_left
         self._limits = model.limits["effort"]
         self._idx = list(POSITIONING_JOINTS)
-        self._others = [j for j in range(7) if j not in POSITIONING_JOINTS]
         self._dynamics = self.DeclareVectorInputPort(
             "dynamics", sum(size for _, size in DYNAMICS_LAYOUT))
         self._alpha = self.DeclareVectorInputPort("alpha_v", 3)
@@ -363,17 +376,12 @@ class OperationalSpaceCombiner(LeafSystem):
 
     def _calc(self, context, out) -> None:
         d = self._dynamics.Eval(context)
-        J, H = d[0:9].reshape(3, 3), d[9:18].reshape(3, 3)
-        g = d[24:31]
+        J = d[0:9].reshape(3, 3)
         J_inv = Inverse3(J)
-        Lambda = TaskSpaceInertia(J, H, J_inv)
-        mu = OperationalBias(J, Lambda, d[18:21], d[21:24], g[self._idx], J_inv)
-        S_f, S_v = SelectionMatrices(float(self._S_f.Eval(context)[0]), self._n_W)
-        F_vec = -self._n_W * float(self._F.Eval(context)[0])
-        h_c = HybridForce(Lambda, S_v, self._alpha.Eval(context), S_f, F_vec, mu)
-        tau = out.get_mutable_value()
+        Lambda = TaskSpaceInertia(J, d[9:18].reshape(3, 3), J_inv)
+        mu = OperationalBias(J, Lambda, d[18:21], d[21:24], d[24:31][self._idx], J_inv)
+        h_c = HybridForceOnNormal(Lambda, self._alpha.Eval(context), self._S_f.Eval(context)[0],
+                                  self._F.Eval(context)[0], self._n_W, mu)
+        tau = d[24:31].copy() if self._gravity else np.zeros(7)  # the tool's weight, if ours
         tau[self._idx] = J.T @ h_c
-        # The tool's weight on the joints the hybrid law does not drive (zero
-        # when the KUKA controller holds it).
-        tau[self._others] = g[self._others] if self._gravity else 0.0
-        tau[:] = SaturateTorque(tau, self._limits)
+        out.SetFromVector(SaturateTorque(tau, self._limits))

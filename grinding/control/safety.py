@@ -764,7 +764,8 @@ class SafetySupervisor(LeafSystem):
             p.Eval(context)[0] for p in self._signals)
         stop = (bool(self._approach_stop.Eval(context)[0] > 0.5)
                 if self._approach_stop.HasValue(context) else None)
-        q_cmd, tau_cmd, k_cmd, d_cmd = (p.Eval(context).tolist() for p in self._raw)
+        raw = [p.Eval(context) for p in self._raw]  # numpy, written as they are if sent
+        q_cmd, tau_cmd, k_cmd, d_cmd = (r.tolist() for r in raw)
         u = SupervisorInputs(
             context.get_time(), q, v, wrench, F_normal, F_filtered, F_cmd, F_d, D_wall,
             math.inf if t_impact != t_impact else t_impact,  # NaN: no latch
@@ -782,17 +783,18 @@ class SafetySupervisor(LeafSystem):
                                      self._k_hold, self._d_hold,
                                      self._MassDiagonal(context, x[_Q_VALID]))
         commands = SafeCommands(x, u, self._k_hold, self._d_hold, self._limits.act, hold_torque)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-        for group, value in zip(self._commands, commands, strict=True):
-            discrete_state.get_mutable_vector(group).SetFromVector(value)
+        discrete_state.set_value(self._state, np.array(x))
+        for group, value, sent, given in zip(self._commands, commands, raw, u[-4:],
+                                             strict=True):
+            discrete_state.set_value(group, sent if value is given else np.asarray(value, float))
         # The status, hold and reset groups only change on a trip or a recovery.
         if (mode != x_old[_MODE] or x[_REASON] != x_old[_REASON]
                 or x[_TRIPS] != x_old[_TRIPS]):
-            discrete_state.get_mutable_vector(self._status).SetFromVector(x[:STATUS_SIZE])
+            discrete_state.set_value(self._status, np.array(x[:STATUS_SIZE]))
         if x[_HOLD_PATH] != x_old[_HOLD_PATH]:
-            discrete_state.get_mutable_vector(self._hold).SetAtIndex(0, x[_HOLD_PATH])
+            discrete_state.set_value(self._hold, np.array([x[_HOLD_PATH]]))
         if x[_RESET] != x_old[_RESET]:
-            discrete_state.get_mutable_vector(self._reset).SetAtIndex(0, x[_RESET])
+            discrete_state.set_value(self._reset, np.array([x[_RESET]]))
 
     def _Jacobian(self, context, q) -> np.ndarray:
         plant, pc = self._plant, self._plant_context.Eval(context)

@@ -183,7 +183,9 @@ class TransitionSelector(Diagram):
     """S_f and S_v of the force-controlled direction, the impact and contact times.
 
     At each tick t_k of ``rate_hz`` (offset 0) it answers the tick's inputs
-    at once (no period added) and holds between ticks. Before the latch,
+    at once (no period added; evaluated between ticks, it answers the inputs
+    of that moment with the last tick's time, and what it remembers changes
+    only at the ticks). Before the latch,
     S_f = ForceSelection(D_wall) (Eq. 9). The latch closes, and t_impact is
     set to the tick's time, on the first tick where either S_f reaches 1
     (D_wall <= D_final) or the filtered normal force F_normal >=

@@ -380,22 +380,3 @@ def JointLimits(plant: MultibodyPlant, arm: ModelInstanceIndex) -> dict[str, np.
         "velocity": np.array([j.velocity_upper_limits()[0] for j in joints]),
         "effort": np.array([effort_by_joint[j.index()] for j in joints]),
     }
-
-
-class UncompensatedGravity:
-    """The tool's gravity torque, for when the KUKA controller lacks its load data.
-
-    ``tau(plant, context)`` returns the torque that holds the F/T sensor and
-    the tool against gravity (Eq. 5's g for our controller), given a plant
-    from ``MakeArmModel(scenario)`` whose context holds q: the difference of
-    the arm-and-tool model's and the arm-only model's gravity.
-    """
-
-    def __init__(self, scenario: Scenario):
-        self._arm, _ = MakeArmModel(scenario, with_tool=False)
-        self._context = self._arm.CreateDefaultContext()
-
-    def tau(self, plant: MultibodyPlant, context) -> np.ndarray:
-        self._arm.SetPositions(self._context, plant.GetPositions(context))
-        return -(plant.CalcGravityGeneralizedForces(context)
-                 - self._arm.CalcGravityGeneralizedForces(self._context))

@@ -8,7 +8,8 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
 from grinding.config import Scenario, ScenarioError
-from grinding.model.cell_model import JointLimits, MakeArmModel, UncompensatedGravity, WallFacePose
+from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import MakeArmModel, WallFacePose
 
 
 def SolveToolOnWall(
@@ -65,9 +66,8 @@ def CheckPathReachable(scenario: Scenario) -> None:
     the tool's gravity if the KUKA controller does not compensate it) must
     stay within the torque limits.
     """
-    plant, handles = MakeArmModel(scenario)
-    limits = JointLimits(plant, handles.arm)
-    tool_gravity = None if scenario.driver.compensate_tool_load else UncompensatedGravity(scenario)
+    model = ArmModel(scenario)  # its gravity: the part the KUKA controller leaves to us
+    plant, handles, limits = model.plant, model.handles, model.limits
     context = plant.CreateDefaultContext()
     X_WP = WallFacePose(scenario.wall)
     n_W = X_WP.rotation().matrix()[:, 2]
@@ -85,9 +85,7 @@ def CheckPathReachable(scenario: Scenario) -> None:
             context, JacobianWrtVariable.kV, handles.tool_frame, np.zeros(3), world, world)
         # The arm pushes the wall with F along -n, and holds the tool's weight
         # unless the KUKA controller does.
-        tau = J.T @ (-scenario.task.force_N * n_W)
-        if tool_gravity is not None:
-            tau += tool_gravity.tau(plant, context)
+        tau = J.T @ (-scenario.task.force_N * n_W) + model.UncompensatedGravity(context)
         over = np.flatnonzero(np.abs(tau) > limits["effort"])
         if over.size:
             j = int(over[0])
