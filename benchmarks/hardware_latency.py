@@ -38,29 +38,11 @@ from drake import lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 
 from grinding.config import LoadScenario
-from grinding.evaluation.hardware_runs import RunHardwareLoopback
+from grinding.evaluation.bench import HardwareTicks
 from grinding.evaluation.metrics import P50P99
 from grinding.hardware import fri_packets as fri
 from grinding.hardware.fri_bridge import BridgeConfig, FriBridgeCore, FriBridgeUdp
 from grinding.hardware.lcm_messages import MakeCommand
-
-
-def Loopback(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
-    """The loopback's per-cycle figures at one control rate and FRI cycle."""
-    s = LoadScenario(name="Short", overrides=[
-        "camera.enabled=false", f"control.rate_hz={rate_hz}",
-        f"hardware.fri_cycle_s={cycle_s}", f"plant.time_step={min(cycle_s, 0.002)}"])
-    m, _ = RunHardwareLoopback(s, None, replay=False, figures=False, progress=False,
-                               duration_s=duration_s)
-    return {
-        "rate_hz": rate_hz, "fri_cycle_s": cycle_s, "cycles": m["krc_cycles"],
-        "misses": m["krc_misses"], "holds": m["bridge_holds"],
-        "realtime_factor": m["realtime_factor"],
-        "controller_tick_s": (m["controller_tick_p50_s"], m["controller_tick_p99_s"]),
-        "controller_tick_max_s": m["controller_tick_max_s"],
-        "bridge_reply_s": (m["bridge_reply_latency_p50_s"], m["bridge_reply_latency_p99_s"]),
-        "krc_round_trip_s": (m["krc_round_trip_p50_s"], m["krc_round_trip_p99_s"]),
-    }
 
 
 def _Measurement(seq: int, q: np.ndarray) -> bytes:
@@ -136,8 +118,8 @@ def main(argv=None) -> int:
     p.add_argument("--packets", type=int, default=5000, help="packets for the bridge alone")
     p.add_argument("--json", default=None, help="also write the figures to this file")
     args = p.parse_args(argv)
-    results = {"loopback": [Loopback(500.0, 0.002, args.duration),
-                            Loopback(1000.0, 0.001, args.duration)],
+    results = {"loopback": [HardwareTicks(500.0, 0.002, args.duration),
+                            HardwareTicks(1000.0, 0.001, args.duration)],
                "bridge_alone": BridgeAlone(args.packets)}
     print(f"Short scenario, {args.duration:g} s simulated, lockstep loopback "
           "(p50 / p99 per FRI cycle, ms; margin = cycle - p99, or - max)")

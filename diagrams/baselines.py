@@ -42,7 +42,6 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
     MatrixGain,
     Multiplexer,
-    PassThrough,
     RandomSource,
 )
 
@@ -68,7 +67,11 @@ from grinding.control.opspace import (
 )
 from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGenerator
 from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensation
-from grinding.diagrams.controller_parts import AddSafetySupervisor, GuardMeasurements
+from grinding.diagrams.controller_parts import (
+    AddMeasurementInputs,
+    AddSafetySupervisor,
+    GuardMeasurements,
+)
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import ContactCompliance, WallFacePose, WristToDiscFace
 
@@ -77,14 +80,8 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory,
     """The measurement side every controller shares, wired as in MakeSmoothController."""
     period = 1.0 / scenario.control.rate_hz
     f = SimpleNamespace()
-    raw = []
-    for name, size, port in (("q_measured", 7, "joint_position_measured"),
-                             ("v_measured", 7, "joint_velocity_estimated"),
-                             ("ft_measured", 6, "ft_wrench_S")):
-        through = builder.AddNamedSystem(name, PassThrough(size))
-        builder.ExportInput(through.get_input_port(), port)
-        raw.append(through.get_output_port())
-    f.raw = tuple(raw)  # the safety supervisor's; the laws see the guarded ones
+    raw = AddMeasurementInputs(builder)
+    f.raw = raw  # the safety supervisor's; the laws see the guarded ones
     f.q, f.v = GuardMeasurements(builder, scenario, raw[0], raw[1])
 
     f.kin = builder.AddNamedSystem("kinematics", ArmKinematics(model))

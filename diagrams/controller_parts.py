@@ -9,11 +9,32 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.primitives import PassThrough
 
 from grinding.config import Scenario
 from grinding.control.safety import COMMAND_PORTS, FiniteGuard, SafetySupervisor
 from grinding.framework.selectors import AddSelectors
 from grinding.model.arm_model import ArmModel
+
+MEASUREMENT_INPUTS = (("q_measured", 7, "joint_position_measured"),
+                      ("v_measured", 7, "joint_velocity_estimated"),
+                      ("ft_measured", 6, "ft_wrench_S"))
+
+
+def AddMeasurementInputs(builder: DiagramBuilder) -> tuple[OutputPort, ...]:
+    """One exported input per measurement (a PassThrough, fanned out to its readers).
+
+    Returns:
+        The raw (q, v, ft) output ports: the supervisor's; the laws read the
+        guarded ones (``GuardMeasurements``, and the F/T's own guard in
+        ``NormalForceEstimate``).
+    """
+    raw = []
+    for name, size, port in MEASUREMENT_INPUTS:
+        through = builder.AddNamedSystem(name, PassThrough(size))
+        builder.ExportInput(through.get_input_port(), port)
+        raw.append(through.get_output_port())
+    return tuple(raw)
 
 
 def GuardMeasurements(builder: DiagramBuilder, scenario: Scenario, q: OutputPort,

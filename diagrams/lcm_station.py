@@ -44,6 +44,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from grinding.config import Scenario
 from grinding.control.wrist_impedance import JointImpedanceCommands
+from grinding.framework.timing import Timed
 from grinding.hardware.lcm_messages import DecodeImageToRgba, WrenchFromLcm
 
 
@@ -64,7 +65,9 @@ class ForceTorqueReceiver(LeafSystem):
         self._msg = self.DeclareAbstractInputPort(
             "lcmt_force_torque", Value[object](lcmt_force_torque()))
         self.DeclareVectorOutputPort(
-            "wrench_S", 6, lambda c, o: o.SetFromVector(WrenchFromLcm(self._msg.Eval(c))))
+            "wrench_S", 6, Timed(self, lambda c, o: o.SetFromVector(
+                WrenchFromLcm(self._msg.Eval(c)))),
+            prerequisites_of_calc={self._msg.ticket()})
 
 
 class LcmImageToRgba(LeafSystem):
@@ -84,7 +87,8 @@ class LcmImageToRgba(LeafSystem):
         self._size = (width, height)
         self._msg = self.DeclareAbstractInputPort("lcmt_image", Value[object](lcmt_image()))
         self.DeclareAbstractOutputPort(
-            "color_image", lambda: Value(ImageRgba8U(width, height)), self._calc)
+            "color_image", lambda: Value(ImageRgba8U(width, height)), Timed(self, self._calc),
+            prerequisites_of_calc={self._msg.ticket()})
 
     def _calc(self, context, output) -> None:
         msg = self._msg.Eval(context)
@@ -119,10 +123,13 @@ class ImpedanceCheck(LeafSystem):
         super().__init__()
         self._expected = {"joint_stiffness": np.asarray(stiffness, float),
                           "joint_damping": np.asarray(damping, float)}
+        self._exact = [v.tolist() for v in self._expected.values()]
         self._ports = {name: self.DeclareVectorInputPort(name, 7) for name in self._expected}
-        self.DeclarePeriodicPublishEvent(period_s, 0.0, self._check)
+        self.DeclarePeriodicPublishEvent(period_s, 0.0, Timed(self, self._check))
 
     def _check(self, context) -> None:
+        if [port.Eval(context).tolist() for port in self._ports.values()] == self._exact:
+            return  # the usual case, bit for bit: nothing to compare
         for name, port in self._ports.items():
             got = port.Eval(context)
             bad = np.flatnonzero(~np.isclose(got, self._expected[name], rtol=1e-9, atol=1e-12))

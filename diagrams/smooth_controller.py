@@ -47,7 +47,7 @@ from __future__ import annotations
 
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder, PassThrough, RandomSource, Saturation
+from pydrake.systems.primitives import Adder, RandomSource, Saturation
 
 from grinding.config import Scenario, ScenarioError
 from grinding.control.force_loop import ForceLoop
@@ -60,7 +60,11 @@ from grinding.control.opspace import ArmKinematics, OperationalSpaceCombiner, Po
 from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGenerator
 from grinding.control.transition import TransitionSelector
 from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensation
-from grinding.diagrams.controller_parts import AddSafetySupervisor, GuardMeasurements
+from grinding.diagrams.controller_parts import (
+    AddMeasurementInputs,
+    AddSafetySupervisor,
+    GuardMeasurements,
+)
 from grinding.model.arm_model import ArmModel
 from grinding.perception.camera_calibration import CameraCalibrationFor
 from grinding.perception.camera_distance import CameraWallDistance
@@ -97,13 +101,7 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     path = MakePath(scenario, model) if path is None else path
 
     # One exported port per measurement, fanned out to the blocks that use it.
-    raw = []
-    for name, size, port in (("q_measured", 7, "joint_position_measured"),
-                             ("v_measured", 7, "joint_velocity_estimated"),
-                             ("ft_measured", 6, "ft_wrench_S")):
-        through = builder.AddNamedSystem(name, PassThrough(size))
-        builder.ExportInput(through.get_input_port(), port)
-        raw.append(through.get_output_port())
+    raw = AddMeasurementInputs(builder)
     q, v = GuardMeasurements(builder, scenario, raw[0], raw[1])
 
     kin = builder.AddNamedSystem("kinematics", ArmKinematics(model))

@@ -49,7 +49,7 @@ from grinding.control.opspace import (
     TaskSpaceInertia,
 )
 from grinding.control.vec3 import Inverse3
-from grinding.framework.selectors import AddMemory, AddSelectors
+from grinding.framework.selectors import AddMemory, AddSelectors, ExportLawWithMemory
 from grinding.framework.timing import Timed
 from grinding.model.arm_model import DeclarePlantContext
 
@@ -257,12 +257,7 @@ class ContactSwitch(Diagram):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         builder = DiagramBuilder()
         law = builder.AddNamedSystem("latch", ContactLatch(contact_force_N, rate_hz))
-        ports = AddSelectors(builder, law.GetOutputPort("y"), _SWITCH_OUTPUTS)
-        builder.Connect(AddMemory(builder, ports.pop("memory"), 1.0 / rate_hz, "last"),
-                        law.GetInputPort("last"))
-        builder.ExportInput(law.GetInputPort("F_normal"), "F_normal")
-        for name, port in ports.items():
-            builder.ExportOutput(port, name)
+        ExportLawWithMemory(builder, law, _SWITCH_OUTPUTS, 1.0 / rate_hz)
         builder.BuildInto(self)
 
 
@@ -531,13 +526,7 @@ class NormalAdmittance(Diagram):
         builder = DiagramBuilder()
         law = builder.AddNamedSystem("law", NormalAdmittanceLaw(
             n_W, M, D, F_final, w, F_0, rate_hz))
-        ports = AddSelectors(builder, law.GetOutputPort("y"), _ADMITTANCE_OUTPUTS)
-        builder.Connect(AddMemory(builder, ports.pop("memory"), dt, "last"),
-                        law.GetInputPort("last"))
-        for name in ("r_d", "F_filtered", "t_impact"):
-            builder.ExportInput(law.GetInputPort(name), name)
-        for name, port in ports.items():
-            builder.ExportOutput(port, name)
+        ExportLawWithMemory(builder, law, _ADMITTANCE_OUTPUTS, dt)
         builder.BuildInto(self)
 
 

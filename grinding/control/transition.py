@@ -31,7 +31,7 @@ import math
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from grinding.control.force_loop import TickTime
-from grinding.framework.selectors import AddMemory, AddSelectors
+from grinding.framework.selectors import ExportLawWithMemory
 from grinding.framework.timing import Timed
 
 
@@ -258,11 +258,5 @@ class TransitionSelector(Diagram):
         builder = DiagramBuilder()
         law = builder.AddNamedSystem("latch", TransitionLatch(
             S_f_final, D_final, D_initial, contact_force_N, rate_hz, reset_input))
-        ports = AddSelectors(builder, law.GetOutputPort("y"), _OUTPUTS)
-        builder.Connect(AddMemory(builder, ports.pop("memory"), 1.0 / rate_hz, "last"),
-                        law.GetInputPort("last"))
-        for name in ("D_wall", "F_normal") + (("reset",) if reset_input else ()):
-            builder.ExportInput(law.GetInputPort(name), name)
-        for name, port in ports.items():
-            builder.ExportOutput(port, name)
+        ExportLawWithMemory(builder, law, _OUTPUTS, 1.0 / rate_hz)
         builder.BuildInto(self)

@@ -873,7 +873,9 @@ def HardwareTicks(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
     -> bridge -> FRI UDP on 127.0.0.1 -> simulated KRC), its GC frozen after
     the setup. The tick is the controller's work for one status message
     (``LcmControllerLoop``: advance to its time, the tick's updates, the
-    command's publish); p50, p99 and the maximum over every FRI cycle.
+    command's publish); p50, p99 and the maximum over every FRI cycle, with
+    the bridge's reply latency and the KRC's UDP round trip
+    (``benchmarks/hardware_latency.py`` prints them).
     """
     from grinding.evaluation.hardware_runs import RunHardwareLoopback
 
@@ -884,10 +886,12 @@ def HardwareTicks(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
                                duration_s=duration_s)
     return {
         "rate_hz": rate_hz, "fri_cycle_s": cycle_s, "cycles": m["krc_cycles"],
-        "misses": m["krc_misses"], "realtime_factor": m["realtime_factor"],
+        "misses": m["krc_misses"], "holds": m["bridge_holds"],
+        "realtime_factor": m["realtime_factor"],
         "controller_tick_s": (m["controller_tick_p50_s"], m["controller_tick_p99_s"]),
         "controller_tick_max_s": m["controller_tick_max_s"],
         "bridge_reply_s": (m["bridge_reply_latency_p50_s"], m["bridge_reply_latency_p99_s"]),
+        "krc_round_trip_s": (m["krc_round_trip_p50_s"], m["krc_round_trip_p99_s"]),
     }
 
 

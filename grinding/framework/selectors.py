@@ -127,3 +127,24 @@ def AddMemory(builder: DiagramBuilder, source: OutputPort, period_s: float, name
         memory.configure_default_state(x0)
     builder.Connect(source, memory.get_input_port())
     return memory.get_output_port()
+
+
+def ExportLawWithMemory(builder: DiagramBuilder, law, layout: tuple[tuple[str, int], ...],
+                        period_s: float, memory: str = "memory") -> None:
+    """Wires a block's law and its memory, and exports the block's ports.
+
+    ``law`` is a LeafSystem whose output ``y`` is ``layout``'s slices, one of
+    them (``memory``) what it must remember, and whose input ``last`` takes
+    that slice back as of the previous tick (:func:`AddMemory` at
+    ``period_s``). Every other input of ``law`` and every other slice become
+    the ports of the diagram being built, with their names.
+    """
+    ports = AddSelectors(builder, law.GetOutputPort("y"), layout)
+    builder.Connect(AddMemory(builder, ports.pop(memory), period_s, "last"),
+                    law.GetInputPort("last"))
+    for i in range(law.num_input_ports()):
+        port = law.get_input_port(i)
+        if port.get_name() != "last":
+            builder.ExportInput(port, port.get_name())
+    for name, port in ports.items():
+        builder.ExportOutput(port, name)
