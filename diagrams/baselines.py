@@ -28,6 +28,11 @@ contact switch.
 joints 1, 2, 4, held by ``baselines.position_stiffness_Nm_per_rad``; no
 additive torque on them. F_d (= F_cmd) is Eq. 13's ramp from the detected
 contact.
+
+Like the smooth controller, each takes one arm model (``ArmModel``, built by
+``MakeController``) for all its blocks, runs one Python callback per block
+and tick, and needs nothing after building but the one ``SetRandomContext``
+of the diagram it is part of (``grinding.diagrams.station.InitializeContext``).
 """
 
 from __future__ import annotations
