@@ -178,7 +178,8 @@ def test_quick_bench_writes_well_formed_results(quick):
     assert ticks["isolated"]["n"] > 0
     blocks = ticks["blocks_us_per_period"]
     assert {"controller:OperationalSpaceCombiner", "station:KukaJointImpedance"} <= set(blocks)
-    assert set(ticks["blocks_calls_per_period"]) == set(blocks)
+    assert set(ticks["blocks_calls_per_period"]) == set(blocks) == \
+        set(ticks["blocks_p50_us_per_period"])
     hw = cost["hardware_1khz"]
     assert hw["cycles"] > 0 and hw["controller_tick_max_s"] >= hw["controller_tick_s"][1] > 0
     assert [c["distance"] for c in cost["camera"]] == ["geometric", "camera"]

@@ -32,7 +32,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from grinding.config import DRIVER_DYNAMICS
-from grinding.framework.selectors import AddSelectors
+from grinding.framework.selectors import AddJoin, AddSelectors
 from grinding.framework.timing import Timed
 from grinding.model.arm_model import DeclarePlantContext
 
@@ -84,23 +84,26 @@ def ExternalTorque(tau_contact: np.ndarray, J_v: np.ndarray, F_process: np.ndarr
 _OUTPUTS = (("actuation", 7), ("joint_torque_external", 7))
 
 
+# The inputs the law reads at every plant step, joined by a C++ Selector.
+_JOINED = (("state", 14), ("position_command", 7), ("torque_command", 7), ("stiffness", 7),
+           ("damping", 7))
+
+
 class KukaJointImpedance(LeafSystem):
     """EmulatedKukaDriver's work: the joint-impedance law and the external torques.
 
     One Python callback per change of its inputs (the plant's step, the
     command tick): its output is [actuation (7), joint_torque_external (7)]
-    (the external torques NaN while their inputs are not connected). The
+    (the external torques NaN while their inputs are not connected). Its
+    input ``x_u`` is [state (14), position_command, torque_command,
+    stiffness, damping] (``_JOINED``, joined in C++ by the driver). The
     KRC model's context is a cache entry of the block's own Context.
 
     .. pydrake_system::
 
         name: KukaJointImpedance
         input_ports:
-        - state
-        - position_command
-        - torque_command
-        - stiffness
-        - damping
+        - x_u
         - contact_torque
         - process_force_W
         - process_point_W
@@ -115,6 +118,8 @@ class KukaJointImpedance(LeafSystem):
         self._coriolis = dynamics == "gravity_coriolis"
         self._tool_body = tool_body
         self._tool_frame = tool_body.body_frame()
+        self._world = model.world_frame()
+        self._kV = JacobianWrtVariable.kV
         unknown = [] if load_data else list(model.GetBodyIndices(tool_body.model_instance()))
 
         def Krc():
@@ -128,11 +133,7 @@ class KukaJointImpedance(LeafSystem):
 
         self._model_context = DeclarePlantContext(self, model, "krc_model", Krc)
         self._effort = np.asarray(effort_limits, float)
-        self._state = self.DeclareVectorInputPort("state", 14)
-        self._q_cmd = self.DeclareVectorInputPort("position_command", 7)
-        self._tau_ff = self.DeclareVectorInputPort("torque_command", 7)
-        self._k = self.DeclareVectorInputPort("stiffness", 7)
-        self._zeta = self.DeclareVectorInputPort("damping", 7)
+        self._u = self.DeclareVectorInputPort("x_u", sum(n for _, n in _JOINED))
         self._tau_contact = self.DeclareVectorInputPort("contact_torque", 7)
         self._f = self.DeclareVectorInputPort("process_force_W", 3)
         self._p = self.DeclareVectorInputPort("process_point_W", 3)
@@ -141,26 +142,24 @@ class KukaJointImpedance(LeafSystem):
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, output) -> None:
-        x = self._state.Eval(context)
+        u = self._u.Eval(context)
         model, mc = self._model, self._model_context.Eval(context)
-        model.SetPositionsAndVelocities(mc, x)
+        model.SetPositionsAndVelocities(mc, u[:14])
         f_dyn = -model.CalcGravityGeneralizedForces(mc)
         if self._coriolis:
             f_dyn += model.CalcBiasTerm(mc)
-        tau = JointImpedanceTorque(
-            x[:7], x[7:], self._q_cmd.Eval(context), self._tau_ff.Eval(context),
-            self._k.Eval(context), self._zeta.Eval(context),
-            model.CalcMassMatrix(mc).diagonal(), f_dyn)
+        tau = JointImpedanceTorque(u[:7], u[7:14], u[14:21], u[21:28], u[28:35], u[35:42],
+                                   model.CalcMassMatrix(mc).diagonal(), f_dyn)
         effort = self._effort
         actuation = np.minimum(np.maximum(tau, -effort), effort)
         if not self._tau_contact.HasValue(context):
             output.SetFromVector(np.concatenate((actuation, self._nan7)))
             return
-        X_WB = model.EvalBodyPoseInWorld(mc, self._tool_body)
-        p_BQ = X_WB.rotation().matrix().T @ (self._p.Eval(context) - X_WB.translation())
-        world = model.world_frame()
+        # The process force's point in the tool's frame, and its Jacobian there.
+        p_BQ = model.CalcPointsPositions(mc, self._world, self._p.Eval(context),
+                                         self._tool_frame)[:, 0]
         J = model.CalcJacobianTranslationalVelocity(
-            mc, JacobianWrtVariable.kV, self._tool_frame, p_BQ, world, world)
+            mc, self._kV, self._tool_frame, p_BQ, self._world, self._world)
         output.SetFromVector(np.concatenate((
             actuation, ExternalTorque(self._tau_contact.Eval(context), J, self._f.Eval(context)))))
 
@@ -174,7 +173,8 @@ class EmulatedKukaDriver(Diagram):
     is what the KRC reports as external torques: the contact's generalized
     forces plus the process force's (:func:`ExternalTorque`), from the same
     pass over the model. One Python callback per plant step
-    (:class:`KukaJointImpedance`); a Selector hands out the two ports.
+    (:class:`KukaJointImpedance`); C++ Selectors join the state and the
+    commands it reads and hand out the two ports.
 
     .. pydrake_system::
 
@@ -215,9 +215,12 @@ class EmulatedKukaDriver(Diagram):
         builder = DiagramBuilder()
         law = builder.AddNamedSystem("law", KukaJointImpedance(
             model, effort_limits, dynamics, handles.tool_body, load_data))
-        for i in range(law.num_input_ports()):
-            port = law.get_input_port(i)
-            builder.ExportInput(port, port.get_name())
+        join, joined = AddJoin(builder, _JOINED, "state_and_commands")
+        builder.Connect(joined, law.GetInputPort("x_u"))
+        for name, _ in _JOINED:
+            builder.ExportInput(join.GetInputPort(name), name)
+        for name in ("contact_torque", "process_force_W", "process_point_W"):
+            builder.ExportInput(law.GetInputPort(name), name)
         for name, port in AddSelectors(builder, law.GetOutputPort("y"), _OUTPUTS).items():
             builder.ExportOutput(port, name)
         builder.BuildInto(self)

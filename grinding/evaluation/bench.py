@@ -457,6 +457,7 @@ class TickSampler:
         self._before_step = before_step
         self._last = None
         self.samples: dict[str, list[float]] = defaultdict(list)
+        self.block_samples: dict[str, list[float]] = defaultdict(list)  # per block key
         self.sample_times: list[float] = []
         self.period_wall: list[float] = []
         self.period_cpu: list[float] = []  # process CPU time per period: < wall when preempted
@@ -472,14 +473,17 @@ class TickSampler:
             return EventStatus.DidNothing()
         now, cpu = time.perf_counter(), time.process_time()
         totals = {group: self._times.GroupTotal(group) for group in ("controller", "station")}
+        blocks = dict(self._times.totals)
         if self._last is not None and k > self._last[0]:
             for group, total in totals.items():
                 self.samples[group].append(total - self._last[1][group])
+            for key, total in blocks.items():
+                self.block_samples[key].append(total - self._last[4].get(key, 0.0))
             self.sample_times.append(t)
             self.period_wall.append(now - self._last[2])
             self.period_cpu.append(cpu - self._last[3])
         if self._last is None or k > self._last[0]:
-            self._last = (k, totals, now, cpu)
+            self._last = (k, totals, now, cpu, blocks)
         return EventStatus.DidNothing()
 
 
@@ -527,6 +531,12 @@ def TickTimes(scenario: Scenario, controller: str, duration_s: float,
             for key, total in sorted(times.totals.items(), key=lambda kv: -kv[1])},
         "blocks_calls_per_period": {
             key: times.calls[key] / periods
+            for key, _ in sorted(times.totals.items(), key=lambda kv: -kv[1])},
+        # Each block's median time per period [us]: preemption, which inflates
+        # the means on a loaded machine, hardly moves it.
+        "blocks_p50_us_per_period": {
+            key: float(np.percentile(np.asarray(sampler.block_samples[key]) * 1e6, 50))
+            if sampler.block_samples[key] else math.nan
             for key, _ in sorted(times.totals.items(), key=lambda kv: -kv[1])},
         "mean_share": {
             "controller_python": float(np.sum(ctrl) / np.sum(wall)),
@@ -1086,9 +1096,13 @@ def Markdown(results: dict) -> str:
             "of the timed blocks they evaluate: a block that first evaluates an untimed one, "
             "or the plant's lazily computed outputs, carries that time), mean per 2 ms "
             "control period, and its callbacks per period, in the loop above (geometric "
-            "distance):", "", "| block | us per period | callbacks per period |", "|---|---|---|"]
+            "distance; the mean, and the median period's, which preemption hardly moves):", "",
+            "| block | us per period (mean) | p50 [us] | callbacks per period |",
+            "|---|---|---|---|"]
+    p50 = ticks.get("blocks_p50_us_per_period", {})
     for key, us in ticks["blocks_us_per_period"].items():
-        out.append(f"| {key} | {us:.0f} | {ticks['blocks_calls_per_period'][key]:.2f} |")
+        out.append(f"| {key} | {us:.0f} | {_fmt(p50.get(key, math.nan), 0)} | "
+                   f"{ticks['blocks_calls_per_period'][key]:.2f} |")
     out.append("")
     p = results["profile"]
     out += ["", "## 3. Where the time goes", "",

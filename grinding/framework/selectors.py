@@ -91,6 +91,32 @@ def AddConcatenation(builder: DiagramBuilder, sources: list[OutputPort], name: s
     return selector.get_output_port()
 
 
+def AddJoin(builder: DiagramBuilder, layout: tuple[tuple[str, int], ...], name: str):
+    """A Drake Selector joining named inputs into one vector, for a Python block to read once.
+
+    A Python block that reads n input ports pays n Evals per callback (about
+    a microsecond each with pydrake, more with cold caches); fed by one
+    join, it reads one. The Selector's outputs depend on its inputs only.
+
+    Args:
+        builder: The builder of the diagram.
+        layout: (name, size) of the inputs, in the order of the joined vector.
+        name: The Selector's system name.
+
+    Returns:
+        (the Selector, whose input ports bear ``layout``'s names, to export;
+        its output port "y", of size sum(sizes)).
+    """
+    params = SelectorParams()
+    params.inputs = [SelectorParams.InputPortParams(name=port, size=size)
+                     for port, size in layout]
+    params.outputs = [SelectorParams.OutputPortParams(name="y", selections=[
+        SelectorParams.OutputSelection(input_port_index=i, input_offset=j)
+        for i, (_, size) in enumerate(layout) for j in range(size)])]
+    selector = builder.AddNamedSystem(name, Selector(params))
+    return selector, selector.get_output_port()
+
+
 def AddMemory(builder: DiagramBuilder, source: OutputPort, period_s: float, name: str,
               initial=None) -> OutputPort:
     """A C++ memory of ``source``: its value at the last tick of period ``period_s``.
