@@ -39,34 +39,57 @@ from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status, lcmt_i
 from pydrake.common.value import Value
 from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, TriggerType
-from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem, SerializerInterface
 from pydrake.systems.sensors import ImageRgba8U
 
 from grinding.config import Scenario
 from grinding.control.wrist_impedance import JointImpedanceCommands
 from grinding.framework.timing import Timed
-from grinding.hardware.lcm_messages import DecodeImageToRgba, WrenchFromLcm
+from grinding.hardware.lcm_messages import DecodeImageToRgba, WrenchFromLcm, WrenchToLcm
+
+
+class WrenchSerializer(SerializerInterface):
+    """An ``lcmt_force_torque``'s serializer that keeps the wrench, not the message.
+
+    The subscriber decodes each message once, on arrival, into [tx ty tz fx
+    fy fz] in S (a numpy array: a Python message in the Context would be
+    deep-copied, field by field, at every unrestricted update of the loop,
+    several times a tick).
+    """
+
+    def __init__(self):
+        super().__init__()
+
+    def CreateDefaultValue(self):
+        return Value[object](np.zeros(6))
+
+    def Deserialize(self, buffer, abstract_value) -> None:
+        abstract_value.set_value(WrenchFromLcm(lcmt_force_torque.decode(buffer)))
+
+    def Serialize(self, abstract_value) -> bytes:
+        return WrenchToLcm(abstract_value.get_value(), 0).encode()
 
 
 class ForceTorqueReceiver(LeafSystem):
-    """The F/T wrench [tx ty tz fx fy fz] in S from an ``lcmt_force_torque``.
+    """The F/T wrench [tx ty tz fx fy fz] in S, from the subscriber's value.
+
+    The subscriber (``WrenchSerializer``) holds the last message's wrench
+    (zeros before the first); one Python callback per message.
 
     .. pydrake_system::
 
         name: ForceTorqueReceiver
         input_ports:
-        - lcmt_force_torque
+        - wrench
         output_ports:
         - wrench_S
     """
 
     def __init__(self):
         super().__init__()
-        self._msg = self.DeclareAbstractInputPort(
-            "lcmt_force_torque", Value[object](lcmt_force_torque()))
+        self._msg = self.DeclareAbstractInputPort("wrench", Value[object](np.zeros(6)))
         self.DeclareVectorOutputPort(
-            "wrench_S", 6, Timed(self, lambda c, o: o.SetFromVector(
-                WrenchFromLcm(self._msg.Eval(c)))),
+            "wrench_S", 6, Timed(self, lambda c, o: o.SetFromVector(self._msg.Eval(c))),
             prerequisites_of_calc={self._msg.ticket()})
 
 
@@ -164,8 +187,8 @@ def MakeLcmStation(scenario: Scenario, lcm) -> Diagram:
                        (status.get_torque_external_output_port(), "joint_torque_external")):
         builder.ExportOutput(port, name)
 
-    ft_sub = builder.AddNamedSystem("ft_subscriber", LcmSubscriberSystem.Make(
-        h.ft_channel, lcmt_force_torque, lcm))
+    ft_sub = builder.AddNamedSystem("ft_subscriber", LcmSubscriberSystem(
+        h.ft_channel, WrenchSerializer(), lcm))
     ft = builder.AddNamedSystem("ft_receiver", ForceTorqueReceiver())
     builder.Connect(ft_sub.get_output_port(), ft.get_input_port())
     builder.ExportOutput(ft.get_output_port(), "ft_wrench_S")
