@@ -1,57 +1,73 @@
-"""The plumbing every controller diagram shares: seeding, measurement guards, the supervisor.
+"""The plumbing every controller diagram shares: measurements, guard, supervisor, Eq. 8's point.
 
 The paper's controller (``grinding.diagrams.smooth_controller``) and the
 baselines (``grinding.diagrams.baselines``) take their measurements through
-the same guards and send their commands through the same safety supervisor.
+the same guard and send their commands through the same safety supervisor.
 """
 
 from __future__ import annotations
 
-from pydrake.common import RandomGenerator
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.primitives import Adder, ConstantVectorSource, PassThrough
 
 from grinding.config import Scenario
 from grinding.control.safety import COMMAND_PORTS, FiniteGuard, SafetySupervisor
+from grinding.framework.selectors import AddSelectors
+from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import WallFacePose, WristToDiscFace
 from grinding.model.kinematics import StartPose
 
+MEASUREMENT_INPUTS = (("q_measured", 7, "joint_position_measured"),
+                      ("v_measured", 7, "joint_velocity_estimated"),
+                      ("ft_measured", 6, "ft_wrench_S"))
 
-def SeedController(controller: Diagram, root_context, scenario: Scenario) -> None:
-    """Seeds the controller's random sources in ``root_context`` from the scenario.
 
-    The geometric distance's noise (if the controller has one) gets the seed
-    ``ft_sensor.seed + 1``, so a run is repeatable and its noise independent of
-    the F/T sensor's.
+def AddMeasurementInputs(builder: DiagramBuilder) -> tuple[OutputPort, ...]:
+    """One exported input per measurement (a PassThrough, fanned out to its readers).
+
+    Returns:
+        The raw (q, v, ft) output ports: the supervisor's; the laws read the
+        guarded ones (``GuardMeasurements``, and the F/T's own guard in
+        ``NormalForceEstimate``).
     """
-    if controller.HasSubsystemNamed("distance_noise"):
-        noise = controller.GetSubsystemByName("distance_noise")
-        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(root_context),
-                               RandomGenerator(scenario.ft_sensor.seed + 1))
+    raw = []
+    for name, size, port in MEASUREMENT_INPUTS:
+        through = builder.AddNamedSystem(name, PassThrough(size))
+        builder.ExportInput(through.get_input_port(), port)
+        raw.append(through.get_output_port())
+    return tuple(raw)
 
 
-def GuardMeasurements(builder: DiagramBuilder, scenario: Scenario, q, v, ft):
-    """FiniteGuards after the measurement PassThroughs; returns the guards (q, v, ft)."""
-    rate = scenario.control.rate_hz
-    guards = []
-    for raw, name, size, rate_hz, initial in (
-            (q, "q_guard", 7, rate, StartPose(scenario)),
-            (v, "v_guard", 7, rate, None),
-            (ft, "ft_guard", 6, scenario.ft_sensor.rate_hz, None)):
-        guard = builder.AddNamedSystem(name, FiniteGuard(size, rate_hz, initial))
-        builder.Connect(raw.get_output_port(), guard.get_input_port())
-        guards.append(guard)
-    return tuple(guards)
+def GuardMeasurements(builder: DiagramBuilder, scenario: Scenario, q: OutputPort,
+                      v: OutputPort) -> tuple[OutputPort, OutputPort]:
+    """q and v through one FiniteGuard (their last finite values); returns the guarded ports.
+
+    One guard for both, at the control rate (one Python callback per tick):
+    a tick where either is not finite holds both, as the supervisor's last
+    valid state does; before any finite measurement, the initial pose at
+    rest. The F/T wrench, sampled faster, is guarded by the block that reads
+    it (``grinding.control.force_sensing.WallForceEstimate``).
+    """
+    initial = np.concatenate([StartPose(scenario), np.zeros(7)])
+    guard = builder.AddNamedSystem("measurement_guard", FiniteGuard(
+        14, scenario.control.rate_hz, initial, inputs=(("q", 7), ("v", 7))))
+    builder.Connect(q, guard.GetInputPort("q"))
+    builder.Connect(v, guard.GetInputPort("v"))
+    ports = AddSelectors(builder, guard.get_output_port(), (("q", 7), ("v", 7)),
+                         name="guarded")
+    return ports["q"], ports["v"]
 
 
-def AddSafetySupervisor(builder: DiagramBuilder, scenario: Scenario, raw, signals: dict,
-                        commands: dict, reapproach: bool, approach_stop=None):
+def AddSafetySupervisor(builder: DiagramBuilder, scenario: Scenario, model: ArmModel, raw,
+                        signals: dict, commands: dict, reapproach: bool, approach_stop=None):
     """The SafetySupervisor at the end of a controller; exports the commands it sends.
 
     Args:
         builder: The controller's builder.
         scenario: The scenario (limits, hold impedance).
-        raw: The (q, v, ft) PassThroughs of the raw measurements.
+        model: The controller's arm model.
+        raw: The output ports of the raw measurements (q, v, ft).
         signals: Output ports for F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact,
             t_contact.
         commands: The laws' raw output ports for position_command,
@@ -64,10 +80,11 @@ def AddSafetySupervisor(builder: DiagramBuilder, scenario: Scenario, raw, signal
         The supervisor; the four commands (in the order torque, position,
         stiffness, damping) and ``safety_status`` are exported.
     """
-    sup = builder.AddNamedSystem("safety", SafetySupervisor(scenario, reapproach=reapproach))
-    for system, name in zip(raw, ("joint_position_measured", "joint_velocity_estimated",
-                                  "ft_wrench_S"), strict=True):
-        builder.Connect(system.get_output_port(), sup.GetInputPort(name))
+    sup = builder.AddNamedSystem("safety", SafetySupervisor(scenario, model,
+                                                            reapproach=reapproach))
+    for port, name in zip(raw, ("joint_position_measured", "joint_velocity_estimated",
+                                "ft_wrench_S"), strict=True):
+        builder.Connect(port, sup.GetInputPort(name))
     for name, port in {**signals, **commands}.items():
         builder.Connect(port, sup.GetInputPort(name))
     if approach_stop is not None:

@@ -10,7 +10,9 @@ memq by default), so each status is answered by the command computed from
 it. The KRC steps in lockstep with the answers (``grinding.hardware.simulated_krc``)
 and is the bridge's clock for packet gaps, so the run is deterministic and
 independent of the machine's speed; its wall time shows what the chain
-costs. ``grinding.evaluation.hardware_runs.RunHardwareLoopback`` runs it and
+costs. The controller's monitor reports the progress and ends the run (the
+path's end, or the safety stop after a trip), and the KRC stops with it.
+``grinding.evaluation.hardware_runs.RunHardwareLoopback`` runs it and
 writes its outputs.
 
 The bridge listens on 127.0.0.1 and hears the KRC at 127.0.0.1 only
@@ -33,7 +35,7 @@ from pydrake.lcm import DrakeLcm
 from grinding.config import Scenario, ValidateScenario
 from grinding.diagrams.closed_loop import LOGGED
 from grinding.diagrams.lcm_loop import LcmControllerLoop
-from grinding.diagrams.station import InitializeStationContext, MakeGrindingStation
+from grinding.diagrams.station import InitializeContext, MakeGrindingStation
 from grinding.hardware.fri_bridge import BridgeConfig, FriBridgeCore, FriBridgeUdp
 from grinding.hardware.simulated_krc import SimulatedKrc
 
@@ -55,6 +57,7 @@ class HardwareLoopback:
             (``SimulatedKrc``).
         spool_dir: If given, the KRC's and the controller's logs go to files
             there as the run goes (bounded memory for long runs).
+        progress: Print the controller's progress on stderr (its monitor's).
 
     Attributes:
         scenario: The scenario as run (interface lcm).
@@ -70,7 +73,8 @@ class HardwareLoopback:
 
     def __init__(self, scenario: Scenario, meshcat: Meshcat | None = None,
                  duration_s: float | None = None, controller: str = "smooth",
-                 inject: Callable | None = None, spool_dir: str | os.PathLike | None = None):
+                 inject: Callable | None = None, spool_dir: str | os.PathLike | None = None,
+                 progress: bool = False):
         scenario = copy.deepcopy(scenario)
         scenario.hardware.interface = "lcm"
         scenario.hardware.bridge_host = scenario.hardware.krc_address = "127.0.0.1"
@@ -78,7 +82,7 @@ class HardwareLoopback:
         self.scenario = scenario
         self.lcm = DrakeLcm(scenario.hardware.lcm_url)
         self.runner = LcmControllerLoop(scenario, self.lcm, duration_s, controller,
-                                        spool_dir=spool_dir)
+                                        spool_dir=spool_dir, progress=progress)
         # The bridge's clock is the KRC's simulated time.
         self.core = FriBridgeCore(BridgeConfig.FromScenario(scenario), self.lcm,
                                   clock=lambda: self.krc.time_s)
@@ -86,23 +90,24 @@ class HardwareLoopback:
                                 silence_timeout_s=1.0)
         self.krc = SimulatedKrc(
             scenario, self.udp.address, MakeGrindingStation(scenario, meshcat),
-            lambda station, context: InitializeStationContext(station, context, scenario),
+            lambda station, context: InitializeContext(station, context, scenario),
             logged=KRC_LOGGED, inject=inject, host=scenario.hardware.krc_address,
             spool_dir=spool_dir)
         self.bridge_error: str | None = None
 
-    def Run(self, progress: bool = True,
-            on_cycle: Callable[[int], None] | None = None) -> tuple[str | None, float]:
+    def Run(self, on_cycle: Callable[[int], None] | None = None) -> tuple[str | None, float]:
         """Runs the chain to the controller's end; returns (failure, wall time [s]).
 
         ``on_cycle`` is called with each FRI cycle's index once the cycle is
         over (in the KRC's thread; the bridge and the controller are idle).
 
-        The failure is the first of: the simulation diverging, the bridge's
-        thread failing, the controller's, the KRC's, the bridge's hold reason
-        (None if none). The sockets are closed afterwards.
+        The KRC stops when the controller does (its end, or its safety stop)
+        or the bridge's thread fails. The failure is the first of: the
+        simulation diverging, the bridge's thread failing, the controller's,
+        the KRC's, the bridge's hold reason (None if none). The sockets are
+        closed afterwards.
         """
-        stop = threading.Event()
+        stop = self.runner.finished
 
         def serve() -> None:
             try:
@@ -116,7 +121,7 @@ class HardwareLoopback:
         thread.start()
         failure = None
         try:
-            self.krc.Run(self.runner.end_s, progress=progress, stop=stop, on_cycle=on_cycle)
+            self.krc.Run(self.runner.end_s, stop=stop, on_cycle=on_cycle)
         except RuntimeError as e:  # a diverging simulation: keep what was logged
             failure = str(e).splitlines()[0]
         finally:

@@ -11,7 +11,10 @@ loopback deterministic and a log replayable (``ReplayLog``).
 
 The status handler runs inside whatever calls ``HandleSubscriptions`` on the
 bus: ``RunOnLcm``'s own loop for a controller process, or the bridge's wait
-for the command when both share one process (memq).
+for the command when both share one process (memq). The run's progress and
+its end (the path's end, or the safety stop after a trip) come from the
+controller's Simulator monitor (``grinding.diagrams.closed_loop.RunMonitor``),
+as in a simulated run.
 
 One controller at a time. The loop also listens to its own command channel:
 a command it did not publish is another controller's. Heard before its own
@@ -24,13 +27,14 @@ two sources).
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections import deque
 from pathlib import Path
 
 import numpy as np
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder
 
 from grinding.config import Scenario
@@ -41,13 +45,16 @@ from grinding.diagrams.closed_loop import (
     MEASUREMENTS,
     AddSignalLogger,
     ClosedLoop,
-    UnpackLog,
+    FeedthroughRows,
+    ReadLog,
+    RunMonitor,
 )
 from grinding.diagrams.controller import MakeController
-from grinding.diagrams.controller_parts import SeedController
 from grinding.diagrams.lcm_station import MakeLcmStation
+from grinding.diagrams.station import InitializeContext
 from grinding.hardware.signal_spool import SignalSpool
 from grinding.hardware.timing import LatencyHistogram
+from grinding.model.arm_model import ArmModel
 
 # What the LCM side can log: the controller's signals and the measured ones.
 LCM_LOGGED = tuple(entry for entry in LOGGED if not entry[1].startswith("true_"))
@@ -57,19 +64,23 @@ def BuildLcmClosedLoop(scenario: Scenario, lcm, controller: str = "smooth") -> C
     """The LCM station and the controller, connected port by port, plus a logger.
 
     ``controller`` names the controller diagram, as in
-    ``grinding.diagrams.closed_loop.BuildClosedLoop``.
+    ``grinding.diagrams.closed_loop.BuildClosedLoop``. After building, call
+    ``grinding.diagrams.station.InitializeContext`` once on the root context
+    (``LcmControllerLoop`` does).
     """
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeLcmStation(scenario, lcm))
-    path = MakePath(scenario)
+    model = ArmModel(scenario)
+    path = MakePath(scenario, model)
     controller = builder.AddNamedSystem(
-        "controller", MakeController(scenario, controller=controller, path=path))
+        "controller", MakeController(scenario, controller=controller, path=path, model=model))
     for name in COMMANDS:
         builder.Connect(controller.GetOutputPort(name), station.GetInputPort(name))
     for name in MEASUREMENTS:
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
     logger = AddSignalLogger(builder, {"station": station, "controller": controller},
-                             LCM_LOGGED, scenario.control.rate_hz)
+                             LCM_LOGGED, scenario.control.rate_hz,
+                             FeedthroughRows(controller, LCM_LOGGED))
     diagram = builder.Build()
     diagram.set_name("grinding_lcm_closed_loop")
     return ClosedLoop(diagram, station, controller, logger, path, LCM_LOGGED)
@@ -79,7 +90,9 @@ class LcmControllerLoop:
     """Runs the controller diagram one status message at a time.
 
     Subscribes to ``hardware.status_channel`` after the station's own
-    subscribers (so a status is latched before its tick runs).
+    subscribers (so a status is latched before its tick runs). Its
+    Simulator's monitor (``RunMonitor``) prints the progress and ends the
+    run ``safety.stop_after_s`` after a trip into hold or retract.
 
     Args:
         scenario: A validated scenario.
@@ -91,6 +104,7 @@ class LcmControllerLoop:
             first command [s] (0: start at the first status).
         spool_dir: If given, the logged signals go to a file there as the
             run goes (``SignalSpool``), so a long run's memory stays bounded.
+        progress: Print the progress on stderr.
 
     Attributes:
         tick: Wall time of each status's processing [s].
@@ -98,21 +112,25 @@ class LcmControllerLoop:
         refused: Why it did not start (another controller's command heard
             while listening), or None.
         foreign_commands: Commands heard on the channel that it did not send.
-        done: Whether it has stopped (end reached or failed).
+        done: Whether it has stopped (end reached, safety stop or failed).
+        finished: A threading.Event set once it has stopped.
     """
 
     def __init__(self, scenario: Scenario, lcm, duration_s: float | None = None,
                  controller: str = "smooth", listen_s: float = 0.0,
-                 spool_dir: str | os.PathLike | None = None):
+                 spool_dir: str | os.PathLike | None = None, progress: bool = False):
         self.scenario = scenario
         self.loop = BuildLcmClosedLoop(scenario, lcm, controller)
         self.simulator = Simulator(self.loop.diagram)
         context = self.simulator.get_mutable_context()
-        SeedController(self.loop.controller, context, scenario)
+        InitializeContext(self.loop.diagram, context, scenario)
         self._publisher = self.loop.station.GetSubsystemByName("command_publisher")
         self._publisher_context = self._publisher.GetMyContextFromRoot(context)
         self.end_s = (self.loop.path.duration + scenario.settle_time_s
                       if duration_s is None else duration_s)
+        self.monitor = RunMonitor(self.loop.controller, context, scenario, self.end_s,
+                                  progress=progress, label="controller ")
+        self.simulator.set_monitor(self.monitor)
         self._period = 1.0 / scenario.control.rate_hz
         self._utime0: int | None = None
         self._listen_s = listen_s
@@ -127,6 +145,7 @@ class LcmControllerLoop:
         self.failure: str | None = None
         self.refused: str | None = None
         self.done = False
+        self.finished = threading.Event()
         lcm.Subscribe(scenario.hardware.status_channel, self._OnStatus)
         lcm.Subscribe(scenario.hardware.command_channel, self._OnCommand)
 
@@ -148,7 +167,13 @@ class LcmControllerLoop:
             self._Tick(utime)
         except Exception as e:  # noqa: BLE001 (an LCM handler must not throw)
             self.failure = f"{type(e).__name__}: {str(e).splitlines()[0]}"
+            self._Stop()
+
+    def _Stop(self) -> None:
+        if not self.done:
             self.done = True
+            self.monitor.Finish()
+            self.finished.set()
 
     def _OnCommand(self, data: bytes) -> None:
         try:
@@ -171,19 +196,19 @@ class LcmControllerLoop:
         else:
             self.failure = (f"another controller's command heard on {channel} at controller "
                             f"time {self.time_s:.3f} s; stopped commanding")
-        self.done = True
+        self._Stop()
 
     def _Tick(self, utime: int) -> None:
         start = time.perf_counter()
         if self._utime0 is None:
             self._utime0 = utime
-            self.simulator.Initialize()
+            status = self.simulator.Initialize()
             t = 0.0
         else:
             t = (utime - self._utime0) / 1e6
             if t <= self.time_s:
                 return  # a repeated or older status
-            self.simulator.AdvanceTo(t)
+            status = self.simulator.AdvanceTo(t)
         self.simulator.AdvancePendingEvents()
         ticks = t / self._period
         if abs(ticks - round(ticks)) < 1e-6:
@@ -194,16 +219,12 @@ class LcmControllerLoop:
         self.statuses += 1
         if self.spool is not None:  # after the command went out
             self.spool.MaybeDrain(self.simulator.get_context())
-        if t >= self.end_s - 1e-9:
-            self.done = True
+        if (status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+                or t >= self.end_s - 1e-9):
+            self._Stop()
 
     def Log(self, mmap: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """The logged signals by port name, and their sample times (``mmap``:
         views of the spool's file, if there is one)."""
-        context = self.simulator.get_context()
-        if self.spool is None:
-            data = self.loop.logger.FindLog(context)
-            return UnpackLog(data.data(), LCM_LOGGED), data.sample_times()
-        self.spool.Drain(context)
-        data, times = self.spool.Load(mmap)
-        return UnpackLog(data, LCM_LOGGED), times
+        return ReadLog(self.loop.logger, self.simulator.get_context(), LCM_LOGGED,
+                       spool=self.spool, mmap=mmap)

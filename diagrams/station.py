@@ -30,7 +30,7 @@ controller (the hardware interface has none of them):
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common import RandomDistribution
+from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.geometry import (
     Meshcat,
     MeshcatVisualizer,
@@ -39,19 +39,18 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
-from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain, RandomSource
 
 from grinding.cell.camera_sim import AddCamera
-from grinding.cell.external_torque import ExternalTorqueEstimate
 from grinding.cell.faults import FaultSchedule
 from grinding.cell.ft_sensor import ForceTorqueSensor, SpindleVibration
 from grinding.cell.kuka_driver import EmulatedKukaDriver
 from grinding.cell.process_force import CONTACT_TRUTH_LAYOUT, GrindingProcess
 from grinding.config import Scenario, ScenarioError
-from grinding.control.selectors import AddSelectors
 from grinding.diagrams.meshcat_view import AimCamera
+from grinding.framework.selectors import AddSelectors
 from grinding.model.cell_model import (
     ARM_JOINTS,
     AddArmAndTool,
@@ -90,7 +89,9 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
 
     Returns:
         The station diagram, named "grinding_station", with the ports listed in
-        this module's docstring. Its plant is the subsystem "plant".
+        this module's docstring. Its plant is the subsystem "plant". After
+        building the diagram that holds it, call :func:`InitializeContext`
+        once, before simulating.
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
@@ -111,9 +112,12 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
         )
     plant.SetDefaultPositions(arm, q0)
 
-    # The KUKA controller's joint-impedance law, with its own dynamic model.
-    model, _ = MakeArmModel(scenario, with_tool=scenario.driver.compensate_tool_load)
-    driver = builder.AddNamedSystem("kuka_driver", EmulatedKukaDriver(model, limits["effort"]))
+    # The KUKA controller's joint-impedance law and external torques, with its own
+    # dynamic model.
+    model, model_handles = MakeArmModel(scenario)
+    driver = builder.AddNamedSystem("kuka_driver", EmulatedKukaDriver(
+        model, model_handles, limits["effort"], scenario.driver.dynamics,
+        scenario.driver.compensate_tool_load))
     builder.Connect(plant.get_state_output_port(arm), driver.GetInputPort("state"))
     builder.Connect(driver.GetOutputPort("actuation"), plant.get_actuation_input_port(arm))
     for port, name in (("position_command", "joint_position_command"),
@@ -154,13 +158,11 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
     for name, port in truth.items():
         builder.ExportOutput(port, "true_" + name)
 
-    external = builder.AddNamedSystem("external_torque", ExternalTorqueEstimate(scenario))
-    builder.Connect(plant.get_state_output_port(arm), external.GetInputPort("state"))
     builder.Connect(plant.get_generalized_contact_forces_output_port(arm),
-                    external.GetInputPort("contact_torque"))
-    builder.Connect(truth["process_force_W"], external.GetInputPort("process_force_W"))
-    builder.Connect(truth["process_torque_W"], external.GetInputPort("process_torque_W"))
-    builder.ExportOutput(external.get_output_port(), "joint_torque_external")
+                    driver.GetInputPort("contact_torque"))
+    builder.Connect(truth["process_force_W"], driver.GetInputPort("process_force_W"))
+    builder.Connect(truth["process_torque_W"], driver.GetInputPort("process_torque_W"))
+    builder.ExportOutput(driver.GetOutputPort("joint_torque_external"), "joint_torque_external")
 
     # The F/T sensor: the reaction at the sensor-tool weld, sampled, with noise.
     ft = scenario.ft_sensor
@@ -207,25 +209,40 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
     return diagram
 
 
-def InitializeStationContext(station: Diagram, root_context, scenario: Scenario) -> None:
-    """Applies what a default context cannot hold: the F/T noise seed and the weld.
+def InitializeContext(system: Diagram, root_context, scenario: Scenario) -> None:
+    """Sets what a default context cannot hold, once, after building: the seed and the lock.
+
+    The one call a closed loop needs after building (``BuildClosedLoop``,
+    ``MakeStation``, ``MakeController`` and the LCM loop say so), before the
+    Simulator's ``Initialize``: one ``SetRandomContext`` of ``system`` (the
+    root diagram, or any diagram in it) from ``scenario.seed``, which seeds
+    every random source in it (the F/T noise, the geometric distance's noise)
+    from one generator, then, with ``robot.lock_mode: weld``, the locked joint
+    of every simulated plant in it (SetRandomContext resets the parameters
+    the lock lives in, so it comes second).
 
     Args:
-        station: From :func:`MakeGrindingStation`.
-        root_context: The root context of the diagram holding the station (the
-            station's own context when it is the root).
-        scenario: The scenario the station was built from.
+        system: The diagram to initialize (the root diagram, or a subsystem).
+        root_context: The root context of the diagram holding ``system``.
+        scenario: The scenario it was built from.
     """
-    context = root_context
-    from pydrake.common import RandomGenerator
+    context = system.GetMyMutableContextFromRoot(root_context)
+    system.SetRandomContext(context, RandomGenerator(scenario.seed))
+    if scenario.robot.lock_mode != "weld":
+        return
+    name = ARM_JOINTS[scenario.robot.locked_joint - 1]
+    for plant in _Plants(system):
+        plant.GetJointByName(name).Lock(plant.GetMyMutableContextFromRoot(root_context))
 
-    noise = station.GetSubsystemByName("ft_noise")
-    noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
-                           RandomGenerator(scenario.ft_sensor.seed))
-    if scenario.robot.lock_mode == "weld":
-        plant = station.GetSubsystemByName("plant")
-        joint = plant.GetJointByName(ARM_JOINTS[scenario.robot.locked_joint - 1])
-        joint.Lock(plant.GetMyMutableContextFromRoot(context))
+
+def _Plants(system) -> list[MultibodyPlant]:
+    """The MultibodyPlants inside ``system`` (the simulated cells'; a controller's model is not
+    a subsystem)."""
+    if isinstance(system, MultibodyPlant):
+        return [system]
+    if isinstance(system, Diagram):
+        return [p for sub in system.GetSystems() for p in _Plants(sub)]
+    return []
 
 
 def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, lcm=None,
@@ -243,10 +260,11 @@ def MakeStation(scenario: Scenario, *, meshcat: Meshcat | None = None, lcm=None,
     (``joint_position_measured``, ``joint_velocity_estimated``,
     ``ft_wrench_S``) to the controller, port by port (``BuildClosedLoop``
     does exactly this, plus a logger); build; make a Simulator; then, on its
-    root context and before ``Initialize``: :func:`InitializeStationContext`
-    (the simulated cell's F/T noise seed and locked joint; skipping it
-    simulates, with other noise than ``grinding-sim``) and the controller's
-    seeding (``grinding.diagrams.controller_parts.SeedController``).
+    root context and before ``Initialize``, call :func:`InitializeContext`
+    once: the one ``SetRandomContext`` of the whole diagram from
+    ``scenario.seed`` (every noise source, the station's and the
+    controller's), and the locked joint (skipping it simulates, with other
+    noise than ``grinding-sim``).
 
     The contact force, three ways: the station's ``true_contact_force_W``
     (simulation only: the wall's force on the disc in W, from the contact

@@ -14,9 +14,10 @@ script calls it::
 ``MakeStation`` and ``MakeController`` build the two halves,
 ``BuildClosedLoop`` connects them port by port (and logs), then a
 ``Simulator`` on its diagram, and on the simulator's root context, before
-simulating, ``grinding.diagrams.station.InitializeStationContext`` and
-``grinding.diagrams.controller_parts.SeedController`` (the noise seeds:
-``BuildClosedLoop``'s docstring shows the loop). All arguments after the
+simulating, one ``grinding.diagrams.station.InitializeContext`` (every noise
+source seeded from ``scenario.seed`` by one ``SetRandomContext``, and the
+locked joint: ``BuildClosedLoop``'s docstring shows the loop, and
+``examples/closed_loop.py`` runs it). All arguments after the
 first are keywords. Everything else is reached through its subpackage:
 ``grinding.config`` (the scenario), ``grinding.model`` (the plant models),
 ``grinding.control`` (the paper's blocks), ``grinding.perception`` (the

@@ -163,3 +163,20 @@ def test_the_compliant_wrist_turns_the_disc_onto_a_wall_it_was_not_told_of():
                        "gains.k_i_Nm_per_rad=200")
     assert stiff["cop_median_offset_mm"] > 25.0
     assert stiff["cop_median_offset_mm"] > 1.5 * m["cop_median_offset_mm"]
+
+
+def test_one_advance_with_its_progress_from_the_monitor(capsys):
+    s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
+    m, _ = RunScenario(s, out_dir=None, replay=False, figures=False, progress=True,
+                       duration_s=0.6)
+    err = capsys.readouterr().err
+    assert "0.50/0.60 s sim" in err and "x real time" in err
+    assert err.rstrip("\n").endswith("x real time") and "0.60/0.60 s sim" in err
+    assert err.endswith("\n")
+    assert m["sim_time_s"] == pytest.approx(0.6)
+
+
+def test_a_driver_that_cancels_coriolis_meets_the_bounds():
+    """driver.dynamics: gravity_coriolis: the KRC cancels c, mu leaves it out."""
+    s, m, _ = _run("Short", "driver.dynamics=gravity_coriolis")
+    _Bounds(s, m)

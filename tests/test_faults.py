@@ -295,8 +295,10 @@ def test_hole_stops_the_path_and_reapproaches(near_wall):
 
 def test_spikes_do_not_trip_and_reach_the_sensor(near_wall):
     s = near_wall
-    start = 2.65  # grinding (t_impact + w) from about 2.63 s: every check is armed
-    m, log = _run(s, f"ft_spikes:start_s={start},duration_s=0.3,period_s=0.05", 3.0)
+    # Grinding (t_impact + w) from 2.6-2.8 s, as the distance's noise latches
+    # the transition: from 2.95 s every check is armed.
+    start = 2.95
+    m, log = _run(s, f"ft_spikes:start_s={start},duration_s=0.3,period_s=0.05", 3.3)
     assert m["impact_time_s"] + s.task.ramp_time_s < start
     assert m["safety_stop"] is None and m["safety_trips"] == []
     assert m["contact_force_max_N"] < 1.1 * s.task.force_N
@@ -347,10 +349,14 @@ def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
     import grinding.evaluation.run as run
 
     class DyingSimulator(run.Simulator):
-        def AdvanceTo(self, t):
-            if t > 0.3:
-                raise error
-            return super().AdvanceTo(t)
+        """Dies in its monitor once past 0.25 s (inside the run's one AdvanceTo)."""
+
+        def set_monitor(self, monitor):
+            def dying(context):
+                if context.get_time() > 0.25:
+                    raise error
+                return monitor(context)
+            super().set_monitor(dying)
 
     monkeypatch.setattr(run, "Simulator", DyingSimulator)
     s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
@@ -365,6 +371,6 @@ def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
         assert m["failure"] == "RuntimeError: diverged: the contact solver failed"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["failure"]
-    assert metrics["sim_time_s"] == pytest.approx(0.25)
+    assert 0.25 < metrics["sim_time_s"] <= 0.252  # the step that passed 0.25 s
     log = np.load(out / "log.npz")
     assert log["t"][-1] == pytest.approx(0.25) and log["safety_status"].shape[1] == 6

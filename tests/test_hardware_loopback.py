@@ -40,6 +40,8 @@ def test_loopback_matches_the_direct_simulation(runs):
 
 def test_the_chain_ran_clean(runs):
     _, _, m, _, _ = runs
+    assert m["controller_tick_max_s"] >= m["controller_tick_p99_s"] >= \
+        m["controller_tick_p50_s"] > 0
     assert m["bridge_holds"] == 0 and m["bridge_final_state"] == "ARMED"
     assert m["krc_misses"] == 0 and m["bridge_lost_packets"] == 0
     assert m["bridge_replies"] == m["krc_cycles"] > 4000

@@ -7,13 +7,8 @@ import pytest
 
 from grinding.config import LoadScenario, ScenarioError
 from grinding.model.cell_model import JointLimits, MakeArmModel, WallFacePose
-from grinding.model.kinematics import (
-    EXTRA_JOINT_MARGIN_DEG,
-    CheckPathReachable,
-    SolveToolOnWall,
-    StartPose,
-    StartPoseProblem,
-)
+from grinding.model.kinematics import SolveToolOnWall, StartPose, StartPoseProblem
+from grinding.model.reach import EXTRA_JOINT_MARGIN_DEG, CheckPathReachable
 
 
 def _Disc(scenario, q):

@@ -7,8 +7,9 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.analysis import Simulator
 
-from conftest import quiet_scenario
+from conftest import WithArmKinematics, quiet_scenario
 from grinding.control.force_sensing import (
+    G_W,
     DiscWallDistance,
     LateralForce,
     NormalForce,
@@ -19,6 +20,7 @@ from grinding.control.opspace import (
     POSITIONING_JOINTS,
     ArmKinematics,
     HybridForce,
+    HybridForceOnNormal,
     OperationalBias,
     OperationalSpaceCombiner,
     PositionLoop,
@@ -34,6 +36,7 @@ from grinding.control.wrist_impedance import (
     WristMomentCompensation,
     WristMomentTorques,
 )
+from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import (
     DesiredToolOrientation,
     JointLimits,
@@ -110,7 +113,9 @@ def positioning_velocity(values):
 
 
 def eval_combiner(scenario, q, v, alpha_v, S_f, F_cmd):
-    dut = OperationalSpaceCombiner(scenario)
+    """The combiner's tau, its dynamics from ArmKinematics of q, v (as in the controller)."""
+    model = ArmModel(scenario)
+    dut = WithArmKinematics(model, OperationalSpaceCombiner(scenario, model))
     ctx = dut.CreateDefaultContext()
     dut.GetInputPort("q").FixValue(ctx, q)
     dut.GetInputPort("v").FixValue(ctx, v)
@@ -131,7 +136,7 @@ def test_drake_jacobian_matches_finite_difference(scenario, model):
 
 
 def test_a_shared_jacobian_inverse_gives_the_same_lambda_and_mu(rng):
-    """OperationalDynamics passes one J^-1 to both: the results are those without it."""
+    """The combiner passes one J^-1 to both: the results are those without it."""
     J = rng.normal(size=(3, 3)) + 2.0 * np.eye(3)
     A = rng.normal(size=(3, 3))
     H = A @ A.T + np.eye(3)
@@ -232,6 +237,18 @@ def test_operational_bias_satisfies_its_definition(scenario, model):
 
 
 # --- HybridForce, SelectionMatrices, PositionLoop, SaturateTorque ---------------
+
+
+def test_hybrid_force_on_the_normal_is_eq1_with_the_selection_matrices(rng):
+    A = rng.normal(size=(3, 3))
+    Lambda, alpha, mu = A @ A.T + np.eye(3), rng.normal(size=3), rng.normal(size=3)
+    n = rng.normal(size=3)
+    n /= np.linalg.norm(n)
+    for s_f, F in ((0.0, 30.0), (0.37, 55.0), (1.0, 80.0)):
+        S_f, S_v = SelectionMatrices(s_f, n)
+        np.testing.assert_allclose(HybridForceOnNormal(Lambda, alpha, s_f, F, n, mu),
+                                   HybridForce(Lambda, S_v, alpha, S_f, -F * n, mu),
+                                   rtol=1e-12, atol=1e-12)
 
 
 def test_hybrid_force_by_hand():
@@ -412,7 +429,7 @@ def test_combiner_saturates(scenario, model):
 def test_arm_kinematics_wrist_outputs(model, scenario, rng):
     plant, handles, context = model
     B, L7 = _frames(plant, handles)
-    dut = ArmKinematics(scenario)
+    dut = ArmKinematics(ArmModel(scenario))
     ctx = dut.CreateDefaultContext()
     q = q0_of(scenario) + rng.uniform(-0.3, 0.3, size=7)
     dut.GetInputPort("q").FixValue(ctx, q)
@@ -673,24 +690,105 @@ def test_normal_force_estimate_block(scenario, rng):
                                atol=1e-9)
 
 
+def test_wall_force_estimate_holds_its_last_finite_value(scenario, rng):
+    """A wrench with a NaN: the last finite wall force, so no NaN reaches the filter."""
+    dut = NormalForceEstimate(scenario)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    R_WS = RotationMatrix.MakeXRotation(0.3).matrix()
+    m = scenario.tool.spindle_mass_kg + scenario.tool.disc_mass_kg
+    wrench = np.r_[rng.normal(size=3), rng.normal(scale=30.0, size=3)]
+    dut.GetInputPort("wrench_S").FixValue(context, wrench)
+    dut.GetInputPort("R_WS").FixValue(context, R_WS.ravel())
+    dut.GetInputPort("v_disc_W").FixValue(context, np.zeros(3))
+    simulator.Initialize()
+    expected = R_WS @ wrench[3:] - m * G_W
+    np.testing.assert_allclose(dut.GetOutputPort("F_wall_W").Eval(context), expected, atol=1e-12)
+    simulator.AdvanceTo(0.0015)  # its memory sampled it at 1 ms
+    bad = wrench.copy()
+    bad[4] = np.nan
+    dut.GetInputPort("wrench_S").FixValue(context, bad)
+    np.testing.assert_allclose(dut.GetOutputPort("F_wall_W").Eval(context), expected, atol=1e-12)
+    simulator.AdvanceTo(0.0105)  # held however long
+    np.testing.assert_allclose(dut.GetOutputPort("F_wall_W").Eval(context), expected, atol=1e-12)
+    assert np.isfinite(dut.GetOutputPort("F_normal").Eval(context)).all()
+
+
 def test_wall_force_filter_is_the_normal_and_lateral_averages(scenario, rng):
-    """One filter of F_wall_W, projected = the mean of the last n projected samples."""
+    """One filter of F_wall_W, projected = the mean of the last n projected samples.
+
+    Read at each sample's tick, before its update: the tick's own sample is in.
+    """
     n_samples, rate = 5, 1000.0
     dut = WallForceFilter(scenario, n_samples, rate)
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
+    port = dut.GetInputPort("F_wall_W")
+    port.FixValue(context, np.zeros(3))
+    simulator.Initialize()
     n = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
     normals, laterals = [0.0] * n_samples, [np.zeros(3)] * n_samples
     for i in range(17):
         F = rng.normal(scale=20.0, size=3)
-        if i == 8:
-            F[1] = np.nan  # Skipped whole: the outputs hold.
-        else:
-            normals.append(float(F @ n))
-            laterals.append(F - float(F @ n) * n)
-        dut.GetInputPort("F_wall_W").FixValue(context, F)
-        simulator.AdvanceTo((i + 0.5) / rate)
+        normals.append(float(F @ n))
+        laterals.append(F - float(F @ n) * n)
+        if i > 0:
+            simulator.AdvanceTo((i - 0.5) / rate)  # the previous tick's update done
+        port.FixValue(context, F)
+        if i > 0:
+            simulator.AdvanceTo(i / rate)
         assert dut.GetOutputPort("F_filtered").Eval(context)[0] == pytest.approx(
             np.mean(normals[-n_samples:]), abs=1e-9)
         np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(context),
                                    np.mean(laterals[-n_samples:], axis=0), atol=1e-9)
+
+
+@pytest.mark.parametrize("dynamics", ["gravity", "gravity_coriolis"])
+@pytest.mark.parametrize("load", [True, False])
+def test_the_controller_supplies_what_the_driver_leaves_and_nothing_twice(dynamics, load):
+    """The KRC's f_dynamics plus the combiner's torque drive the arm as Eq. 1 commands.
+
+    With the non-positioning joints locked, the reduced arm under gravity, driven by
+    the driver's f_dyn (its model's weight, and its Coriolis torques with
+    gravity_coriolis) plus the combiner's tau, accelerates its wrist centre at
+    alpha_v, for every driver: mu leaves out exactly what the driver compensates.
+    """
+    s = quiet_scenario(f"driver.dynamics={dynamics}",
+                       f"driver.compensate_tool_load={str(load).lower()}",
+                       "wall.yaw_deg=20", "wall.pitch_deg=10")
+    full, handles = MakeArmModel(s)
+    krc, _ = MakeArmModel(s, with_tool=load)
+    fc, kc = full.CreateDefaultContext(), krc.CreateDefaultContext()
+    q = StartPose(s)
+    v = positioning_velocity([0.4, -0.3, 0.5])
+    a = np.array([0.3, -0.5, 0.8])
+    tau = eval_combiner(s, q, v, a, 0.0, 0.0)
+    for plant, context in ((full, fc), (krc, kc)):
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+
+    def f_dyn(coriolis: bool):
+        out = -krc.CalcGravityGeneralizedForces(kc)
+        return out + krc.CalcBiasTerm(kc) if coriolis else out
+
+    # The plant: H qddot + c(q, v) = tau + f_dyn + tau_gravity (all of the arm and tool).
+    H = full.CalcMassMatrix(fc)[np.ix_(IDX, IDX)]
+    load_side = full.CalcGravityGeneralizedForces(fc) - full.CalcBiasTerm(fc)
+
+    def wrist_acceleration(f):
+        qddot = np.zeros(7)
+        qddot[IDX] = np.linalg.solve(H, (tau + f + load_side)[IDX])
+        h = 1e-4
+        p = lambda t: wrist_position(full, handles, fc, q + v * t + 0.5 * qddot * t**2)  # noqa: E731
+        return (p(h) - 2 * p(0.0) + p(-h)) / h**2
+
+    np.testing.assert_allclose(wrist_acceleration(f_dyn(dynamics == "gravity_coriolis")), a,
+                               atol=2e-5)
+    # The other driver, the same controller: the Coriolis torques counted twice (or not at
+    # all) miss the commanded acceleration.
+    miss = wrist_acceleration(f_dyn(dynamics != "gravity_coriolis"))
+    assert np.linalg.norm(miss - a) > 1e-3
+    model = ArmModel(s)
+    expected = {("gravity", True): "all", ("gravity", False): "all",
+                ("gravity_coriolis", True): "none", ("gravity_coriolis", False): "tool"}
+    assert model.coriolis_left == expected[(dynamics, load)]

@@ -18,8 +18,8 @@ from pydrake.systems.analysis import Simulator
 
 import grinding
 from grinding import BuildClosedLoop, LoadScenario, MakeController, MakeStation, RunScenario
-from grinding.diagrams.controller_parts import SeedController
-from grinding.diagrams.station import InitializeStationContext
+from grinding.diagrams.closed_loop import ReadLog
+from grinding.diagrams.station import InitializeContext
 
 PUBLIC = ("LoadScenario", "MakeStation", "MakeController", "BuildClosedLoop", "RunScenario")
 
@@ -61,14 +61,13 @@ def test_arguments_after_the_first_are_keywords(name):
 GUIDES = {
     "LoadScenario": ("first", "RunScenario", "MakeStation"),
     "MakeStation": ("LoadScenario", "MakeController", "BuildClosedLoop",
-                    "InitializeStationContext", "SeedController", "true_contact_force_W",
-                    "F_normal", "F_filtered"),
-    "MakeController": ("MakeStation", "BuildClosedLoop", "SeedController",
-                       "InitializeStationContext", "F_normal", "F_filtered"),
-    "BuildClosedLoop": ("Simulator", "InitializeStationContext", "SeedController",
-                        "RunScenario", "true_contact_force_W", "F_normal", "F_filtered"),
-    "RunScenario": ("LoadScenario", "BuildClosedLoop", "InitializeStationContext",
-                    "SeedController", "scenario.yaml", "replay.html"),
+                    "InitializeContext", "true_contact_force_W", "F_normal", "F_filtered"),
+    "MakeController": ("MakeStation", "BuildClosedLoop", "InitializeContext",
+                       "F_normal", "F_filtered"),
+    "BuildClosedLoop": ("Simulator", "InitializeContext", "RunScenario",
+                        "true_contact_force_W", "F_normal", "F_filtered"),
+    "RunScenario": ("LoadScenario", "BuildClosedLoop", "InitializeContext", "RunMonitor",
+                    "scenario.yaml", "replay.html"),
 }
 
 
@@ -89,13 +88,10 @@ def test_the_hand_written_loop_in_the_documented_order_is_the_run():
     loop = BuildClosedLoop(scenario)
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
-    InitializeStationContext(loop.station, context, scenario)
-    SeedController(loop.controller, context, scenario)
+    InitializeContext(loop.diagram, context, scenario)
     simulator.AdvanceTo(end)
-    data = loop.logger.FindLog(context)
-    column = [port for _, port, _ in loop.logged].index("F_normal")
-    row = sum(size for _, _, size in loop.logged[:column])
-    np.testing.assert_array_equal(data.data()[row], log["F_raw"])
+    raw, _ = ReadLog(loop.logger, context, loop.logged)
+    np.testing.assert_array_equal(raw["F_normal"].ravel(), log["F_raw"])
     assert np.std(log["F_raw"]) > 0  # the F/T noise is in it: the seeds matter
 
 

@@ -46,11 +46,11 @@ def _Metrics(folder: Path) -> dict:
 
 def test_a_run_reloaded_from_its_scenario_yaml_is_the_same_run(tmp_path, no_figures):
     first, again = tmp_path / "first", tmp_path / "again"
-    overrides = ["--set", "ft_sensor.seed=3", "--set", "task.force_N=60",
+    overrides = ["--set", "seed=3", "--set", "task.force_N=60",
                  "--set", "robot.initial_q_deg=[6.0, -24.0, 0.0, 85.0, 19.0, 20.0, -108.0]"]
     assert sim_app.main(TINY + overrides + ["--out", str(first)]) == 1
     saved = LoadScenario(first / "scenario.yaml")  # its only scenario: no name needed
-    assert saved.ft_sensor.seed == 3 and saved.task.force_N == 60.0
+    assert saved.seed == 3 and saved.task.force_N == 60.0
     assert saved.robot.initial_q_deg == [6.0, -24.0, 0.0, 85.0, 19.0, 20.0, -108.0]
     assert saved.camera.enabled is False  # the geometric distance's, as run
     assert (first / "scenario.yaml").read_text().splitlines()[2] == "Short:"

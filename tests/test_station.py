@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from conftest import contact_pose, quiet_scenario
 from grinding.cell.ft_sensor import WrenchOnSensor
 from grinding.cell.kuka_driver import EmulatedKukaDriver, JointImpedanceTorque
-from grinding.diagrams.station import InitializeStationContext, MakeGrindingStation
+from grinding.diagrams.station import InitializeContext, MakeGrindingStation
 from grinding.evaluation.metrics import CentreOfPressure
 from grinding.model.aruco_marker import DetectMarkerIds
 from grinding.model.cell_model import ARM_JOINTS, MakeArmModel, WallFacePose
@@ -25,7 +25,7 @@ OUTPUTS = ["joint_position_measured", "joint_velocity_estimated", "joint_torque_
 def _start(scenario, q_cmd, tau=None, k=None, zeta=None):
     station = MakeGrindingStation(scenario)
     context = station.CreateDefaultContext()
-    InitializeStationContext(station, context, scenario)
+    InitializeContext(station, context, scenario)
     fixed = dict(zip(INPUTS, (q_cmd, np.zeros(7) if tau is None else tau,
                               np.zeros(7) if k is None else k,
                               np.zeros(7) if zeta is None else zeta), strict=True))
@@ -62,9 +62,9 @@ def test_joint_impedance_law_by_hand():
 
 def test_driver_compensates_gravity_of_its_model():
     s = quiet_scenario()
-    model, _ = MakeArmModel(s)
+    model, handles = MakeArmModel(s)
     effort = np.full(7, 1e4)
-    dut = EmulatedKukaDriver(model, effort)
+    dut = EmulatedKukaDriver(model, handles, effort)
     context = dut.CreateDefaultContext()
     q = StartPose(s)
     v = np.linspace(-0.1, 0.1, 7)
@@ -86,7 +86,7 @@ def test_driver_compensates_gravity_of_its_model():
     expected = k * 0.01 - 2 * zeta * np.sqrt(k * np.diag(M)) * v + 0.5 + g_comp
     assert np.allclose(tau, expected)
     # Saturation at the torque limits.
-    dut_limited = EmulatedKukaDriver(model, np.full(7, 1.0))
+    dut_limited = EmulatedKukaDriver(model, handles, np.full(7, 1.0))
     c2 = dut_limited.CreateDefaultContext()
     for port in ("state", "position_command", "torque_command", "stiffness", "damping"):
         dut_limited.GetInputPort(port).FixValue(c2, dut.GetInputPort(port).Eval(context))
@@ -347,3 +347,69 @@ def test_only_drakes_deformable_half_space_notice_is_dropped():
     assert not _DeformableHalfSpaceNotice().filter(record(notice))
     assert _DeformableHalfSpaceNotice().filter(record("half spaces elsewhere"))
     assert _DeformableHalfSpaceNotice().filter(record("any other warning"))
+
+
+@pytest.mark.parametrize("load", [True, False])
+def test_driver_with_gravity_coriolis_adds_its_models_coriolis_torques(load):
+    # driver.dynamics: gravity_coriolis: f_dyn holds the model's weight and cancels its
+    # Coriolis and centrifugal torques c(q, v) (the KRC's model: the tool with its load data).
+    s = quiet_scenario(f"driver.compensate_tool_load={str(load).lower()}")
+    full, handles = MakeArmModel(s)
+    model, _ = MakeArmModel(s, with_tool=load)  # what the KRC's model holds
+    q = StartPose(s)
+    v = np.array([0.4, -0.3, 0.2, 0.5, -0.6, 0.7, 0.3])
+    taus = {}
+    for dynamics in ("gravity", "gravity_coriolis"):
+        dut = EmulatedKukaDriver(full, handles, np.full(7, 1e4), dynamics, load_data=load)
+        context = dut.CreateDefaultContext()
+        dut.GetInputPort("state").FixValue(context, np.concatenate([q, v]))
+        for port in ("position_command", "torque_command", "stiffness", "damping"):
+            dut.GetInputPort(port).FixValue(context, q if port == "position_command"
+                                            else np.zeros(7))
+        taus[dynamics] = dut.GetOutputPort("actuation").Eval(context).copy()
+    # Independent: inverse dynamics at zero acceleration without gravity is c(q, v).
+    mc = model.CreateDefaultContext()
+    model.SetPositions(mc, q)
+    model.SetVelocities(mc, v)
+    c = model.CalcInverseDynamics(mc, np.zeros(7), MultibodyForces(model))
+    assert np.linalg.norm(c) > 0.1
+    np.testing.assert_allclose(taus["gravity_coriolis"] - taus["gravity"], c, atol=1e-9)
+    with pytest.raises(ValueError, match="dynamics"):
+        EmulatedKukaDriver(full, handles, np.full(7, 1e4), "full")
+
+
+def test_driver_reports_the_external_torques_of_contact_and_process_force(rng):
+    # Independent: the virtual work of the process wrench (force F and torque M
+    # at the disc face centre To) over a joint displacement, by central
+    # differences of To's position and of the tool's orientation:
+    # dp . F + dtheta . M, dtheta from R(q + h e) R(q - h e)^T.
+    from pydrake.math import RotationMatrix
+
+    s = quiet_scenario()
+    model, handles = MakeArmModel(s)
+    dut = EmulatedKukaDriver(model, handles, np.full(7, 1e4))
+    context = dut.CreateDefaultContext()
+    q = StartPose(s) + rng.uniform(-0.2, 0.2, 7)
+    mc = model.CreateDefaultContext()
+    F, M, tau_c = rng.normal(size=3) * 20.0, rng.normal(size=3) * 2.0, rng.normal(size=7)
+    for name, value in (("state", np.r_[q, np.zeros(7)]), ("position_command", q),
+                        ("torque_command", np.zeros(7)), ("stiffness", np.zeros(7)),
+                        ("damping", np.zeros(7)), ("contact_torque", tau_c),
+                        ("process_force_W", F), ("process_torque_W", M)):
+        dut.GetInputPort(name).FixValue(context, value)
+
+    def pose(qq):
+        model.SetPositions(mc, qq)
+        return model.CalcRelativeTransform(mc, model.world_frame(), handles.tool_frame)
+
+    h = 1e-6
+    work = []
+    for e in np.eye(7):
+        plus, minus = pose(q + h * e), pose(q - h * e)
+        dp = (plus.translation() - minus.translation()) / (2 * h)
+        turn = RotationMatrix(plus.rotation().matrix() @ minus.rotation().matrix().T)
+        aa = turn.ToAngleAxis()
+        dtheta = aa.axis() * aa.angle() / (2 * h)
+        work.append(dp @ F + dtheta @ M)
+    np.testing.assert_allclose(dut.GetOutputPort("joint_torque_external").Eval(context),
+                               tau_c + np.array(work), atol=1e-6)

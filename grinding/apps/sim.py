@@ -129,7 +129,7 @@ def main(argv=None) -> int:
             from grinding.perception.camera_calibration import CameraCalibrationFor
 
             CameraCalibrationFor(scenario.camera)  # a bad calibration file fails here
-        from grinding.model.kinematics import CheckPathReachable
+        from grinding.model.reach import CheckPathReachable
 
         CheckPathReachable(scenario)  # the start pose, then the whole path
         if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):

@@ -166,7 +166,7 @@ class GrindingProcess(LeafSystem):
         - contact_truth
 
     ``contact_truth`` holds, in the order of CONTACT_TRUTH_LAYOUT (3 each, W;
-    grinding.control.selectors.AddSelectors names them): ``contact_force_W``,
+    grinding.framework.selectors.AddSelectors names them): ``contact_force_W``,
     the wall's total force on the disc (contact only, the process force
     excluded), ``contact_moment_W``, its moment about the disc face centre
     To (the centre of pressure follows from the two,

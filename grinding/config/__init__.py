@@ -15,6 +15,7 @@ from grinding.config.paths import ModelsDir, ResolveModelPath
 from grinding.config.scenario import (
     DEFAULT_SCENARIO_FILE,
     DEFAULT_SCENARIO_NAME,
+    DRIVER_DYNAMICS,
     BaselinesConfig,
     CameraSpec,
     ContactThreshold,
@@ -46,6 +47,7 @@ __all__ = [
     "DEFAULT_SCENARIO_FILE",
     "DEFAULT_SCENARIO_NAME",
     "DefaultScenarioName",
+    "DRIVER_DYNAMICS",
     "DriverConfig",
     "ForceTorqueSensorConfig",
     "GainsConfig",

@@ -12,7 +12,7 @@ import re
 
 import numpy as np
 
-from grinding.config.scenario import FilteredSensorNoise, Scenario, ScenarioError
+from grinding.config.scenario import DRIVER_DYNAMICS, FilteredSensorNoise, Scenario, ScenarioError
 
 # Characters that str.splitlines() breaks a line at.
 _LINE_BREAKS = re.compile("[\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
@@ -95,6 +95,15 @@ def ValidateScenario(s: Scenario) -> None:
         "robot.lock_mode",
         "'weld' locks the joint in the plant, which needs "
         "plant.discrete_contact_approximation: sap",
+    )
+    _require(
+        s.driver.dynamics in DRIVER_DYNAMICS,
+        "driver.dynamics",
+        f"must be one of {', '.join(DRIVER_DYNAMICS)}, got '{s.driver.dynamics}'",
+    )
+    _require(
+        not isinstance(s.seed, bool) and isinstance(s.seed, int) and 0 <= s.seed < 2**32,
+        "seed", f"must be an integer in [0, 2^32), got {s.seed!r}",
     )
     _positive(s.robot.locked_joint_stiffness_Nm_per_rad, "robot.locked_joint_stiffness_Nm_per_rad")
     _non_negative(s.robot.locked_joint_damping, "robot.locked_joint_damping")

@@ -34,8 +34,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from grinding.config import Scenario, ScenarioError
-from grinding.model.cell_model import MakeArmModel, WallFacePose, WristToDiscFace
-from grinding.model.kinematics import StartPose
+from grinding.framework.timing import Timed
+from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import WallFacePose, WristToDiscFace
 
 
 def _check_positive(name: str, value: float) -> float:
@@ -383,8 +384,8 @@ class TrajectoryGenerator(LeafSystem):
             self.DeclareDiscreteState(a0),
             self.DeclareDiscreteState([float(path.segment_at(0.0))]),
         ]
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, Timed(self, self._update))
+        self.DeclareInitializationDiscreteUpdateEvent(Timed(self, self._initialize))
         for name, group in zip(
             ("r_d", "r_d_dot", "r_d_ddot", "segment"), self._groups, strict=True
         ):
@@ -400,8 +401,7 @@ class TrajectoryGenerator(LeafSystem):
 
     def _initialize(self, context, discrete_state) -> None:
         if self._clock is not None:
-            discrete_state.get_mutable_vector(self._clock).SetFromVector(
-                [0.0, 1.0, context.get_time()])
+            discrete_state.set_value(self._clock, np.array([0.0, 1.0, context.get_time()]))
         self._sample(context.get_time(), 1.0, 0.0, discrete_state)
 
     def _update(self, context, discrete_state) -> None:
@@ -409,17 +409,21 @@ class TrajectoryGenerator(LeafSystem):
         if self._hold is None or not self._hold.HasValue(context):
             self._sample(t, 1.0, 0.0, discrete_state)
             return
-        tau, s, t_last = context.get_discrete_state(self._clock).get_value()
+        tau, s, t_last = context.get_discrete_state(self._clock).get_value().tolist()
         tau, s, s_dot = HoldClock(tau, s, t - t_last,
-                                  float(self._hold.Eval(context)[0]) > 0.5, self._hold_ramp)
-        discrete_state.get_mutable_vector(self._clock).SetFromVector([tau, s, t])
+                                  self._hold.Eval(context)[0] > 0.5, self._hold_ramp)
+        discrete_state.set_value(self._clock, np.array([tau, s, t]))
         self._sample(tau, s, s_dot, discrete_state)
 
     def _sample(self, tau: float, s: float, s_dot: float, discrete_state) -> None:
         r, v, a = self._path.eval(tau)
-        values = (r, s * v, s * s * a + s_dot * v, [float(self._path.segment_at(tau))])
-        for group, value in zip(self._groups, values, strict=True):
-            discrete_state.get_mutable_vector(group).SetFromVector(value)
+        if s != 1.0 or s_dot != 0.0:  # the clock slows or speeds (a hold)
+            v, a = s * v, s * s * a + s_dot * v
+        position, velocity, acceleration, segment = self._groups
+        discrete_state.set_value(position, r)
+        discrete_state.set_value(velocity, v)
+        discrete_state.set_value(acceleration, a)
+        discrete_state.set_value(segment, np.array([float(self._path.segment_at(tau))]))
 
 
 def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float
@@ -442,28 +446,36 @@ def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float
     return tau + 0.5 * (s + s_new) * dt, s_new, s_dot
 
 
-def MakePath(scenario: Scenario) -> PathTrajectory:
+def MakePath(scenario: Scenario, model: ArmModel | None = None) -> PathTrajectory:
     """The wrist centre's path: the approach, then the grinding waypoints.
 
     The disc's targets are the scenario's waypoints on the wall, each
     ``approach_overtravel_m`` behind the face (the force loop, not the path,
     sets the depth); the wrist centre lies ``WristToDiscFace`` in front of
     the disc, along the wall normal (the disc faces the wall).
+
+    Args:
+        scenario: The task, the wall and the start pose.
+        model: The controller's arm model (default: one built here).
     """
     task = scenario.task
     X_WP = WallFacePose(scenario.wall)
     n_W = X_WP.rotation().matrix()[:, 2]
     L = WristToDiscFace(scenario)
-    plant, h = MakeArmModel(scenario)
+    model = ArmModel(scenario) if model is None else model
+    plant = model.plant
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, StartPose(scenario))
-    p0 = plant.CalcRelativeTransform(context, plant.world_frame(), h.wrist_frame).translation()
+    plant.SetPositions(context, model.q0)
+    p0 = plant.CalcRelativeTransform(context, plant.world_frame(),
+                                     model.handles.wrist_frame).translation()
     targets = [X_WP.multiply([x, y, -task.approach_overtravel_m]) + L * n_W
                for x, y in task.waypoints_m]
     D0 = float((X_WP.inverse().multiply(p0 - L * n_W))[2])
     if D0 <= scenario.transition.D_final_m:
+        field = ("robot.initial_q_deg" if scenario.robot.initial_q_deg is not None
+                 else "task.start_distance_m")
         raise ScenarioError(
-            f"scenario field 'robot.initial_q_deg': the disc starts {D0 * 1000:.1f} mm from "
+            f"scenario field '{field}': the disc starts {D0 * 1000:.1f} mm from "
             "the wall; it must start in free space")
     points = np.array([p0] + targets)
     v_max = [task.approach_speed_m_per_s] + [task.v_max_m_per_s] * (len(targets) - 1)

@@ -42,10 +42,10 @@ from pydrake.systems.framework import LeafSystem
 from grinding.config import Scenario
 from grinding.control.opspace import WRIST_JOINTS
 from grinding.control.vec3 import Cross
-from grinding.model.cell_model import DesiredToolOrientation, MakeArmModel
+from grinding.framework.timing import Timed
+from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import DesiredToolOrientation
 from grinding.model.kinematics import StartPose
-
-FLANGE_LINK = "lwr_link_7"
 
 
 def _Wrap(angle: float, near: float) -> float:
@@ -167,35 +167,42 @@ class WristImpedance(LeafSystem):
         - damping
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, model: ArmModel | None = None):
+        """
+        Args:
+            scenario: The gains (k_i, d_i, ``gains.wrist_setpoint``), the
+                locked joint, the start pose and the wall.
+            model: The controller's arm model (default: one built here).
+        """
         super().__init__()
         self._setpoint, k, d = JointImpedanceCommands(scenario)
         self._follow = np.isnan(self._setpoint)
         self._follow[list(WRIST_JOINTS)] = False
         self._wrist = np.array(WRIST_JOINTS)
         self._track = scenario.gains.wrist_setpoint == "flat_on_wall"
-        q0 = StartPose(scenario)
         # Eq. 14 as printed: q_FRI fixed at the start pose's wrist; flat_on_wall
         # holds joint 7 (the roll about the disc's axis) there too.
-        self._setpoint[self._wrist] = q0[self._wrist]
+        model = ArmModel(scenario) if model is None else model
+        self._setpoint[self._wrist] = model.q0[self._wrist]
         # The disc's axis, the wall's inward normal, along link 7's z: the tool
         # is welded along the flange's axis (checked).
-        plant, h = MakeArmModel(scenario)
-        context = plant.CreateDefaultContext()
-        link7 = plant.GetBodyByName(FLANGE_LINK, h.arm).body_frame()
-        R_L7T = plant.CalcRelativeTransform(context, link7, h.tool_frame).rotation().matrix()
+        plant = model.plant
+        R_L7T = plant.CalcRelativeTransform(
+            plant.CreateDefaultContext(), model.link7.body_frame(),
+            model.handles.tool_frame).rotation().matrix()
         if not np.allclose(R_L7T[:, 2], [0.0, 0.0, 1.0], atol=1e-9):
             raise ValueError("WristImpedance: the tool's axis must be link 7's z axis")
         self._axis_W = DesiredToolOrientation(scenario)[:, 2].copy()
         self._q = self.DeclareVectorInputPort("q", 7)
         self._R_WB = self.DeclareVectorInputPort("R_WB", 9)
-        self.DeclareVectorOutputPort("position_command", 7, self._calc_setpoint,
+        self.DeclareVectorOutputPort("position_command", 7, Timed(self, self._calc_setpoint),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
+        # Constant: computed once per Context (no prerequisite), never again.
         self.DeclareVectorOutputPort(
-            "stiffness", 7, lambda context, out: out.SetFromVector(k),
+            "stiffness", 7, Timed(self, lambda context, out: out.SetFromVector(k)),
             prerequisites_of_calc={self.nothing_ticket()})
         self.DeclareVectorOutputPort(
-            "damping", 7, lambda context, out: out.SetFromVector(d),
+            "damping", 7, Timed(self, lambda context, out: out.SetFromVector(d)),
             prerequisites_of_calc={self.nothing_ticket()})
 
     def _calc_setpoint(self, context, out) -> None:
@@ -250,11 +257,11 @@ class WristMomentCompensation(LeafSystem):
         super().__init__()
         self._ports = [self.DeclareVectorInputPort(name, size) for name, size in (
             ("F_lateral_W", 3), ("p_wrist_W", 3), ("p_disc_W", 3), ("J_w_wrist", 9))]
-        self._wrist = np.array(WRIST_JOINTS)
-        self.DeclareVectorOutputPort("tau", 7, self._calc,
+        self._wrist = list(WRIST_JOINTS)
+        self.DeclareVectorOutputPort("tau", 7, Timed(self, self._calc),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, out) -> None:
-        tau = np.zeros(7)
+        tau = out.get_mutable_value()
+        tau[:] = 0.0
         tau[self._wrist] = WristMomentTorques(*(p.Eval(context) for p in self._ports))
-        out.SetFromVector(tau)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import math
 import shutil
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -140,7 +139,7 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
         lcm: The bus; default a DrakeLcm on ``hardware.lcm_url``.
         status_timeout_s: Stop if no status arrives for this long [s].
         figures: Write the figures.
-        progress: Print the controller's time on stderr.
+        progress: Print the controller's progress on stderr.
         controller: The controller diagram's name.
         listen_s: Status time to listen before the first command [s].
         scenario_name: The name under which ``scenario.yaml`` holds the scenario.
@@ -163,9 +162,9 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
     recorder = StartRunRecording(lcm, out_dir, scenario, scenario_name)
     spool = _SpoolDir(out_dir)
     runner = LcmControllerLoop(scenario, lcm, controller=controller, listen_s=listen_s,
-                               spool_dir=spool.path)
+                               spool_dir=spool.path, progress=progress)
     failure = None
-    start = last = shown = time.monotonic()
+    start = last = time.monotonic()
     try:
         with FrozenGc():
             while not runner.done:
@@ -175,15 +174,9 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
                     failure = (f"no status message on {scenario.hardware.status_channel} for "
                                f"{status_timeout_s:g} s")
                     break
-                if progress and runner.statuses and time.monotonic() - shown > 0.5:
-                    shown = time.monotonic()
-                    print(f"\rcontroller time {runner.time_s:7.2f} / {runner.end_s:.2f} s",
-                          end="", file=sys.stderr, flush=True)
     finally:
         if recorder is not None:
             recorder.Close()
-    if progress and runner.statuses:
-        print(file=sys.stderr)
     if runner.refused is not None:
         runner.spool.Close()
         spool.Remove()
@@ -245,15 +238,16 @@ def ReplayLog(scenario: Scenario, log_path: Path, out_dir: Path | None,
     recorded: dict[int, np.ndarray] = {}
     statuses = 0
     start = time.monotonic()
-    for _, channel, data in ReadLcmLog(log_path):
-        if channel == h.command_channel:
-            msg = lcmt_iiwa_command.decode(data)
-            recorded[msg.utime] = np.concatenate([msg.joint_position, msg.joint_torque])
-            continue
-        statuses += channel == h.status_channel
-        lcm.Publish(channel, data)
-        while lcm.HandleSubscriptions(0):
-            pass
+    with FrozenGc():
+        for _, channel, data in ReadLcmLog(log_path):
+            if channel == h.command_channel:
+                msg = lcmt_iiwa_command.decode(data)
+                recorded[msg.utime] = np.concatenate([msg.joint_position, msg.joint_torque])
+                continue
+            statuses += channel == h.status_channel
+            lcm.Publish(channel, data)
+            while lcm.HandleSubscriptions(0):
+                pass
     if statuses == 0:
         raise ValueError(f"{log_path} holds no message on {h.status_channel}")
     common = sorted(set(recorded) & set(replayed))
@@ -325,15 +319,14 @@ def RunHardwareLoopback(
     out_dir = Path(out_dir) if out_dir is not None else None
     spool = _SpoolDir(out_dir)
     chain = HardwareLoopback(scenario, meshcat, duration_s, controller, inject=inject,
-                             spool_dir=spool.path)
+                             spool_dir=spool.path, progress=progress)
     scenario = chain.scenario
     recorder = StartRunRecording(chain.lcm, out_dir, scenario, scenario_name)
     if meshcat is not None and replay:
         StartReplayRecording(meshcat, live)
     try:
         with FrozenGc() if freeze_gc else contextlib.nullcontext():
-            failure, wall = chain.Run(
-                progress, None if on_cycle is None else (lambda k: on_cycle(chain, k)))
+            failure, wall = chain.Run(None if on_cycle is None else (lambda k: on_cycle(chain, k)))
     finally:
         if recorder is not None:
             recorder.Close()
@@ -342,6 +335,9 @@ def RunHardwareLoopback(
     signals, t_ctrl = runner.Log()
     runner.spool.Close()
     krc.spool.Close()
+    if t_ctrl.size:  # the controller's log starts at its first tick's sample (ReadLog)
+        keep = t_krc >= t_ctrl[0] - 1e-9
+        truth, t_krc = {k: v[keep] for k, v in truth.items()}, t_krc[keep]
     n = min(t_krc.size, t_ctrl.size)
     if n and not np.allclose(t_krc[:n], t_ctrl[:n], atol=1e-9):
         raise RuntimeError("loopback: the KRC's and the controller's logs are not aligned")

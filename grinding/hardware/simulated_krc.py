@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import os
 import socket
-import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -222,13 +221,15 @@ class SimulatedKrc:
                 return None  # the KRC refuses it
             return reply
 
-    def Run(self, end_s: float, progress: bool = False, stop=None,
+    def Run(self, end_s: float, stop=None,
             on_cycle: Callable[[int], None] | None = None) -> None:
         """Runs cycles until the simulated time reaches ``end_s``.
 
+        (The run's progress is the controller's to report: its monitor,
+        ``grinding.diagrams.closed_loop.RunMonitor``.)
+
         Args:
             end_s: Simulated time to reach [s].
-            progress: Print progress on stderr.
             stop: A threading.Event that ends the run early.
             on_cycle: Called with the cycle's index after each cycle (the
                 bridge has answered it: in a loopback, nothing else runs).
@@ -236,7 +237,6 @@ class SimulatedKrc:
         sim = self.simulator
         sim.Initialize()
         steps = round(self._cycle / self._tick)
-        wall0 = time.perf_counter()
         k = 0
         while self.time_s < end_s - 1e-9 or k == 0:
             if stop is not None and stop.is_set():
@@ -286,12 +286,6 @@ class SimulatedKrc:
                 self.spool.MaybeDrain(sim.get_context())
             if on_cycle is not None:
                 on_cycle(k - 1)
-            if progress and k % 250 == 0:
-                rate = self.time_s / (time.perf_counter() - wall0)
-                print(f"\rKRC {self.time_s:6.2f}/{end_s:.2f} s sim, {rate:4.2f}x real time",
-                      end="", file=sys.stderr, flush=True)
-        if progress:
-            print(file=sys.stderr)
 
     @property
     def station_context(self):

@@ -1,0 +1,129 @@
+"""What the scenario's nominal path asks of the arm, checked before a run.
+
+``CheckPathReachable`` walks the whole nominal path (the approach and every
+segment between waypoints, the disc flat on the wall) with the safety
+supervisor's joint-position, velocity and torque margins, so a scenario
+that loads does not end in one of those trips on its nominal path. The
+torques are the ones the controller adds: the arm's own gravity is the KUKA
+controller's (``ArmModel``'s gravity is the part it leaves to us).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from grinding.config import Scenario, ScenarioError
+from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import WallFacePose
+from grinding.model.kinematics import CheckStartPose, SolveToolOnWall, StartPose
+
+# Beyond the supervisor's own margins, what the check keeps free for the
+# run's deviations from the nominal path: joint angle [deg], and the share
+# of the velocity and torque limits.
+EXTRA_JOINT_MARGIN_DEG = 2.0
+HEADROOM = 0.9
+# The path is checked at points this far apart [m].
+PATH_STEP_M = 0.005
+
+
+def _Samples(a: np.ndarray, b: np.ndarray, step: float) -> list[np.ndarray]:
+    """Points from a (excluded) to b (included), at most ``step`` apart."""
+    n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
+    return [a + (b - a) * k / n for k in range(1, n + 1)]
+
+
+def CheckPathReachable(scenario: Scenario) -> None:
+    """Raises ScenarioError, naming the field, where the nominal path cannot be followed.
+
+    The start pose must suit the run (``CheckStartPose``). Along the
+    approach and every segment between waypoints, the disc flat on the wall
+    the controller knows, at points ``PATH_STEP_M`` apart: the inverse
+    kinematics must exist (continued from the last point); each joint must
+    stay ``safety.joint_limit_margin_deg`` + ``EXTRA_JOINT_MARGIN_DEG`` inside
+    its position limits (the supervisor's margin, plus room for the run's
+    deviations); the joint speeds at the segment's top speed must stay under
+    ``HEADROOM`` x ``safety.velocity_limit_fraction`` of the limits; on the
+    wall, the additive torques that hold the target force (J^T F, plus the
+    tool's gravity if the KUKA controller does not hold it) must stay under
+    ``HEADROOM`` x ``safety.torque_limit_fraction`` of the limits.
+    """
+    CheckStartPose(scenario)
+    model = ArmModel(scenario)  # its gravity: the part the KUKA controller leaves to us
+    plant, handles, limits = model.plant, model.handles, model.limits
+    f = scenario.safety
+    margin = math.radians(f.joint_limit_margin_deg + EXTRA_JOINT_MARGIN_DEG)
+    lower, upper = limits["position_lower"] + margin, limits["position_upper"] - margin
+    v_max = HEADROOM * f.velocity_limit_fraction * limits["velocity"]
+    tau_max = HEADROOM * f.torque_limit_fraction * limits["effort"]
+    context = plant.CreateDefaultContext()
+    X_WP = WallFacePose(scenario.wall)
+    n_W = X_WP.rotation().matrix()[:, 2]
+    world = plant.world_frame()
+    task = scenario.task
+    q = StartPose(scenario)
+    # The wrist's setpoints hold joint 7 at the start pose's angle along the
+    # path (with Eq. 14's fixed setpoints, the whole wrist).
+    roll = float(q[6])
+    plant.SetPositions(context, q)
+    p0_W = plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
+    start_P = X_WP.inverse().multiply(p0_W)
+    waypoints = [np.array([x, y, 0.0]) for x, y in task.waypoints_m]
+    legs = [("the approach from the start pose to waypoint 0", "robot.initial_q_deg"
+             if scenario.robot.initial_q_deg is not None else "task.start_distance_m",
+             start_P, waypoints[0], task.approach_speed_m_per_s, False)]
+    legs += [(f"between waypoints {i} and {i + 1}", "task.waypoints_m", waypoints[i],
+              waypoints[i + 1], task.v_max_m_per_s, True) for i in range(len(waypoints) - 1)]
+    if len(waypoints) == 1:
+        legs.append(("at waypoint 0", "task.waypoints_m", waypoints[0], waypoints[0],
+                     task.v_max_m_per_s, True))
+    for what, field_name, a, b, speed, on_wall in legs:
+        points = _Samples(a, b, PATH_STEP_M) if np.linalg.norm(b - a) > 0 else [b]
+        step = np.linalg.norm(b - a) / len(points)
+        for p_P in points:
+            where = f"{what}, at ({p_P[0]:.3f}, {p_P[1]:.3f}) on the wall"
+            q_next = SolveToolOnWall(scenario, p_P, q, (plant, handles), roll_q7=roll)
+            if q_next is None:
+                field = "task.waypoints_m" if on_wall else field_name
+                raise ScenarioError(
+                    f"scenario field '{field}': {where} is out of the arm's reach with the disc "
+                    "facing the wall")
+            outside = np.flatnonzero((q_next < lower) | (q_next > upper))
+            if outside.size:
+                j = int(outside[0])
+                limit = limits["position_upper"][j] if q_next[j] > upper[j] else \
+                    limits["position_lower"][j]
+                raise ScenarioError(
+                    f"scenario field '{field_name}': {where}, joint {j + 1} reaches "
+                    f"{math.degrees(q_next[j]):.1f} deg, within safety.joint_limit_margin_deg "
+                    f"({f.joint_limit_margin_deg:g} deg) + {EXTRA_JOINT_MARGIN_DEG:g} deg of its "
+                    f"limit ({math.degrees(limit):.0f} deg)")
+            if step > 0:
+                qdot = np.abs(q_next - q) / step * speed
+                fast = np.flatnonzero(qdot > v_max)
+                if fast.size:
+                    j = int(fast[0])
+                    raise ScenarioError(
+                        f"scenario field '{field_name}': {where}, joint {j + 1} turns at "
+                        f"{math.degrees(qdot[j]):.0f} deg/s at {speed} m/s, above "
+                        f"{HEADROOM:g} x safety.velocity_limit_fraction of its limit "
+                        f"({math.degrees(limits['velocity'][j]):.0f} deg/s)")
+            q = q_next
+            if not on_wall:
+                continue
+            plant.SetPositions(context, q)
+            J = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, handles.tool_frame, np.zeros(3), world, world)
+            # The arm pushes the wall with F along -n, and holds the tool's
+            # weight unless the KUKA controller does.
+            tau = J.T @ (-task.force_N * n_W) + model.UncompensatedGravity(context)
+            over = np.flatnonzero(np.abs(tau) > tau_max)
+            if over.size:
+                j = int(over[0])
+                raise ScenarioError(
+                    f"scenario field 'task.force_N': {task.force_N} N {where} needs "
+                    f"{abs(tau[j]):.0f} N.m on joint {j + 1}, above {HEADROOM:g} x "
+                    f"safety.torque_limit_fraction of its limit "
+                    f"({limits['effort'][j]:.0f} N.m)")
