@@ -42,6 +42,7 @@ LOGGED = (
     ("station", "joint_torque_external", 7), ("station", "true_contact_force_W", 3),
     ("station", "true_contact_moment_W", 3), ("station", "true_contact_centroid_W", 3),
     ("station", "true_process_force_W", 3), ("station", "true_process_torque_W", 3),
+    ("station", "true_process_power_W", 1),
     ("station", "true_disc_position_W", 3), ("station", "true_tool_axis_W", 3),
     ("station", "true_tool_x_W", 3),
     ("station", "joint_position_measured", 7),

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from grinding.config import Scenario
+from grinding.config import PathWaypoints, Scenario
 from grinding.model.cell_model import WallFacePose
 
 # Where the camera looks from, in the wall's frame, relative to the disc's first
@@ -49,7 +49,7 @@ def CameraPose(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     robot), along the wall's horizontal (to the side) and up (world z).
     """
     X_WP = WallFacePose(scenario.wall)
-    x, y = scenario.task.waypoints_m[0]
+    x, y = PathWaypoints(scenario.task)[0]
     target = X_WP.multiply([x, y, 0.0])
     n_W = X_WP.rotation().matrix()[:, 2]
     up = np.array([0.0, 0.0, 1.0])

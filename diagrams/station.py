@@ -24,7 +24,10 @@ Outputs (what the arm, its sensors and its controller report):
 Simulation-only ground truth, for metrics and figures, never wired to the
 controller (the hardware interface has none of them):
     true_contact_force_W, true_contact_centroid_W, true_process_force_W,
-    true_disc_position_W, true_tool_axis_W, plant_state
+    true_process_power_W, true_disc_position_W, true_tool_axis_W, plant_state,
+    and (if ``removal.enabled``) true_removal_depth_m, the depth ground off the
+    wall, cell by cell (the subsystem "material_removal",
+    grinding.cell.removal.MaterialRemoval, has its grid and DepthMap)
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ from grinding.cell.faults import FaultSchedule
 from grinding.cell.ft_sensor import ForceTorqueSensor, SpindleVibration
 from grinding.cell.kuka_driver import EmulatedKukaDriver
 from grinding.cell.process_force import CONTACT_TRUTH_LAYOUT, GrindingProcess
+from grinding.cell.removal import MakeMaterialRemoval
 from grinding.config import Scenario, ScenarioError
 from grinding.control.selectors import AddSelectors
 from grinding.diagrams.meshcat_view import AimCamera
@@ -153,6 +157,12 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
                          CONTACT_TRUTH_LAYOUT, prefix="true_")
     for name, port in truth.items():
         builder.ExportOutput(port, "true_" + name)
+    # What the grinding takes off the wall, from the same contact elements.
+    if scenario.removal.enabled:
+        removal = builder.AddNamedSystem("material_removal", MakeMaterialRemoval(scenario))
+        builder.Connect(process.GetOutputPort("contact_elements"),
+                        removal.GetInputPort("contact_elements"))
+        builder.ExportOutput(removal.GetOutputPort("depth_m"), "true_removal_depth_m")
 
     external = builder.AddNamedSystem("external_torque", ExternalTorqueEstimate(scenario))
     builder.Connect(plant.get_state_output_port(arm), external.GetInputPort("state"))

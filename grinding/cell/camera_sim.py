@@ -34,7 +34,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from grinding.config import CameraSpec
+from grinding.config import CameraSpec, PathWaypoints
 from grinding.perception.camera_calibration import (
     CameraCalibration,
     SimulatedCameraCalibration,
@@ -301,7 +301,7 @@ def ToolPoseOnWall(scenario, D_m: float, tilt_deg: tuple[float, float] = (0.0, 0
     """
     from pydrake.math import RollPitchYaw, RotationMatrix
 
-    x, y = scenario.task.waypoints_m[0] if p_P is None else p_P
+    x, y = PathWaypoints(scenario.task)[0] if p_P is None else p_P
     R_PT = RotationMatrix(np.diag([1.0, -1.0, -1.0])) @ RotationMatrix(
         RollPitchYaw(np.radians(tilt_deg[0]), np.radians(tilt_deg[1]), 0.0))
     axis = R_PT.matrix()[:, 2]

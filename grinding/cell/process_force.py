@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import Value
@@ -116,12 +117,12 @@ def _FanTriangles(face_data: tuple[int, ...]) -> np.ndarray:
     return np.array(triangles, dtype=int).reshape(-1, 3)
 
 
-def SurfaceElements(surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(area (m,), centroid (m, 3), mean pressure (m,)) of a hydroelastic contact surface.
+def SurfaceTriangles(surface) -> tuple[np.ndarray, np.ndarray]:
+    """The triangles of a hydroelastic contact surface: (vertices (m, 3, 3) in W, pressures (m, 3)).
 
-    The surface's polygons (or triangles) as triangles; each triangle's
-    pressure is the mean of the field's values at its vertices, whose
-    product with the area is the linear field's integral over it.
+    The surface's polygons (or triangles) as triangles (polygons split into
+    fans), with the pressure field's values at their vertices [Pa]; the field
+    is linear over each.
     """
     if surface.is_triangle():
         mesh, field = surface.tri_mesh_W(), surface.tri_e_MN()
@@ -132,18 +133,97 @@ def SurfaceElements(surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     n = mesh.num_vertices()
     V = np.array([mesh.vertex(i) for i in range(n)]).reshape(-1, 3)
     P = np.array([field.EvaluateAtVertex(i) for i in range(n)])
-    a, b, c = V[tri[:, 0]], V[tri[:, 1]], V[tri[:, 2]]
+    return V[tri], P[tri]
+
+
+def TriangleElements(vertices: np.ndarray, pressures: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(area (m,), centroid (m, 3), mean pressure (m,)) of triangles (SurfaceTriangles's output).
+
+    Each triangle's pressure is the mean of the field's values at its
+    vertices, whose product with the area is the linear field's integral over it.
+    """
+    a, b, c = vertices[:, 0], vertices[:, 1], vertices[:, 2]
     cross = _CrossRows(b - a, c - a)
     area = 0.5 * np.sqrt(np.einsum("ij,ij->i", cross, cross))
-    return area, (a + b + c) / 3.0, P[tri].mean(axis=1)
+    return area, (a + b + c) / 3.0, pressures.mean(axis=1)
+
+
+def SurfaceElements(surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(area (m,), centroid (m, 3), mean pressure (m,)) of a hydroelastic contact surface.
+
+    The surface's polygons (or triangles) as triangles (``SurfaceTriangles``,
+    ``TriangleElements``).
+    """
+    return TriangleElements(*SurfaceTriangles(surface))
+
+
+@dataclass(frozen=True)
+class ContactElements:
+    """The disc's contact elements at one plant step, as GrindingProcess drives the process with them.
+
+    What a model of the process's effect on the wall needs (the material
+    removal, grinding.cell.removal), so that the contact surface is taken
+    apart once. The hydroelastic surfaces' triangles come first, then the
+    point contacts (area 0, no triangle). Pressures and normal forces are
+    those after the ``fault`` input's change of the wall (an even shift of
+    the pressure, clipped at 0); ``coefficient`` is the drag's c times the
+    fault's process-force factor.
+
+    Attributes:
+        triangles_W: (m, 3, 3) the hydroelastic triangles' vertices in W [m].
+        vertex_pressures_Pa: (m, 3) the pressure field at them [Pa].
+        points_W: (k, 3) every element's point (a triangle's centroid) [m].
+        areas_m2: (k,) their areas (0 for a point contact) [m^2].
+        normal_forces_N: (k,) their normal forces [N].
+        sliding_speeds_m_per_s: (k,) the disc's sliding speed there, in the
+            wall plane [m/s].
+        coefficient: c, tangential over normal force, as applied.
+        spin_W, p_WT, V_WB, p_WB: the spindle's angular velocity, the disc
+            face centre, the tool body's spatial velocity and origin (for
+            ``SlidingSpeeds`` at other points).
+        n_W: the real wall's unit outward normal.
+    """
+
+    triangles_W: np.ndarray
+    vertex_pressures_Pa: np.ndarray
+    points_W: np.ndarray
+    areas_m2: np.ndarray
+    normal_forces_N: np.ndarray
+    sliding_speeds_m_per_s: np.ndarray
+    coefficient: float
+    spin_W: np.ndarray
+    p_WT: np.ndarray
+    V_WB: np.ndarray
+    p_WB: np.ndarray
+    n_W: np.ndarray
+
+    def SlidingSpeeds(self, x_W: np.ndarray) -> np.ndarray:
+        """The disc's sliding speed in the wall plane at the points x_W (k, 3) [m/s]."""
+        v = SlidingVelocities(x_W, self.p_WT, self.spin_W, self.V_WB, self.p_WB)
+        v = v - np.outer(v @ self.n_W, self.n_W)
+        return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+    def Power(self) -> float:
+        """The drag's power c sum N_e |v_e| [W] (GrindingForce's third value)."""
+        return float(self.coefficient * np.maximum(self.normal_forces_N, 0.0)
+                     @ self.sliding_speeds_m_per_s)
+
+
+def NoContactElements(n_W: np.ndarray | None = None) -> ContactElements:
+    """ContactElements without contact (what GrindingProcess reports before the first step)."""
+    z3 = np.zeros(3)
+    return ContactElements(np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
+                           np.zeros(0), np.zeros(0), 0.0, z3, z3, np.zeros(6), z3,
+                           np.array([0.0, 0.0, 1.0]) if n_W is None else np.asarray(n_W, float))
 
 
 # The vectors of GrindingProcess's contact_truth output, in order.
 CONTACT_TRUTH_LAYOUT = (
     ("contact_force_W", 3), ("contact_moment_W", 3), ("contact_centroid_W", 3),
     ("process_force_W", 3), ("process_torque_W", 3), ("disc_position_W", 3),
-    ("tool_axis_W", 3), ("tool_x_W", 3))
-_TRUTH = 3 * len(CONTACT_TRUTH_LAYOUT)
+    ("tool_axis_W", 3), ("tool_x_W", 3), ("process_power_W", 1))
+_TRUTH = sum(size for _, size in CONTACT_TRUTH_LAYOUT)
 _APPLIED = slice(_TRUTH, _TRUTH + 6)  # [torque, force] applied at To, in W
 
 
@@ -164,8 +244,9 @@ class GrindingProcess(LeafSystem):
         output_ports:
         - applied_spatial_force
         - contact_truth
+        - contact_elements
 
-    ``contact_truth`` holds, in the order of CONTACT_TRUTH_LAYOUT (3 each, W;
+    ``contact_truth`` holds, in the order of CONTACT_TRUTH_LAYOUT (W;
     grinding.control.selectors.AddSelectors names them): ``contact_force_W``,
     the wall's total force on the disc (contact only, the process force
     excluded), ``contact_moment_W``, its moment about the disc face centre
@@ -174,8 +255,11 @@ class GrindingProcess(LeafSystem):
     normal-force-weighted centroid of the contact surfaces (To without
     contact), ``process_force_W`` and ``process_torque_W`` (the drag's
     wrench at To, module doc), ``disc_position_W`` (To), ``tool_axis_W``
-    (Tz) and ``tool_x_W`` (Tx). All are simulation ground truth for metrics,
-    never controller inputs.
+    (Tz), ``tool_x_W`` (Tx) and ``process_power_W`` (1: the drag's power,
+    GrindingForce's third value). All are simulation ground truth for
+    metrics, never controller inputs. ``contact_elements`` (abstract,
+    :class:`ContactElements`) holds the elements the process force was
+    summed over, for the material removal.
 
     Optional ``fault`` input (2; declared with ``wall_stiffness_N_per_m``,
     fed by grinding.cell.faults.FaultSchedule): [the wall face's displacement
@@ -220,16 +304,22 @@ class GrindingProcess(LeafSystem):
             "body_spatial_velocities", Value([SpatialVelocity()] * plant.num_bodies()))
         self._fault = (None if wall_stiffness_N_per_m is None
                        else self.DeclareVectorInputPort("fault", 2))
+        # The cache holds (the truth and the applied wrench as one vector, ContactElements).
         self._cache = self.DeclareCacheEntry(
             "process",
-            ValueProducer(allocate=Value(np.zeros(_TRUTH + 6)).Clone, calc=self._calc_process),
+            ValueProducer(allocate=Value[object]((np.zeros(_TRUTH + 6), NoContactElements(
+                self._n_W))).Clone, calc=self._calc_process),
             prerequisites_of_calc={self.all_input_ports_ticket()})
         self.DeclareAbstractOutputPort(
             "applied_spatial_force", lambda: Value([ExternallyAppliedSpatialForce()]),
             self._calc_applied, prerequisites_of_calc={self._cache.ticket()})
         self.DeclareVectorOutputPort(
             "contact_truth", _TRUTH,
-            lambda context, out: out.SetFromVector(self._cache.Eval(context)[:_TRUTH]),
+            lambda context, out: out.SetFromVector(self._cache.Eval(context)[0][:_TRUTH]),
+            prerequisites_of_calc={self._cache.ticket()})
+        self.DeclareAbstractOutputPort(
+            "contact_elements", lambda: Value[object](NoContactElements(self._n_W)),
+            lambda context, out: out.set_value(self._cache.Eval(context)[1]),
             prerequisites_of_calc={self._cache.ticket()})
 
     def _disc_contact(self, results: ContactResults, p_WT: np.ndarray):
@@ -237,8 +327,9 @@ class GrindingProcess(LeafSystem):
 
         Hydroelastic F_Ac_W acts at the surface's centroid on the body of
         geometry M; a point pair's contact_force() acts on the body of
-        geometry B. Returns (F, M, [(areas (k,), normal forces (k,), points (k, 3))]);
-        a point contact's area is 0.
+        geometry B. Returns (F, M, [(areas (k,), normal forces (k,), points (k, 3),
+        triangles (k, 3, 3), vertex pressures (k, 3))]); a point contact's
+        area is 0 and it has no triangle (0 rows).
         """
         F, M, elements = np.zeros(3), np.zeros(3), []
         for i in range(results.num_hydroelastic_contacts()):
@@ -252,8 +343,9 @@ class GrindingProcess(LeafSystem):
             f = sign * np.asarray(F_Ac.translational())
             F += f
             M += sign * np.asarray(F_Ac.rotational()) + Cross(surface.centroid() - p_WT, f)
-            area, x, p = SurfaceElements(surface)
-            elements.append((area, area * p, x))
+            triangles, pressures = SurfaceTriangles(surface)
+            area, x, p = TriangleElements(triangles, pressures)
+            elements.append((area, area * p, x, triangles, pressures))
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             pair = info.point_pair()
@@ -265,7 +357,7 @@ class GrindingProcess(LeafSystem):
             F += f
             M += Cross(x - p_WT, f)
             elements.append((np.zeros(1), np.array([max(float(f @ self._n_W), 0.0)]),
-                             x.reshape(1, 3)))
+                             x.reshape(1, 3), np.zeros((0, 3, 3)), np.zeros((0, 3))))
         return F, M, elements
 
     def _calc_process(self, context, value) -> None:
@@ -278,6 +370,9 @@ class GrindingProcess(LeafSystem):
         A_e = np.concatenate([e[0] for e in elements]) if elements else np.zeros(0)
         N_e = np.concatenate([e[1] for e in elements]) if elements else np.zeros(0)
         x_e = np.concatenate([e[2] for e in elements]) if elements else np.zeros((0, 3))
+        triangles = (np.concatenate([e[3] for e in elements]) if elements
+                     else np.zeros((0, 3, 3)))
+        pressures = np.concatenate([e[4] for e in elements]) if elements else np.zeros((0, 3))
         N = float(N_e.sum())
         centroid = (N_e @ x_e) / N if N > 0.0 else p_WT
         scale = 1.0
@@ -301,18 +396,24 @@ class GrindingProcess(LeafSystem):
                 extra = self._n_W * dN + (min(ratio, 1.0) - 1.0) * in_plane
                 if area > 0.0:
                     N_e = np.maximum(N_e + A_e * (dN / area), 0.0)
+                    pressures = np.maximum(pressures + dN / area, 0.0)
                 F_contact = F_contact + extra
                 M_contact = M_contact + Cross(point - p_WT, extra)
                 centroid = point
         spin = self._w * R_WT[:, 2]
         v_e = SlidingVelocities(x_e, p_WT, spin, V_WB, X_WB.translation())
-        f, tau, _ = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c)
-        value.set_value(np.concatenate([
-            F_contact, M_contact, centroid, f, tau, p_WT, R_WT[:, 2], R_WT[:, 0],
-            tau + Cross(centroid - p_WT, extra), f + extra]))
+        f, tau, power = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c)
+        v_plane = v_e - np.outer(v_e @ self._n_W, self._n_W)
+        contact = ContactElements(
+            triangles, pressures, x_e, A_e, N_e, np.sqrt(np.einsum("ij,ij->i", v_plane, v_plane)),
+            scale * self._c, spin, p_WT.copy(), np.asarray(V_WB, float).copy(),
+            X_WB.translation().copy(), self._n_W)
+        value.set_value((np.concatenate([
+            F_contact, M_contact, centroid, f, tau, p_WT, R_WT[:, 2], R_WT[:, 0], [power],
+            tau + Cross(centroid - p_WT, extra), f + extra]), contact))
 
     def _calc_applied(self, context, output) -> None:
-        data = self._cache.Eval(context)
+        data = self._cache.Eval(context)[0]
         force = ExternallyAppliedSpatialForce()
         force.body_index = self._tool_index
         force.p_BoBq_B = self._X_BT.translation()

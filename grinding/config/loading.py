@@ -53,7 +53,8 @@ def LoadYaml(text: str):
 
 
 def _schema_fields(schema) -> dict[str, typing.Any] | None:
-    """The field names and types of a dataclass or a Drake serializable."""
+    """The field names and types of a dataclass or a Drake serializable (or an optional one)."""
+    schema = _Unwrapped(schema)
     if dataclasses.is_dataclass(schema):
         hints = typing.get_type_hints(schema)
         return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
@@ -66,8 +67,18 @@ def _type_name(hint) -> str:
     return getattr(hint, "__name__", str(hint))
 
 
+def _Unwrapped(hint):
+    """X for an optional type hint X | None; the hint itself otherwise."""
+    args = typing.get_args(hint)
+    others = [a for a in args if a is not type(None)]
+    return others[0] if len(args) == 2 and len(others) == 1 else hint
+
+
 def _check_value(value, hint, dotted: str) -> None:
     """Raises ScenarioError if ``value`` cannot be a ``hint``, naming the field."""
+    if value is None and _Unwrapped(hint) is not hint:
+        return
+    hint = _Unwrapped(hint)
     if _schema_fields(hint) is not None:
         if not isinstance(value, dict):
             raise ScenarioError(f"scenario field '{dotted}': must be a group of fields")
@@ -199,6 +210,10 @@ def LoadScenario(
     for override in overrides:
         _apply_override(data, *_parse_override(override))
     _check_keys(data, Scenario, "")
+    task = data.get("task")
+    if isinstance(task, dict) and task.get("raster") is not None and "waypoints_m" not in task:
+        # A raster replaces the default waypoints (a written scenario omits the null).
+        task["waypoints_m"] = None
     try:
         scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
     except (RuntimeError, ValueError, TypeError) as e:

@@ -243,6 +243,19 @@ class WallConfig:
     dissipation_s_per_m: float = 50.0
     relaxation_time_s: float = 0.002
     friction: float = 0.1
+    # The material's specific grinding energy e_c [J/mm^3]: the grinding work
+    # per volume removed (grinding.cell.removal: dh/dt = c p v / e_c, Preston's
+    # law with k_p = c / e_c). Default 10 J/mm^3 for concrete with an abrasive
+    # disc: the specific energy of abrasive grinding falls from the tens of
+    # J/mm^3 of ductile, fine-chip removal (steels: 20-60 J/mm^3, Malkin &
+    # Guo, Grinding Technology, 2nd ed., 2008, ch. 6) toward a few J/mm^3
+    # where brittle fracture removes the material, as in stone and concrete
+    # (diamond grinding of granite: Xu, Huang et al., Key Eng. Mater. 238-239,
+    # 2003, and "An experimental study of specific energy in grinding
+    # granite", Mater. Sci. Forum 471-472, 2004); 10 J/mm^3 sits in that range
+    # for a fine abrasive on the cement paste and aggregate. The map's depths
+    # scale as 1 / e_c: one measured pass of a real wall calibrates it.
+    specific_grinding_energy_J_per_mm3: float = 10.0
     marker: MarkerConfig = field(default_factory=MarkerConfig)
 
 
@@ -264,6 +277,33 @@ class WallDeviationConfig:
 
 
 @dataclass
+class RasterConfig:
+    """A raster path: parallel passes over a rectangle of the wall face, back and forth.
+
+    The disc centre starts at ``origin_m`` (where it touches down) and runs
+    the first pass along ``direction`` over ``size_m``'s extent in it; the
+    passes are exactly ``step_over_m`` apart across, joined by straight
+    step-over moves at alternate ends (a serpentine), as many as cover
+    ``size_m``'s extent across: ceil(extent / step_over_m) + 1 passes (one
+    if the extent is 0), so the last pass lies at or up to one step-over
+    beyond the far side. :func:`RasterWaypoints` lists the corners.
+    """
+
+    # The first pass's start, (x, y) in P [m]: the rectangle's corner nearest
+    # the origin of its axes (the passes run toward +x and step toward +y for
+    # direction "x").
+    origin_m: list[float] = field(default_factory=lambda: [-0.1, -0.05])
+    # The rectangle the disc centre covers, (x, y) extents in P [m]: along the
+    # passes > 0, across >= 0.
+    size_m: list[float] = field(default_factory=lambda: [0.2, 0.1])
+    # The distance between neighbouring passes [m] (the disc's diameter
+    # times the overlap's complement: 0.25-0.5 diameters overlap well).
+    step_over_m: float = 0.03125
+    # "x": the passes run along Px and step along Py; "y": the other way round.
+    direction: str = "x"
+
+
+@dataclass
 class TaskConfig:
     """The grinding task: force target and the path on the wall."""
 
@@ -273,10 +313,15 @@ class TaskConfig:
     ramp_time_s: float = 1.0
     initial_force_N: float = 0.0
     # Grinding path: waypoints (x, y) on the wall face, in P [m]; the first is
-    # where the disc touches down.
-    waypoints_m: list[list[float]] = field(
+    # where the disc touches down. Exactly one of waypoints_m and raster: a
+    # scenario that gives raster sets waypoints_m to null (or omits it, if it
+    # does not derive from a scenario that gives it). PathWaypoints gives the
+    # path either way.
+    waypoints_m: list[list[float]] | None = field(
         default_factory=lambda: [[-0.06, 0.0], [0.06, 0.0], [0.06, 0.04], [-0.06, 0.04]]
     )
+    # A raster (back-and-forth passes) over a rectangle instead of waypoints.
+    raster: RasterConfig | None = None
     # Trapezoidal profile with continuous acceleration (Khalil & Dombre 2004):
     # maximum speed [m/s], acceleration [m/s^2] and jerk [m/s^3].
     v_max_m_per_s: float = 0.015
@@ -292,6 +337,37 @@ class TaskConfig:
     start_distance_m: float = 0.08
     # Pause between touch-down and the start of the grinding path [s].
     dwell_s: float = 1.5
+
+
+def RasterWaypoints(raster: RasterConfig) -> list[list[float]]:
+    """The raster's corners, in path order: each pass's start and end, (x, y) in P [m].
+
+    See :class:`RasterConfig`; the step-over moves are the segments between
+    one pass's end and the next one's start.
+    """
+    along, across = (0, 1) if raster.direction == "x" else (1, 0)
+    length, width = float(raster.size_m[along]), float(raster.size_m[across])
+    s = float(raster.step_over_m)
+    passes = 1 if width <= 0.0 else int(math.ceil(width / s - 1e-9)) + 1
+    points = []
+    for k in range(passes):
+        ends = (0.0, length) if k % 2 == 0 else (length, 0.0)
+        for a in ends:
+            p = [0.0, 0.0]
+            p[along], p[across] = raster.origin_m[along] + a, raster.origin_m[across] + k * s
+            points.append(p)
+    return points
+
+
+def PathWaypoints(task: TaskConfig) -> list[list[float]]:
+    """The grinding path's waypoints, (x, y) in P [m]: ``task.waypoints_m``, or the raster's.
+
+    The one way to read the path: a scenario has exactly one of the two
+    (validated).
+    """
+    if task.raster is not None:
+        return RasterWaypoints(task.raster)
+    return [list(map(float, p)) for p in task.waypoints_m or []]
 
 
 @dataclass
@@ -497,6 +573,47 @@ class SafetyConfig:
 
 
 @dataclass
+class RemovalConfig:
+    """The material-removal map: the depth ground off the wall (``grinding.cell.removal``)."""
+
+    # Whether the simulated cell keeps the map (off: no map, fig12 nor removal
+    # metrics; the cost benchmark's baseline).
+    enabled: bool = True
+    # The map's square cells [m], on a grid fixed in the real wall's face
+    # (RealWallPose) over the path's waypoints plus the disc's radius plus
+    # margin_m on every side.
+    cell_size_m: float = 0.001
+    margin_m: float = 0.01
+    # The map's update period [s] (a multiple of plant.time_step): each
+    # update adds the contact's removal rate x the period. The disc travels
+    # task.v_max_m_per_s x this per update, which must stay within half a
+    # cell (the error this leaves: grinding.cell.removal). Omitted (null):
+    # RemovalUpdatePeriod, the longest that does, at most 0.05 s.
+    update_period_s: float | None = None
+
+
+# The longest update of the removal map that RemovalUpdatePeriod derives [s]:
+# the force changes over the touch-down's ramp and the force loop's settling
+# (about 1 s), sampled at 20 Hz or faster.
+MAX_REMOVAL_PERIOD_S = 0.05
+
+
+def RemovalUpdatePeriod(s: "Scenario") -> float:
+    """The removal map's update period [s]: ``removal.update_period_s``, or derived.
+
+    Derived (the field omitted): the most whole plant steps over which the
+    disc, at ``task.v_max_m_per_s``, travels at most half a cell
+    (``removal.cell_size_m``), and at most MAX_REMOVAL_PERIOD_S; at least one
+    step. The Paper scenario's 15 mm/s and 1 mm cells give 32 ms.
+    """
+    if s.removal.update_period_s is not None:
+        return float(s.removal.update_period_s)
+    dt = s.plant.time_step
+    longest = min(0.5 * s.removal.cell_size_m / s.task.v_max_m_per_s, MAX_REMOVAL_PERIOD_S)
+    return max(1, math.floor(longest / dt + 1e-9)) * dt
+
+
+@dataclass
 class Scenario:
     """One grinding run: the cell, the sensors, the task and the controller."""
 
@@ -514,6 +631,7 @@ class Scenario:
     baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    removal: RemovalConfig = field(default_factory=RemovalConfig)
     # The plant's time step [s] and contact solver (Drake's own config). One
     # step per 2 ms control period: the F/T sensor still samples at its own
     # rate, the contact's force is the same as at 1 ms (the closed-loop tests

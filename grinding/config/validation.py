@@ -10,7 +10,13 @@ import math
 
 import numpy as np
 
-from grinding.config.scenario import FilteredSensorNoise, Scenario, ScenarioError
+from grinding.config.scenario import (
+    FilteredSensorNoise,
+    PathWaypoints,
+    RasterWaypoints,
+    Scenario,
+    ScenarioError,
+)
 
 
 def _require(ok: bool, field_name: str, message: str) -> None:
@@ -167,14 +173,20 @@ def ValidateScenario(s: Scenario) -> None:
         0 <= k.initial_force_N <= k.force_N, "task.initial_force_N",
         f"must be in [0, task.force_N], got {k.initial_force_N}",
     )
-    _require(len(k.waypoints_m) >= 1, "task.waypoints_m", "needs at least one waypoint")
-    for i, p in enumerate(k.waypoints_m):
-        _finite_list(p, 2, f"task.waypoints_m[{i}]")
-        r = t.disc_diameter_m / 2
-        _require(
-            bool(np.all(np.abs(p) + r <= half)), f"task.waypoints_m[{i}]",
-            f"{p} puts the disc off the wall face (half size {half.tolist()} m)",
-        )
+    r = t.disc_diameter_m / 2
+    _require((k.waypoints_m is None) != (k.raster is None), "task.raster" if k.raster is not None
+             else "task.waypoints_m", "give exactly one of task.waypoints_m and task.raster "
+             "(a scenario deriving from one with waypoints sets task.waypoints_m: null)")
+    if k.raster is None:
+        _require(len(k.waypoints_m) >= 1, "task.waypoints_m", "needs at least one waypoint")
+        for i, p in enumerate(k.waypoints_m):
+            _finite_list(p, 2, f"task.waypoints_m[{i}]")
+            _require(
+                bool(np.all(np.abs(p) + r <= half)), f"task.waypoints_m[{i}]",
+                f"{p} puts the disc off the wall face (half size {half.tolist()} m)",
+            )
+    else:
+        _validate_raster(k.raster, r, half)
     for name in ("v_max_m_per_s", "a_max_m_per_s2", "j_max_m_per_s3", "approach_speed_m_per_s"):
         _positive(getattr(k, name), f"task.{name}")
     _non_negative(k.approach_overtravel_m, "task.approach_overtravel_m")
@@ -229,9 +241,56 @@ def ValidateScenario(s: Scenario) -> None:
         f"the control period {control_period} s must be a multiple of it",
     )
     _non_negative(s.settle_time_s, "settle_time_s")
+    _validate_removal(s)
     _validate_baselines(s)
     _validate_hardware(s)
     _validate_safety(s)
+
+
+def _validate_raster(raster, radius: float, half: np.ndarray) -> None:
+    """Checks ``task.raster``: its numbers, and every corner with the disc on the wall face."""
+    _finite_list(raster.origin_m, 2, "task.raster.origin_m")
+    _finite_list(raster.size_m, 2, "task.raster.size_m")
+    _require(raster.direction in ("x", "y"), "task.raster.direction",
+             f"must be 'x' or 'y', got '{raster.direction}'")
+    along, across = (0, 1) if raster.direction == "x" else (1, 0)
+    _require(raster.size_m[along] > 0, f"task.raster.size_m[{along}]",
+             f"the passes' length must be > 0, got {raster.size_m[along]}")
+    _non_negative(raster.size_m[across], f"task.raster.size_m[{across}]")
+    _positive(raster.step_over_m, "task.raster.step_over_m")
+    _require(raster.size_m[across] / raster.step_over_m <= 1000, "task.raster.step_over_m",
+             f"{raster.step_over_m} m makes more than 1000 passes over "
+             f"{raster.size_m[across]} m")
+    for i, p in enumerate(RasterWaypoints(raster)):
+        _require(bool(np.all(np.abs(p) + radius <= half)), "task.raster",
+                 f"corner {i} of the raster, ({p[0]:.4g}, {p[1]:.4g}), puts the disc off the "
+                 f"wall face (half size {half.tolist()} m)")
+
+
+def _validate_removal(s: Scenario) -> None:
+    """Checks the removal map's grid and update period against the plant and the path speed."""
+    m = s.removal
+    _positive(s.wall.specific_grinding_energy_J_per_mm3, "wall.specific_grinding_energy_J_per_mm3")
+    _positive(m.cell_size_m, "removal.cell_size_m")
+    _non_negative(m.margin_m, "removal.margin_m")
+    if m.update_period_s is not None:
+        _positive(m.update_period_s, "removal.update_period_s")
+        steps = m.update_period_s / s.plant.time_step
+        _require(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1,
+                 "removal.update_period_s", f"must be a multiple of plant.time_step "
+                 f"({s.plant.time_step} s), got {m.update_period_s}")
+        travel = s.task.v_max_m_per_s * m.update_period_s
+        _require(travel <= 0.5 * m.cell_size_m * (1 + 1e-9), "removal.update_period_s",
+                 f"the disc travels {travel * 1000:.3g} mm per update at task.v_max_m_per_s, "
+                 f"more than half a cell (removal.cell_size_m {m.cell_size_m * 1000:g} mm); "
+                 "update more often, use larger cells, or omit it to derive it")
+    if m.enabled:
+        waypoints = np.asarray(PathWaypoints(s.task), float)
+        extent = np.ptp(waypoints, axis=0) + s.tool.disc_diameter_m + 2 * m.margin_m
+        cells = float(np.prod(np.ceil(extent / m.cell_size_m) + 1))
+        _require(cells <= 4e6, "removal.cell_size_m",
+                 f"{m.cell_size_m} m cells make a map of {cells:.3g} cells over the path "
+                 "(at most 4 million)")
 
 
 def _validate_baselines(s: Scenario) -> None:

@@ -33,7 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from grinding.config import Scenario, ScenarioError
+from grinding.config import PathWaypoints, Scenario, ScenarioError
 from grinding.model.cell_model import MakeArmModel, WallFacePose, WristToDiscFace
 from grinding.model.kinematics import StartPose
 
@@ -459,7 +459,7 @@ def MakePath(scenario: Scenario) -> PathTrajectory:
     plant.SetPositions(context, StartPose(scenario))
     p0 = plant.CalcRelativeTransform(context, plant.world_frame(), h.wrist_frame).translation()
     targets = [X_WP.multiply([x, y, -task.approach_overtravel_m]) + L * n_W
-               for x, y in task.waypoints_m]
+               for x, y in PathWaypoints(task)]
     D0 = float((X_WP.inverse().multiply(p0 - L * n_W))[2])
     if D0 <= scenario.transition.D_final_m:
         raise ScenarioError(

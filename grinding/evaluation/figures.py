@@ -37,6 +37,21 @@ Optional keys (:data:`OPTIONAL_LOG_KEYS`):
 - ``zmp_ft_T`` (N, 2): the zero-moment point from the F/T wrench, as the
   paper computes it, in T [m].
 
+Removal map keys (:data:`REMOVAL_LOG_KEYS`, grinding.evaluation.removal_map;
+every run's log has them unless ``removal.enabled`` is false): with them,
+:func:`MakeFigures` also writes :data:`REMOVAL_FIGURE`, Fig. 12 (ours): the
+depth ground off the wall, the disc centre's path over it and the intended
+region outlined.
+
+- ``removal_depth_m`` (rows, columns): the depth of each cell [m].
+- ``removal_region`` (rows, columns): the intended region's cells (bool).
+- ``removal_origin_m`` (2,), ``removal_cell_m`` (): the grid's corner in the
+  real wall's face frame G [m] and its cells' side [m].
+- ``X_WG`` (4, 4): G's pose in W (the real wall's face, RealWallPose).
+- ``removal_outside_m3`` (): the volume removed outside the grid [m^3].
+- ``removal_estimated`` (): whether the map is estimated from the F/T
+  wrench and the commanded path (a measured log) rather than simulated.
+
 Positions, velocities and their errors are plotted in the wall frame P:
 x (along wall), y (up the wall), z (wall normal). NaN samples are left out
 (gaps in lines); a run without contact gives an empty ZMP plot.
@@ -65,7 +80,10 @@ __all__ = [
     "FORCE_ERROR_BOUND_N",
     "LOG_KEYS",
     "OPTIONAL_LOG_KEYS",
+    "REMOVAL_FIGURE",
+    "REMOVAL_LOG_KEYS",
     "MakeFigures",
+    "RemovalFigure",
 ]
 
 LOG_KEYS: tuple[str, ...] = (
@@ -107,6 +125,14 @@ FIGURE_FILES: tuple[str, ...] = (
 )
 """File names written by :func:`MakeFigures`, in the order returned."""
 
+REMOVAL_FIGURE = "fig12_removal.png"
+"""Fig. 12 (ours), written when the log has a removal map."""
+
+REMOVAL_LOG_KEYS: tuple[str, ...] = ("removal_depth_m", "removal_region", "removal_origin_m",
+                                     "removal_cell_m", "X_WG", "removal_outside_m3",
+                                     "removal_estimated")
+"""Names of a removal map's log entries (grinding.evaluation.removal_map.RemovalLog)."""
+
 EVENT_KEYS: tuple[tuple[str, str, str], ...] = (
     ("first_contact_time_s", "first contact", "tab:purple"),
     ("impact_time_s", "impact", "tab:red"),
@@ -141,7 +167,9 @@ def MakeFigures(
 
     Returns:
         The paths of the written files, in the order of :data:`FIGURE_FILES`
-        (``fig03_position.png`` ... ``fig11_zmp.png``).
+        (``fig03_position.png`` ... ``fig11_zmp.png``), then
+        :data:`REMOVAL_FIGURE` if the log has a removal map
+        (:data:`REMOVAL_LOG_KEYS`).
 
     Raises:
         KeyError: If a required log key is missing; the exception's argument
@@ -179,7 +207,72 @@ def MakeFigures(
         fig.savefig(path, dpi=_DPI)
         fig.clear()  # Releases the artists; the figure has no pyplot manager.
         paths.append(path)
+    if all(key in log for key in REMOVAL_LOG_KEYS):
+        paths.append(RemovalFigure(log, metrics, out_dir / REMOVAL_FIGURE))
     return paths
+
+
+def RemovalFigure(log: Mapping[str, np.ndarray], metrics: Mapping[str, float],
+                  path: pathlib.Path) -> pathlib.Path:
+    """Writes Fig. 12: the removal map [um], the disc centre's path, the intended region.
+
+    Coordinates are those of the real wall's face frame G [mm]; the path is
+    the log's ``p`` (the disc face centre) projected on it. The title gives
+    the removal metrics (grinding.evaluation.removal_map.RemovalMetrics)
+    found in ``metrics``.
+    """
+    depth = 1e6 * np.asarray(log["removal_depth_m"], float)
+    region = np.asarray(log["removal_region"], bool)
+    origin = 1e3 * np.asarray(log["removal_origin_m"], float).reshape(2)
+    cell = 1e3 * float(log["removal_cell_m"])
+    rows, columns = depth.shape
+    extent = (origin[0], origin[0] + columns * cell, origin[1], origin[1] + rows * cell)
+    fig = Figure(figsize=(8.0, 6.0), dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    image = ax.imshow(depth, origin="lower", extent=extent, cmap="magma", interpolation="nearest",
+                      vmin=0.0, vmax=max(float(np.max(depth)), 1e-9))
+    fig.colorbar(image, ax=ax, label="depth ground off [um]", shrink=0.85)
+    if region.any():
+        x = origin[0] + cell * (np.arange(columns) + 0.5)
+        y = origin[1] + cell * (np.arange(rows) + 0.5)
+        ax.contour(x, y, region.astype(float), levels=[0.5], colors="tab:cyan",
+                   linewidths=1.2, linestyles="--")
+        ax.plot([], [], color="tab:cyan", linestyle="--", label="intended region")
+    X_WG = np.asarray(log["X_WG"], float)
+    p = np.asarray(log["p"], float)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if p.size:
+        xy = 1e3 * ((p - X_WG[:3, 3]) @ X_WG[:3, :3])[:, :2]
+        near = np.abs(((p - X_WG[:3, 3]) @ X_WG[:3, :3])[:, 2]) < 0.01  # on the wall
+        xy = np.where(near[:, None], xy, np.nan)
+        ax.plot(xy[:, 0], xy[:, 1], color="tab:green", linewidth=1.0,
+                label="disc centre's path (within 10 mm of the wall)")
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x along the wall [mm]")
+    ax.set_ylabel("y up the wall [mm]")
+    ax.legend(loc="upper right", fontsize="x-small", framealpha=0.7)
+
+    def value(key: str, scale: float = 1.0, digits: int = 1) -> str:
+        try:
+            x = float(metrics.get(key, math.nan))
+        except (TypeError, ValueError):
+            x = math.nan
+        return f"{scale * x:.{digits}f}" if math.isfinite(x) else "-"
+
+    how = ("estimated from the F/T wrench and the commanded path"
+           if bool(np.asarray(log["removal_estimated"])) else "simulated pressure field")
+    ax.set_title(
+        f"Fig. 12: Material removed from the wall ({how})\n"
+        f"volume {value('removed_volume_mm3')} mm$^3$, energy {value('grinding_energy_J', 1e-3, 2)}"
+        f" kJ; in the region: mean depth {value('removal_depth_mean_um')} um, "
+        f"uniformity (std/mean) {value('removal_uniformity', digits=2)}, "
+        f"coverage {value('removal_coverage_fraction', 100.0)} %", fontsize="small")
+    fig.savefig(path, dpi=_DPI)
+    fig.clear()
+    return pathlib.Path(path)
 
 
 # ----------------------------------------------------------------------------

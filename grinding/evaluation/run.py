@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from grinding.config import Scenario, WriteScenario
+from grinding.config import PathWaypoints, Scenario, WriteScenario
 from grinding.control.safety import Mode
 from grinding.diagrams.closed_loop import BuildClosedLoop, UnpackLog
 from grinding.diagrams.controller_parts import SeedController
@@ -37,6 +37,7 @@ from grinding.evaluation.metrics import (
     SafetyMetrics,
     WriteStrictJson,
 )
+from grinding.evaluation.removal_map import RemovalLog, RemovalMetrics
 from grinding.model.cell_model import (
     DiscWallDistance,
     MakeArmModel,
@@ -74,7 +75,10 @@ def MakeLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenario) -> di
     D_wall are taken on the real wall (``RealWallPose``). ``zmp_T`` is the
     centre of pressure of the contact wrench (``CentreOfPressure``),
     ``zmp_ft_T`` the zero-moment point from the F/T wrench (``FtZeroMomentPoint``),
-    both in the tool frame T.
+    both in the tool frame T. ``process_power_W`` is the drag's power; with
+    ``raw["removal_depth_m"]`` (the cell's map at the run's end,
+    :func:`StationRemoval`) the log holds the removal map
+    (grinding.evaluation.removal_map.REMOVAL_LOG_KEYS).
     """
     X_WP = WallFacePose(scenario.wall)
     R_WP = X_WP.rotation().matrix()
@@ -96,7 +100,10 @@ def MakeLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenario) -> di
     zmp_ft = FtZeroMomentPoint(raw["ft_wrench_S"], ToolOrientations(
         scenario, raw["joint_position_measured"]), inertia.get_mass(), inertia.get_com(),
         tool.tool_length_m)
+    removal = ({} if "removal_depth_m" not in raw else RemovalLog(
+        scenario, raw["removal_depth_m"], raw.get("removal_outside_m3", 0.0), estimated=False))
     return {
+        **removal, "process_power_W": raw.get("true_process_power_W", np.full(t.size, np.nan)),
         "t": t, "r_d": r_d, "r_d_dot": raw["r_d_dot"], "p": p, "v": raw["v_disc_W"],
         "R_WP": R_WP, "p_WP": X_WP.translation().copy(),
         "F_d": raw["F_d"], "F_filtered": raw["F_filtered"], "F_raw": raw["F_normal"],
@@ -214,6 +221,7 @@ def RunScenario(
     sim_time = context.get_time()
     data = loop.logger.FindLog(context)
     raw = UnpackLog(data.data(), loop.logged)
+    raw.update(StationRemoval(loop.station, loop.station.GetMyContextFromRoot(context)))
     try:
         log = MakeLog(raw, data.sample_times(), scenario)
         metrics = RunMetrics(log, scenario, loop.path, sim_time, wall, failure)
@@ -237,6 +245,20 @@ def RunScenario(
         raise interrupted
     return metrics, log
 
+def StationRemoval(station, station_context) -> dict[str, np.ndarray]:
+    """The simulated cell's removal map now: ``removal_depth_m`` and ``removal_outside_m3``.
+
+    Empty if the station keeps no map (``removal.enabled`` false, or the
+    LCM interface).
+    """
+    if not station.HasSubsystemNamed("material_removal"):
+        return {}
+    removal = station.GetSubsystemByName("material_removal")
+    context = station.GetSubsystemContext(removal, station_context)
+    return {"removal_depth_m": removal.DepthMap(context),
+            "removal_outside_m3": np.array(removal.OutsideVolume(context))}
+
+
 def MakeSafetyLog(raw: dict, t: np.ndarray) -> dict:
     """The log entries SafetyMetrics reads, from the logged signals."""
     return {"t": t, "safety_status": raw.get("safety_status", np.zeros((t.size, 6))),
@@ -252,6 +274,7 @@ def RunMetrics(log: dict, scenario: Scenario, path, sim_time: float, wall: float
                              path.duration, scenario.transition.D_initial_m)
     finite = all(np.all(np.isfinite(log[k])) for k in ("q", "F_cmd", "p"))
     metrics.update(SafetyMetrics(log))
+    metrics.update(RemovalMetrics(log))
     force = scenario.task.force_N
     metrics["touchdown_peak_over_target"] = metrics["touchdown_peak_N"] / force
     metrics["contact_force_max_over_target"] = metrics["contact_force_max_N"] / force
@@ -284,7 +307,7 @@ def IncompleteReason(metrics: dict, scenario: Scenario, path, sim_time: float,
         if not math.isfinite(metrics["impact_time_s"]):
             return "no contact: t_impact never latched (the disc did not reach the wall)"
         stroke = (" (task.waypoints_m has a single waypoint: no stroke)"
-                  if len(scenario.task.waypoints_m) == 1 else "")
+                  if len(PathWaypoints(scenario.task)) == 1 else "")
         return (f"no grinding to measure: the path ends at {metrics['grinding_end_s']:.3f} s, "
                 "before the force ramp has ended (t_impact "
                 f"{metrics['impact_time_s']:.3f} s + task.ramp_time_s "

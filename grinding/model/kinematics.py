@@ -19,7 +19,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from grinding.config import Scenario, ScenarioError
+from grinding.config import PathWaypoints, Scenario, ScenarioError
 from grinding.model.cell_model import (
     POSITIONING_JOINTS,
     DesiredToolOrientation,
@@ -100,8 +100,15 @@ def SolveToolOnWall(
 
 def _StartPoseKey(scenario: Scenario) -> str:
     """What the start pose depends on, as text (the cache's key)."""
-    return repr((scenario.robot, scenario.tool, scenario.wall, scenario.task.waypoints_m[0],
+    return repr((scenario.robot, scenario.tool, scenario.wall, PathWaypoints(scenario.task)[0],
                  scenario.task.start_distance_m))
+
+
+def PathField(scenario: Scenario, first: bool = False) -> str:
+    """The scenario field that gives the path (its first point if ``first``), for messages."""
+    if scenario.task.raster is not None:
+        return "task.raster.origin_m" if first else "task.raster"
+    return "task.waypoints_m[0]" if first else "task.waypoints_m"
 
 
 # Solved start poses by _StartPoseKey: a memo of a pure function of the scenario.
@@ -111,16 +118,17 @@ _SOLVED: dict[str, np.ndarray] = {}
 def _SolvedStartPose(scenario: Scenario) -> np.ndarray:
     key = _StartPoseKey(scenario)
     if key not in _SOLVED:
-        x, y = scenario.task.waypoints_m[0]
+        x, y = PathWaypoints(scenario.task)[0]
+        first = PathField(scenario, first=True)
         q = SolveToolOnWall(scenario, [x, y, scenario.task.start_distance_m])
         if q is None and SolveToolOnWall(scenario, [x, y, 0.0]) is None:
             raise ScenarioError(
-                f"scenario field 'task.waypoints_m[0]': ({x}, {y}) on the wall is out of the "
+                f"scenario field '{first}': ({x}, {y}) on the wall is out of the "
                 "arm's reach with the disc facing the wall")
         if q is None:
             raise ScenarioError(
                 f"scenario field 'task.start_distance_m': no start pose puts the disc "
-                f"{scenario.task.start_distance_m} m in front of task.waypoints_m[0] "
+                f"{scenario.task.start_distance_m} m in front of {first} "
                 f"({x}, {y}) facing the wall within the joint limits; move the path or give "
                 "robot.initial_q_deg")
         if len(_SOLVED) > 64:
@@ -262,14 +270,16 @@ def CheckPathReachable(scenario: Scenario) -> None:
     plant.SetPositions(context, q)
     p0_W = plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
     start_P = X_WP.inverse().multiply(p0_W)
-    waypoints = [np.array([x, y, 0.0]) for x, y in task.waypoints_m]
+    # A raster is checked as the waypoints it expands into (its corners).
+    waypoints = [np.array([x, y, 0.0]) for x, y in PathWaypoints(task)]
+    path_field = PathField(scenario)
     legs = [("the approach from the start pose to waypoint 0", "robot.initial_q_deg"
              if scenario.robot.initial_q_deg is not None else "task.start_distance_m",
              start_P, waypoints[0], task.approach_speed_m_per_s, False)]
-    legs += [(f"between waypoints {i} and {i + 1}", "task.waypoints_m", waypoints[i],
+    legs += [(f"between waypoints {i} and {i + 1}", path_field, waypoints[i],
               waypoints[i + 1], task.v_max_m_per_s, True) for i in range(len(waypoints) - 1)]
     if len(waypoints) == 1:
-        legs.append(("at waypoint 0", "task.waypoints_m", waypoints[0], waypoints[0],
+        legs.append(("at waypoint 0", path_field, waypoints[0], waypoints[0],
                      task.v_max_m_per_s, True))
     for what, field_name, a, b, speed, on_wall in legs:
         points = _Samples(a, b, PATH_STEP_M) if np.linalg.norm(b - a) > 0 else [b]
@@ -278,7 +288,7 @@ def CheckPathReachable(scenario: Scenario) -> None:
             where = f"{what}, at ({p_P[0]:.3f}, {p_P[1]:.3f}) on the wall"
             q_next = SolveToolOnWall(scenario, p_P, q, (plant, handles))
             if q_next is None:
-                field = "task.waypoints_m" if on_wall else field_name
+                field = path_field if on_wall else field_name
                 raise ScenarioError(
                     f"scenario field '{field}': {where} is out of the arm's reach with the disc "
                     "facing the wall")
