@@ -30,3 +30,5 @@ bounds:
   completed: {equals: true}
   force_error_rms_N: {max: 2.0}
   path_error_max_mm: {max: 5.0}
+  removal_coverage_fraction: {min: 0.95}
+  removal_uniformity: {max: 0.35}

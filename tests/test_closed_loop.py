@@ -100,7 +100,7 @@ def test_main_job_writes_its_outputs(tmp_path):
                 "realtime_factor", "completed"):
         assert key in metrics
     assert metrics["completed"] is False
-    names = [f"fig{n:02d}_" for n in range(3, 12)]
+    names = [f"fig{n:02d}_" for n in range(3, 13)]  # Figs. 3-11 and the removal map
     files = sorted(p.name for p in out.glob("fig*.png"))
     assert [f[:6] for f in files] == names
     assert (out / "replay.html").stat().st_size > 10_000
@@ -144,7 +144,7 @@ def test_the_paper_as_printed_runs_to_its_end_and_writes_its_outputs(tmp_path, c
     metrics = json.loads((out / "metrics.json").read_text())
     assert code == (0 if metrics["completed"] else 1)
     assert metrics["sim_time_s"] >= metrics["grinding_end_s"]
-    assert (out / "log.npz").is_file() and len(list(out.glob("fig*.png"))) == 9
+    assert (out / "log.npz").is_file() and len(list(out.glob("fig*.png"))) == 10
     with capsys.disabled():
         print("\nPaperAsPrinted on Short's path: " + ", ".join(
             f"{k} {metrics[k]:.2f}" for k in (

@@ -319,7 +319,7 @@ def test_grinding_faults_quick_row_survives_a_nan_and_writes_its_table(tmp_path)
     assert metrics["faults"] == [ParseFault(f"measurement_nan:start_s={FAULT_AT}").Describe()]
     log = np.load(out / "log.npz")
     assert log["t"][-1] == pytest.approx(FAULT_AT + 0.5, abs=0.26)
-    assert len(list(out.glob("fig*.png"))) == 9
+    assert len(list(out.glob("fig*.png"))) == 10  # Figs. 3-12
     table = report.read_text()
     assert "| `measurement_nan` |" in table and "non_finite -> hold" in table
     rows = json.loads(report.with_suffix(".json").read_text())["rows"]

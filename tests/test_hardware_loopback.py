@@ -75,7 +75,28 @@ def test_replay_reproduces_the_commands_and_the_figures(runs, tmp_path):
     # The controller's own signals are the run's; the figures are regenerated.
     assert m["force_error_max_N"] == pytest.approx(loopback["force_error_max_N"], abs=1e-9)
     assert m["ground_truth"] is False
-    assert len(list(replay_out.glob("fig*.png"))) == 9
+    assert len(list(replay_out.glob("fig*.png"))) == 10  # Figs. 3-12
+
+
+def test_replay_estimates_the_removal_map_of_the_run(runs, tmp_path):
+    # No pressure field on hardware: the map from the measured force, the F/T
+    # wrench's centre of pressure and the commanded path, against the
+    # simulated cell's own (the loopback's KRC).
+    _, _, loopback, _, out = runs
+    replay_out = tmp_path / "replay"
+    assert replay_main([str(out / "lcm.log"), "--out", str(replay_out), "--no-figures"]) == 0
+    m = json.loads((replay_out / "metrics.json").read_text())
+    assert m["removal_estimated"] is True and loopback["removal_estimated"] is False
+    truth, estimate = np.load(out / "log.npz"), np.load(replay_out / "log.npz")
+    region = truth["removal_region"]
+    assert np.array_equal(region, estimate["removal_region"])
+    a, b = truth["removal_depth_m"][region], estimate["removal_depth_m"][region]
+    assert np.corrcoef(a, b)[0, 1] > 0.9
+    for key in ("removed_volume_mm3", "grinding_energy_J", "removal_depth_mean_um"):
+        assert m[key] == pytest.approx(loopback[key], rel=0.1), key
+    # The estimate keeps its own energy balance.
+    e_c = runs[0].wall.specific_grinding_energy_J_per_mm3
+    assert m["removed_volume_mm3"] * e_c == pytest.approx(m["grinding_energy_J"], rel=0.01)
 
 
 def test_replay_through_another_controller_says_the_commands_differ(runs, tmp_path):
@@ -105,7 +126,7 @@ def test_cli_hardware_loopback_writes_the_same_files(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["hardware_loopback"] and metrics["sim_time_s"] == pytest.approx(0.3)
     assert math.isfinite(metrics["controller_tick_p99_s"])
-    assert len(list(out.glob("fig*.png"))) == 9
+    assert len(list(out.glob("fig*.png"))) == 10  # Figs. 3-12
     for name in ("log.npz", "lcm.log", "scenario.yaml", "replay.html"):
         assert (out / name).is_file(), name
     # The run's own scenario and controller, for grinding-replay and --scenario.

@@ -101,3 +101,28 @@ def test_the_report_lists_each_points_verdict_against_the_bounds():
     assert lines[0].endswith("| meets the bounds |")
     assert "misses: force_error_max_N = 7.5 > 5" in lines[1]
     assert "refused at load" in lines[2] and "task.force_N" in lines[2]
+
+
+def test_a_results_csv_reads_back_typed_and_reports_the_same(tmp_path):
+    from grinding.evaluation.sweep import ReadResultsCsv, ReportMarkdown, WriteResultsCsv
+
+    rows = [{"point": "point-000", "task.force_N": 60, "exit_code": 0, "completed": True,
+             "force_error_max_N": 1.25, "removal_uniformity": 0.2, "error": None},
+            {"point": "point-001", "task.force_N": 80, "exit_code": 1, "completed": False,
+             "force_error_max_N": 7.5, "removal_uniformity": 0.6, "error": None}]
+    WriteResultsCsv(tmp_path / "results.csv", rows)
+    again = ReadResultsCsv(tmp_path / "results.csv")
+    assert again == rows
+    spec = SweepSpec(grid={"task.force_N": [60, 80]}, bounds={"completed": {"equals": True}},
+                     columns=["removal_uniformity"])
+    text = ReportMarkdown(spec, again, "grinding-sweep spec.yaml", spec.columns)
+    assert "| point | task.force_N | completed | removal_uniformity | verdict |" in text
+    assert ReportMarkdown(spec, again, "x", spec.columns) == ReportMarkdown(
+        spec, rows, "x", spec.columns)
+
+
+def test_a_spec_with_bad_columns_is_refused(tmp_path):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(SHORT + "grid: {task.force_N: [60]}\ncolumns: removal_uniformity\n")
+    with pytest.raises(ScenarioError, match="'columns'"):
+        LoadSweepSpec(spec)

@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     report = args.report or args.out / "results.md"
     report.parent.mkdir(parents=True, exist_ok=True)
     command = "grinding-sweep " + " ".join(argv if argv is not None else sys.argv[1:])
-    report.write_text(ReportMarkdown(spec, rows, command))
+    report.write_text(ReportMarkdown(spec, rows, command, spec.columns))
     failed = [r for r in rows if r.get("exit_code") not in (0, 1, 2)]
     print(f"wrote {args.out}/results.csv and {report} ({len(rows)} rows, "
           f"{len(failed)} failed to run)")

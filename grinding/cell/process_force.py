@@ -160,7 +160,7 @@ def SurfaceElements(surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class ContactElements:
-    """The disc's contact elements at one plant step, as GrindingProcess drives the process with them.
+    """The disc's contact elements at one plant step, from which GrindingProcess sums its drag.
 
     What a model of the process's effect on the wall needs (the material
     removal, grinding.cell.removal), so that the contact surface is taken

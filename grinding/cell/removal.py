@@ -22,7 +22,8 @@ Grid. The depth h [m] accumulates on square cells (``removal.cell_size_m``)
 fixed in the real wall's face frame G (``RealWallPose``: the wall as the
 cell builds it, which the controller may not know): over the bounding box
 of the path's waypoints, widened by the disc's radius and
-``removal.margin_m`` on every side (:func:`RemovalGridFor`). Cell (i, j)
+``removal.margin_m`` on every side, the cells' edges on multiples of the
+cell size (:func:`RemovalGridFor`). Cell (i, j)
 (row i along Gy, column j along Gx) is centred at
 origin + ((j + 1/2) h, (i + 1/2) h).
 
@@ -105,12 +106,13 @@ class RemovalGrid:
     def ToWall(self, p_W: np.ndarray) -> np.ndarray:
         """Points in W (k, 3) as (x, y) in G (k, 2) (projected on the face)."""
         R, p = self.X_WG[:3, :3], self.X_WG[:3, 3]
-        return ((np.atleast_2d(np.asarray(p_W, float)) - p) @ R)[:, :2]
+        # einsum, not @: numpy's BLAS may start threads, which stall on a busy machine.
+        return np.einsum("ij,jk->ik", np.atleast_2d(np.asarray(p_W, float)) - p, R[:, :2])
 
     def ToWorld(self, xy_G: np.ndarray) -> np.ndarray:
         """Points (x, y) on the face, in G (k, 2), as points in W (k, 3)."""
         xy = np.atleast_2d(np.asarray(xy_G, float))
-        return self.X_WG[:3, 3] + xy @ self.X_WG[:3, :2].T
+        return self.X_WG[:3, 3] + np.einsum("ij,kj->ik", xy, self.X_WG[:3, :2])
 
     def CellIndex(self, xy_G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(flat indices (k,), inside (k,)): the cells the points (k, 2) lie in; -1 outside."""
@@ -147,7 +149,10 @@ def RemovalGridFor(scenario: Scenario) -> RemovalGrid:
     xy = ((p_W - X_WG.translation()) @ X_WG.rotation().matrix())[:, :2]
     h = scenario.removal.cell_size_m
     pad = scenario.tool.disc_diameter_m / 2 + scenario.removal.margin_m
-    low, high = xy.min(axis=0) - pad, xy.max(axis=0) + pad
+    # The cells' edges on multiples of h: a path given in round numbers has
+    # its lines between cell centres, not on them.
+    low = np.floor((xy.min(axis=0) - pad) / h + 1e-9) * h
+    high = xy.max(axis=0) + pad
     columns, rows = (int(n) for n in np.ceil((high - low) / h - 1e-9))
     return RemovalGrid(X_WG.GetAsMatrix4(), low, h, (max(rows, 1), max(columns, 1)))
 

@@ -267,7 +267,7 @@ def RemovalFigure(log: Mapping[str, np.ndarray], metrics: Mapping[str, float],
     ax.set_title(
         f"Fig. 12: Material removed from the wall ({how})\n"
         f"volume {value('removed_volume_mm3')} mm$^3$, energy {value('grinding_energy_J', 1e-3, 2)}"
-        f" kJ; in the region: mean depth {value('removal_depth_mean_um')} um, "
+        f" kJ\nin the intended region: mean depth {value('removal_depth_mean_um')} um, "
         f"uniformity (std/mean) {value('removal_uniformity', digits=2)}, "
         f"coverage {value('removal_coverage_fraction', 100.0)} %", fontsize="small")
     fig.savefig(path, dpi=_DPI)

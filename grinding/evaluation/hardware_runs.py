@@ -24,7 +24,8 @@ from grinding.diagrams.hardware_loopback import HardwareLoopback
 from grinding.diagrams.lcm_loop import LcmControllerLoop
 from grinding.diagrams.meshcat_view import LocalMeshcat, SaveReplay, StartReplayRecording
 from grinding.evaluation.metrics import P50P99, WriteStrictJson
-from grinding.evaluation.run import MakeLog, RunMetrics, WriteRunOutputs
+from grinding.evaluation.removal_map import EstimatedRemovalMap, RemovalLog
+from grinding.evaluation.run import MakeLog, RunMetrics, StationRemoval, WriteRunOutputs
 from grinding.hardware.lcm_log import ReadLcmLog, StartRunRecording
 from grinding.model.cell_model import WallFacePose
 
@@ -65,7 +66,10 @@ def MakeMeasuredLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenari
     force is the measured normal force F_normal along the wall normal; the
     contact's wrench, the process force and hence the true centre of pressure
     are unknown (NaN). The zero-moment point from the F/T wrench (``zmp_ft_T``,
-    as the paper computes it) is there.
+    as the paper computes it) is there. The removal map (and the drag's
+    power) are estimated from the measured normal force, that point and the
+    commanded path (grinding.evaluation.removal_map.EstimatedRemovalMap;
+    ``removal_estimated`` true), unless ``removal.enabled`` is false.
     """
     n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
     nan3 = np.full((t.size, 3), np.nan)
@@ -75,7 +79,12 @@ def MakeMeasuredLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenari
     for key in ("true_contact_moment_W", "true_contact_centroid_W", "true_process_force_W",
                 "true_process_torque_W", "true_tool_axis_W", "true_tool_x_W"):
         full[key] = nan3
-    return MakeLog(full, t, scenario)
+    log = MakeLog(full, t, scenario)
+    if scenario.removal.enabled and t.size:
+        depth, power = EstimatedRemovalMap(scenario, t, log["F_raw"], log["zmp_ft_T"],
+                                           log["r_d"], log["r_d_dot"])
+        log.update(RemovalLog(scenario, depth, 0.0, estimated=True), process_power_W=power)
+    return log
 
 
 def MeasuredMetrics(log: dict, scenario: Scenario, path, sim_time: float, wall: float,
@@ -280,6 +289,7 @@ def RunHardwareLoopback(
     if n:
         raw = {k: v[:n] for k, v in signals.items()}
         raw.update({k: v[:n] for k, v in truth.items()})
+        raw.update(StationRemoval(krc.station, krc.station_context))
         log = MakeLog(raw, t_krc[:n], scenario)
         metrics = RunMetrics(log, scenario, runner.loop.path, krc.time_s, wall, failure)
     else:  # the controller failed before its first tick was logged

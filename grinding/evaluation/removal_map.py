@@ -9,14 +9,15 @@ pressure model of :func:`DiscPressure`, so a real run's map can be set
 beside the simulated one.
 
 The intended region (:func:`IntendedRegion`) is the area the disc's path
-covers, shrunk by the disc's radius at the ends: the union, over the
-path's passes (:func:`PathPasses`: a raster's passes, its step-over moves
-left out, as they turn the disc round at the passes' ends; every segment
-between two waypoints otherwise), of the band the disc sweeps along the
-pass (the disc's diameter wide, as long as the pass: the sweep less its two
-half-disc caps, where the disc only partly passes); a path of a single
-waypoint: the disc there. For a raster that is the rectangle of its passes'
-length, widened across by the radius beyond the outer passes. The metrics
+covers, shrunk by the disc's radius at the ends. For waypoints: the union,
+over the segments between them, of the band the disc sweeps along the
+segment (the disc's diameter wide, as long as the segment: the sweep less
+its two half-disc caps, where the disc only partly passes); a single
+waypoint: the disc there. For a raster: the patch it is laid over
+(``task.raster``'s rectangle, which the disc centre covers): its passes'
+band less a radius beyond the outer passes, where the rim alone grinds (a
+taper every raster leaves, whatever its step-over; with it in the region the
+uniformity would measure the patch's size, not the step-over). The metrics
 over it (:func:`RemovalMetrics`):
 
 - ``removed_volume_mm3``: the map's volume (all of it, not only the region);
@@ -54,40 +55,57 @@ REMOVAL_LOG_KEYS = ("removal_depth_m", "removal_region", "removal_origin_m", "re
 COVERAGE_SHARE = 0.1
 
 
-def PathPasses(scenario: Scenario, grid: RemovalGrid) -> np.ndarray:
-    """The path's passes as (start, end) points in G, (k, 2, 2) (module doc).
+def IntendedRegion(scenario: Scenario, grid: RemovalGrid) -> np.ndarray:
+    """The intended region's cells (module doc) as a (rows, columns) boolean mask.
 
-    A raster's passes (its corners 2i and 2i + 1); for waypoints, each
-    segment between two, or the single waypoint as a pass of length 0. The
-    waypoints lie on the wall the controller is told, projected on the real one.
+    The path lies on the wall the controller is told (``wall``); its points
+    are projected on the real wall's face, the grid's.
     """
     X_WP = WallFacePose(scenario.wall)
-    points = grid.ToWall(np.array([X_WP.multiply([x, y, 0.0])
-                                   for x, y in PathWaypoints(scenario.task)]))
-    if scenario.task.raster is not None:
-        return np.stack([points[0::2], points[1::2]], axis=1)
-    if len(points) == 1:
-        return np.stack([points, points], axis=1)
-    return np.stack([points[:-1], points[1:]], axis=1)
+
+    def on_grid(points):
+        return grid.ToWall(np.array([X_WP.multiply([x, y, 0.0]) for x, y in points]))
+
+    raster = scenario.task.raster
+    if raster is not None:
+        (x0, y0), (a, b) = raster.origin_m, raster.size_m
+        return PolygonMask(grid, on_grid([[x0, y0], [x0 + a, y0], [x0 + a, y0 + b],
+                                          [x0, y0 + b]]))
+    return BandMask(grid, on_grid(PathWaypoints(scenario.task)),
+                    scenario.tool.disc_diameter_m / 2)
 
 
-def IntendedRegion(grid: RemovalGrid, passes_G: np.ndarray, radius: float) -> np.ndarray:
-    """The intended region's cells (module doc) as a (rows, columns) boolean mask.
+def PolygonMask(grid: RemovalGrid, corners_G: np.ndarray) -> np.ndarray:
+    """The cells whose centres lie in a convex polygon (corners (k, 2) in G, in order)."""
+    x, y = grid.Centres()
+    X, Y = np.meshgrid(x, y)
+    corners = np.asarray(corners_G, float)
+    area = np.sum(corners[:, 0] * np.roll(corners[:, 1], -1)
+                  - np.roll(corners[:, 0], -1) * corners[:, 1])
+    mask = np.ones(grid.shape, bool)
+    tolerance = 1e-9 * grid.cell_m  # the edges themselves are in
+    for a, b in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+        side = (b[0] - a[0]) * (Y - a[1]) - (b[1] - a[1]) * (X - a[0])
+        mask &= np.sign(area) * side >= -tolerance * np.hypot(*(b - a))
+    return mask
+
+
+def BandMask(grid: RemovalGrid, waypoints_G: np.ndarray, radius: float) -> np.ndarray:
+    """The union of the bands the disc sweeps along the segments (module doc), as a mask.
 
     Args:
         grid: The map's grid.
-        passes_G: (k, 2, 2) the passes' start and end points in G [m].
+        waypoints_G: (k, 2) the path's waypoints in G [m].
         radius: The disc's radius [m].
     """
     x, y = grid.Centres()
     X, Y = np.meshgrid(x, y)
-    mask = np.zeros(grid.shape, bool)
-    passes = np.asarray(passes_G, float).reshape(-1, 2, 2)
-    segments = [(a, b) for a, b in passes if np.linalg.norm(b - a) > 1e-12]
+    points = np.asarray(waypoints_G, float).reshape(-1, 2)
+    segments = [(a, b) for a, b in zip(points[:-1], points[1:], strict=True)
+                if np.linalg.norm(b - a) > 1e-12]
     if not segments:
-        for a, _ in passes:
-            mask |= (X - a[0]) ** 2 + (Y - a[1]) ** 2 <= radius**2
-        return mask
+        return (X - points[0, 0]) ** 2 + (Y - points[0, 1]) ** 2 <= radius**2
+    mask = np.zeros(grid.shape, bool)
     for a, b in segments:
         length = float(np.linalg.norm(b - a))
         e = (b - a) / length
@@ -102,7 +120,7 @@ def RemovalLog(scenario: Scenario, depth_m: np.ndarray, outside_m3: float,
     """The log entries of a removal map (REMOVAL_LOG_KEYS) on the scenario's grid."""
     grid = RemovalGridFor(scenario)
     depth_m = np.asarray(depth_m, float).reshape(grid.shape)
-    region = IntendedRegion(grid, PathPasses(scenario, grid), scenario.tool.disc_diameter_m / 2)
+    region = IntendedRegion(scenario, grid)
     return {"removal_depth_m": depth_m, "removal_region": region, **grid.Arrays(),
             "removal_outside_m3": np.array(float(outside_m3)),
             "removal_estimated": np.array(bool(estimated))}
@@ -188,7 +206,8 @@ def DiscPressure(points: np.ndarray, radius: float, force_N: float, cop: np.ndar
         return np.zeros(len(points))
     z = np.nan_to_num(np.asarray(cop, float))
     e = min(float(np.hypot(*z)) / radius, 0.99)
-    along = points @ (z / (e * radius)) / radius if e > 0 else np.zeros(len(points))
+    unit = z / (e * radius) if e > 0 else np.zeros(2)
+    along = (points[:, 0] * unit[0] + points[:, 1] * unit[1]) / radius
     if e <= 0.25:
         p = 1.0 + 4.0 * e * along
     else:
@@ -210,9 +229,9 @@ def EstimatedRemovalMap(scenario: Scenario, t: np.ndarray, force_N: np.ndarray,
     ``cop_T``, from ``FtZeroMomentPoint``, in T). Over every
     ``RemovalUpdatePeriod`` (the samples averaged: the force, its centre of
     pressure weighted by it, the position and velocity), the rate
-    c p v / e_c at points of the face one cell apart (v: the spin w r plus
-    the path's speed) is added to the cells they fall in, as the cell's
-    truth does (grinding.cell.removal).
+    c p v / e_c at the centre of every cell under the disc (v: the spin
+    w rho plus the path's speed) times the period is added to the cell, as
+    the cell's truth does it (grinding.cell.removal).
 
     Args:
         scenario: The run's scenario (the tool, e_c, the grid).
@@ -229,14 +248,9 @@ def EstimatedRemovalMap(scenario: Scenario, t: np.ndarray, force_N: np.ndarray,
     grid = RemovalGridFor(scenario)
     tool = scenario.tool
     radius, h = tool.disc_diameter_m / 2, grid.cell_m
+    rows, columns = grid.shape
     c = tool.tangential_force_coefficient
     e_c = scenario.wall.specific_grinding_energy_J_per_mm3 * J_PER_MM3
-    # Points one cell apart on the face, in G's axes (relative to the centre).
-    n = int(math.ceil(radius / h))
-    offsets = h * (np.arange(-n, n) + 0.5)
-    U, V = np.meshgrid(offsets, offsets)
-    inside = U**2 + V**2 <= radius**2
-    xi = np.stack([U[inside], V[inside]], axis=1)
     R_GW = grid.X_WG[:3, :3].T
     R_GT = R_GW @ DesiredToolOrientation(scenario)
     w_z = tool.spindle_rpm * 2.0 * math.pi / 60.0 * float(R_GT[2, 2])
@@ -249,22 +263,34 @@ def EstimatedRemovalMap(scenario: Scenario, t: np.ndarray, force_N: np.ndarray,
     dt = np.diff(t, append=t[-1] + (t[-1] - t[-2] if t.size > 1 else 0.0))
     step = max(1, int(round(RemovalUpdatePeriod(scenario) / (np.median(dt) if t.size > 1
                                                               else 1.0))))
-    depth = np.zeros(grid.size)
+    n = int(math.ceil(radius / h)) + 1
+    offsets = np.arange(-n, n + 1)
+    depth = np.zeros(grid.shape)
     power = np.zeros(t.size)
     for start in range(0, t.size, step):
         block = slice(start, min(start + step, t.size))
         f = F[block]
         if not np.any(f > 0.0):
             continue
-        duration = float(dt[block].sum())
         weights = np.isfinite(cop[block]).all(axis=1) & (f > 0.0)
         z = (f[weights] @ cop[block][weights] / f[weights].sum() if np.any(weights)
              else np.zeros(2))
+        # The cells whose centres lie on the disc, and their offsets from its centre.
+        x_c, y_c = centre[block].mean(axis=0)
+        j0 = int(np.floor((x_c - grid.origin_m[0]) / h))
+        i0 = int(np.floor((y_c - grid.origin_m[1]) / h))
+        jj, ii = np.meshgrid(np.clip(j0 + offsets, 0, columns - 1),
+                             np.clip(i0 + offsets, 0, rows - 1))
+        xi = np.stack([grid.origin_m[0] + h * (jj.ravel() + 0.5) - x_c,
+                       grid.origin_m[1] + h * (ii.ravel() + 0.5) - y_c], axis=1)
+        on = (np.hypot(xi[:, 0], xi[:, 1]) <= radius) \
+            & np.repeat(np.isin(offsets + i0, np.arange(rows)), offsets.size) \
+            & np.tile(np.isin(offsets + j0, np.arange(columns)), offsets.size)
+        xi, cells_i, cells_j = xi[on], ii.ravel()[on], jj.ravel()[on]
         p = DiscPressure(xi, radius, float(f.mean()), z, h * h)
         a = velocity[block].mean(axis=0)
         speed = np.hypot(a[0] - w_z * xi[:, 1], a[1] + w_z * xi[:, 0])
-        rate = c * p * speed / e_c  # [m/s]
-        power[block] = c * float(p @ speed) * h * h * f / max(float(f.mean()), 1e-12)
-        cells, ok = grid.CellIndex(centre[block].mean(axis=0) + xi)
-        depth += np.bincount(cells[ok], weights=rate[ok] * duration, minlength=grid.size)
-    return depth.reshape(grid.shape), power
+        mean_power = c * float(np.sum(p * speed)) * h * h  # (no BLAS: its threads stall)
+        power[block] = mean_power * f / float(f.mean())
+        depth[cells_i, cells_j] += c * p * speed / e_c * float(dt[block].sum())
+    return depth, power

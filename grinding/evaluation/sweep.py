@@ -30,6 +30,8 @@ SPEC.yaml for ``grinding-sweep`` (``SweepSpec``)::
     duration_s: null
     figures: false
     replay: false
+    bounds: {force_error_rms_N: {max: 2.0}}    # optional: the report's verdicts
+    columns: [removal_uniformity]              # optional: more metrics in the report
 """
 
 from __future__ import annotations
@@ -83,6 +85,8 @@ class SweepSpec:
     # Optional bounds for the report: metric -> {"max": x} and/or {"min": x}
     # (a true/false metric: {"equals": true}).
     bounds: dict = field(default_factory=dict)
+    # Metrics shown in the report beside the bounded ones.
+    columns: list = field(default_factory=list)
     # The report's title and a paragraph above its table.
     title: str = ""
     description: str = ""
@@ -124,6 +128,8 @@ def LoadSweepSpec(path: Path) -> SweepSpec:
                             "'dotted.path=value'")
     if bool(spec.grid) == bool(spec.points):
         raise ScenarioError("sweep spec: give exactly one of 'grid' and 'points'")
+    if not isinstance(spec.columns, list) or not all(isinstance(c, str) for c in spec.columns):
+        raise ScenarioError("sweep spec field 'columns': must be a list of metric names")
     for key, bound in spec.bounds.items():
         if not isinstance(bound, dict) or not bound or not set(bound) <= {"max", "min", "equals"}:
             raise ScenarioError(f"sweep spec field 'bounds.{key}': must be a mapping of max, "
@@ -212,6 +218,26 @@ def RunPoint(point: SweepPoint, out_dir: str, scenario_name: str, scenario: str 
         except Exception as e:  # noqa: BLE001 (the row says why)
             row["error"] = row["error"] or f"summary: {type(e).__name__}: {e}"
     return row
+
+
+def ReadResultsCsv(path: Path) -> list[dict]:
+    """The rows of a results.csv (WriteResultsCsv), typed: numbers, true/false, None for empty."""
+    def typed(text: str):
+        if text == "":
+            return None
+        if text in ("True", "False"):
+            return text == "True"
+        try:
+            return int(text)
+        except ValueError:
+            pass
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+    with Path(path).open(newline="") as f:
+        return [{k: typed(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def WriteResultsCsv(path: Path, rows: list[dict]) -> None:

@@ -1,0 +1,193 @@
+"""The process study's report: ``benchmarks/process.md``, its two plots, and what they say.
+
+    grinding-sweep benchmarks/process.yaml --out runs/process --workers 2
+    python benchmarks/process_report.py runs/process     # writes into benchmarks/
+
+Reads the study's ``results.csv`` (every point's metrics) and each point's
+``log.npz`` (its removal map), and writes ``process.md`` (the table of
+grinding-sweep's report, the plots, the findings), ``process_uniformity.png``
+(uniformity against step-over) and ``process_removal_rate.png`` (removal rate
+against force and path speed) beside this script (or into ``--out``).
+
+The removal metrics are recomputed from each point's map (``MapMetrics``),
+with the uniformity and coverage away from the passes' ends beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from grinding.cell.removal import RemovalGrid
+from grinding.config import LoadScenario
+from grinding.evaluation.removal_map import COVERAGE_SHARE, IntendedRegion, RemovalMetrics
+from grinding.evaluation.sweep import Finite, LoadSweepSpec, ReadResultsCsv, ReportMarkdown
+
+HERE = Path(__file__).resolve().parent
+SPEC = HERE / "process.yaml"
+FORCE, SPEED, STEP = "task.force_N", "task.v_max_m_per_s", "task.raster.step_over_m"
+COLUMNS = ("step_over_diameters", "removal_rate_mm3_per_s", "removal_depth_mean_um",
+           "removal_depth_max_um", "removal_uniformity_interior",
+           "removal_coverage_interior", "force_error_rms_N", "force_error_max_N",
+           "path_error_rms_mm", "sim_time_s")
+
+
+def MapMetrics(folder: Path) -> dict:
+    """A point's removal metrics recomputed from its map, and those away from the passes' ends.
+
+    The intended region is computed anew (``IntendedRegion`` of the point's
+    scenario, on its map's grid), so the report follows the definition of
+    grinding.evaluation.removal_map whatever the runs were made with. Away from
+    the passes' ends: the region less a disc radius at either end of the
+    passes (no touch-down, no turnaround), which is what the step-over alone
+    decides: ``removal_uniformity_interior`` and ``removal_coverage_interior``.
+    """
+    path = folder / "log.npz"
+    if not path.is_file():
+        return {}
+    log = dict(np.load(path))
+    s = LoadScenario(folder / "scenario.yaml")
+    grid = RemovalGrid.FromArrays(log, log["removal_depth_m"].shape)
+    log["removal_region"] = IntendedRegion(s, grid)
+    out = RemovalMetrics(log)
+    r, raster = s.tool.disc_diameter_m / 2, s.task.raster
+    x, _ = grid.Centres()
+    inner = (x >= raster.origin_m[0] + r) & (x <= raster.origin_m[0] + raster.size_m[0] - r)
+    d = log["removal_depth_m"][log["removal_region"] & inner[None, :]]
+    if d.size and d.mean() > 0:
+        out["removal_uniformity_interior"] = float(d.std() / d.mean())
+        out["removal_coverage_interior"] = float(np.mean(d >= COVERAGE_SHARE * d.mean()))
+    return out
+
+
+def _Figure(size=(8.0, 5.0)):
+    fig = Figure(figsize=size, dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _Styles(values):
+    colours = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
+    return {v: colours[i % len(colours)] for i, v in enumerate(sorted(values))}
+
+
+def UniformityPlot(rows: list[dict], path: Path) -> None:
+    """Uniformity (std / mean) against step-over / diameter: a line per force and speed."""
+    fig = _Figure((9.0, 5.0))
+    axes = fig.subplots(1, 2, sharey=True)
+    colours = _Styles({r[SPEED] for r in rows})
+    markers = dict(zip(sorted({r[FORCE] for r in rows}), "os^D", strict=False))
+    for ax, key, title in ((axes[0], "removal_uniformity", "over the intended region"),
+                           (axes[1], "removal_uniformity_interior",
+                            "away from the passes' ends")):
+        for force in sorted(markers):
+            for speed in sorted(colours):
+                line = sorted((r for r in rows if r[FORCE] == force and r[SPEED] == speed
+                               and math.isfinite(Finite(r.get(key)))),
+                              key=lambda r: r["step_over_diameters"])
+                if line:
+                    ax.plot([r["step_over_diameters"] for r in line], [r[key] for r in line],
+                            color=colours[speed], marker=markers[force], linewidth=1.0,
+                            label=f"{force:g} N, {1000 * speed:g} mm/s")
+        ax.set_title(title, fontsize="small")
+        ax.set_xlabel("step-over / disc diameter [-]")
+        ax.grid(True, alpha=0.4)
+    axes[0].set_ylabel("removal uniformity: depth std / mean [-]")
+    axes[1].legend(fontsize="x-small", ncol=1, loc="upper left")
+    fig.suptitle("Uniformity of the ground depth against step-over")
+    fig.savefig(path)
+
+
+def RemovalRatePlot(rows: list[dict], path: Path, model_mm3_per_s_per_N: float) -> None:
+    """Removal rate against force, a line per path speed (markers: step-over), and the model."""
+    fig = _Figure()
+    ax = fig.subplots()
+    colours = _Styles({r[SPEED] for r in rows})
+    markers = dict(zip(sorted({r["step_over_diameters"] for r in rows}), "os^D", strict=False))
+    for speed in sorted(colours):
+        for step in sorted(markers):
+            line = sorted((r for r in rows if r[SPEED] == speed
+                           and r["step_over_diameters"] == step
+                           and math.isfinite(Finite(r.get("removal_rate_mm3_per_s")))),
+                          key=lambda r: r[FORCE])
+            if line:
+                ax.plot([r[FORCE] for r in line], [r["removal_rate_mm3_per_s"] for r in line],
+                        color=colours[speed], marker=markers[step], linewidth=0.8,
+                        label=f"{1000 * speed:g} mm/s, step-over {step:g} D")
+    forces = np.array(sorted({r[FORCE] for r in rows}), float)
+    ax.plot(forces, model_mm3_per_s_per_N * forces, color="black", linestyle="--",
+            label="c F (2/3 R) w / e_c (even pressure)")
+    ax.set_xlabel("normal force F [N]")
+    ax.set_ylabel("removal rate [mm$^3$/s]")
+    ax.grid(True, alpha=0.4)
+    ax.legend(fontsize="x-small", ncol=2)
+    ax.set_title("Removal rate against force and path speed")
+    fig.savefig(path)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description="Write benchmarks/process.md from a study's runs.")
+    p.add_argument("runs", type=Path, help="the study's folder (grinding-sweep --out)")
+    p.add_argument("--out", type=Path, default=HERE, help="where to write (default benchmarks/)")
+    args = p.parse_args(argv)
+    spec = LoadSweepSpec(SPEC)
+    rows = ReadResultsCsv(args.runs / "results.csv")
+    s = LoadScenario(name=spec.scenario_name, overrides=spec.set)
+    D = s.tool.disc_diameter_m
+    for r in rows:
+        r["step_over_diameters"] = round(r[STEP] / D, 3)
+        r.update(MapMetrics(args.runs / r["point"]))
+    c, w = s.tool.tangential_force_coefficient, s.tool.spindle_rpm * 2 * math.pi / 60
+    model = c * (D / 3) * w / s.wall.specific_grinding_energy_J_per_mm3  # mm^3/s per N
+    args.out.mkdir(parents=True, exist_ok=True)
+    UniformityPlot(rows, args.out / "process_uniformity.png")
+    RemovalRatePlot(rows, args.out / "process_removal_rate.png", model)
+    command = ("grinding-sweep benchmarks/process.yaml --out runs/process --workers 2; "
+               "python benchmarks/process_report.py runs/process")
+    table = ReportMarkdown(spec, rows, command, [*spec.columns, *COLUMNS])
+    text = [table, "![uniformity against step-over](process_uniformity.png)", "",
+            "![removal rate against force and speed](process_removal_rate.png)", "",
+            *Findings(rows, model)]
+    (args.out / "process.md").write_text("\n".join(text) + "\n")
+    print(f"wrote {args.out / 'process.md'} and its two plots ({len(rows)} points)")
+    return 0
+
+
+def Findings(rows: list[dict], model: float) -> list[str]:
+    """The findings, from the rows (numbers computed, not typed in)."""
+    ok = [r for r in rows if r.get("exit_code") in (0, 1)]
+    if not ok:
+        return ["No point ran."]
+
+    def at(force, speed, step):
+        return next((r for r in ok if r[FORCE] == force and r[SPEED] == speed
+                     and r["step_over_diameters"] == step), None)
+
+    out = ["## What the study says", ""]
+    rates = np.array([[r[FORCE], Finite(r.get("removal_rate_mm3_per_s"))] for r in ok])
+    rates = rates[np.isfinite(rates[:, 1])]
+    slope = float(rates[:, 0] @ rates[:, 1] / (rates[:, 0] @ rates[:, 0]))
+    spread = float(np.max(np.abs(rates[:, 1] / (slope * rates[:, 0]) - 1.0)))
+    out.append(f"- Removal rate: {slope:.2f} mm^3/s per newton of normal force "
+               f"(least squares through 0; every point within {100 * spread:.0f} % of it), "
+               f"against {model:.2f} for the drag of an evenly pressed disc: the rate is set "
+               "by the force (the grinding power c F v_rim), not by the path speed.")
+    steps = sorted({r["step_over_diameters"] for r in ok})
+    paper = [at(80, 0.015, step) for step in steps]
+    if all(paper):
+        cells = ", ".join(f"{step:g} D: {Finite(r.get('removal_uniformity_interior')):.2f}"
+                          f" ({Finite(r.get('removal_uniformity')):.2f})"
+                          for step, r in zip(steps, paper, strict=True))
+        out.append("- Uniformity at the paper's settings (80 N, 15 mm/s), away from the "
+                   f"passes' ends (over the whole region): {cells}.")
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())
