@@ -121,7 +121,11 @@ def test_a_disc_pressed_evenly_and_spinning_in_place_grinds_depth_proportional_t
     rho = np.hypot(X, Y)
     inside = rho < R * math.cos(math.pi / 96) - 1e-4  # within the polygonal disc
     expected = C * P0 * W * rho / (E_C * J_PER_MM3) * T
-    np.testing.assert_allclose(depth[inside], expected[inside], rtol=1e-9)
+    # Proportional to the radius cell by cell; the constant is the drag's
+    # (its centroid sum over the polygonal mesh: within 0.1 % of the disc's).
+    ratio = depth[inside] / expected[inside]
+    np.testing.assert_allclose(ratio, ratio.mean(), rtol=1e-9)
+    assert ratio.mean() == pytest.approx(1.0, rel=1e-3)
     assert np.all(depth[rho > R + 1e-3] == 0.0)
     # The rim is ground deepest, the centre not at all.
     assert depth[inside].max() > 0.95 * C * P0 * W * R * T / (E_C * J_PER_MM3)
@@ -180,16 +184,36 @@ def test_the_update_period_errs_within_its_bound(straight_pass):
 
 
 def test_the_removed_volume_is_the_drag_energy_over_e_c():
-    # The energy balance of the rasterisation: one update removes the drag's
-    # power x dt / e_c (GrindingForce's third value, from the elements'
-    # centroids), here within 0.5 %; a tilted pressure too.
+    # The energy balance of one update: the map gains the drag's power x dt /
+    # e_c (GrindingForce's third value, from the elements' centroids),
+    # whatever the pressure's shape, with a point contact beside the
+    # triangles, and what falls off the grid counted apart.
     grid = _Grid()
     for pressure in (None, lambda xy: P0 * (1.0 + 0.8 * xy[..., 0] / R)):
         elements = _Elements(pressure=pressure)
         cells, depth, lost = RemovalIncrement(grid, elements, E_C * J_PER_MM3, 0.01)
         volume = depth.sum() * grid.cell_area_m2
         assert lost == 0.0 and len(np.unique(cells)) == cells.size
-        assert volume * E_C * J_PER_MM3 == pytest.approx(elements.Power() * 0.01, rel=5e-3)
+        assert volume * E_C * J_PER_MM3 == pytest.approx(elements.Power() * 0.01, rel=1e-9)
+        # The shape is the field's: on the tilted pressure's loaded side, deeper.
+        x, _ = grid.Centres()
+        side = x[cells % grid.shape[1]]
+        if pressure is not None:
+            assert depth[side > 0.03].mean() > 2 * depth[side < -0.03].mean()
+    e = _Elements()
+    points = np.array([[0.0, 0.01, 0.0], [0.2, 0.0, 0.0]])  # on the grid, off it
+    with_points = ContactElements(
+        e.triangles_W, e.vertex_pressures_Pa, np.vstack([e.points_W, points]),
+        np.concatenate([e.areas_m2, [0.0, 0.0]]), np.concatenate([e.normal_forces_N, [5, 7]]),
+        np.concatenate([e.sliding_speeds_m_per_s, [10.0, 20.0]]), C, e.spin_W, e.p_WT, e.V_WB,
+        e.p_WB, Z)
+    cells, depth, lost = RemovalIncrement(grid, with_points, E_C * J_PER_MM3, 0.01)
+    scale = C * 0.01 / (E_C * J_PER_MM3)
+    assert lost == pytest.approx(scale * 7 * 20.0, rel=1e-12)
+    total = depth.sum() * grid.cell_area_m2 + lost
+    assert total * E_C * J_PER_MM3 == pytest.approx(with_points.Power() * 0.01, rel=1e-9)
+    index, _ = grid.CellIndex(points[:1, :2])
+    assert depth[cells == index[0]].sum() * grid.cell_area_m2 > scale * 5 * 10.0
 
 
 def test_rasterised_triangles_that_tile_cover_each_cell_once():
@@ -197,13 +221,13 @@ def test_rasterised_triangles_that_tile_cover_each_cell_once():
     grid = _Grid(x0=0.0, y0=0.0, columns=10, rows=10)
     square = np.array([[[0.0005, 0.0005], [0.0095, 0.0005], [0.0095, 0.0095]],
                        [[0.0005, 0.0005], [0.0095, 0.0095], [0.0005, 0.0095]]])
-    cells, value = RasteriseTriangles(grid, square, np.ones((2, 3)))
+    cells, value, owner = RasteriseTriangles(grid, square, np.ones((2, 3)))
     assert len(cells) == len(np.unique(cells))
     # Cell centres on the square's left and bottom edges are in, on its right and top out.
     assert len(cells) == 9 * 9
     # A linear field is interpolated exactly: f = x + 2 y at the vertices.
     f = square[..., 0] + 2 * square[..., 1]
-    cells, value = RasteriseTriangles(grid, square, f)
+    cells, value, _ = RasteriseTriangles(grid, square, f)
     xc, yc = grid.Centres()
     np.testing.assert_allclose(value, xc[cells % 10] + 2 * yc[cells // 10], atol=1e-12)
 

@@ -27,14 +27,21 @@ cell size (:func:`RemovalGridFor`). Cell (i, j)
 (row i along Gy, column j along Gx) is centred at
 origin + ((j + 1/2) h, (i + 1/2) h).
 
-Rasterisation. Each update samples the rate at the centre of every cell
-that lies inside one of the contact surface's triangles
-(GrindingProcess's ``contact_elements``: the pressure field interpolated
-linearly from the triangle's vertices, exactly as the field is defined;
-the sliding speed at the cell's centre) and adds rate x period to it. A
-point contact (no pressure field) adds its whole volume c N v dt / e_c to
-the cell it lies in. What falls outside the grid is kept apart
-(the ``OutsideVolume``; by the triangles' centroids).
+Rasterisation. Each update samples the rate c p v at the centre of every
+cell that the projection on the face of one of the contact surface's
+triangles covers (GrindingProcess's ``contact_elements``: the pressure
+field interpolated linearly from the triangle's vertices, exactly as the
+field is defined; the sliding speed at the cell's centre), so the map's
+shape is the field's, cell by cell. Its volume is the drag's: the samples
+are scaled so that they sum to the triangles' c N_e v_e dt / e_c, the very
+elements and speeds the drag's power is summed over (GrindingForce, at the
+elements' centroids; the two quadratures of one integral differ by up to a
+few per cent on a coarse contact mesh, and the faces of the disc's rim
+that stand across the wall when the disc tilts into it project on no
+cell), so the removed volume times e_c is the drag's energy, up to the
+time sampling below. A point contact (no pressure field), or a contact
+smaller than a cell, puts its volume in the cell its point lies in. What
+falls outside the grid is kept apart (``OutsideVolume``).
 
 Update rate and its error. The map is updated every
 ``RemovalUpdatePeriod`` (a few plant steps: per-step rasterisation would
@@ -174,10 +181,11 @@ def RasteriseTriangles(grid: RemovalGrid, triangles_G: np.ndarray, values: np.nd
         values: (m, 3) a field's values at the vertices.
 
     Returns:
-        (flat cell indices (n,), the field at those centres (n,)).
-        Degenerate triangles (no area) cover no cell.
+        (flat cell indices (n,), the field at those centres (n,), the
+        triangle each lies in (n,)). Degenerate triangles (no area) and
+        slivers between cell centres cover no cell.
     """
-    empty = np.zeros(0, int), np.zeros(0)
+    empty = np.zeros(0, int), np.zeros(0), np.zeros(0, int)
     if triangles_G.shape[0] == 0:
         return empty
     h = grid.cell_m
@@ -191,6 +199,7 @@ def RasteriseTriangles(grid: RemovalGrid, triangles_G: np.ndarray, values: np.nd
     keep = np.abs(det) > 1e-9
     if not np.any(keep):
         return empty
+    kept = np.flatnonzero(keep)
     u, w, values = u[keep], w[keep], values[keep]
     du_b, dw_b, du_c, dw_c, det = du_b[keep], dw_b[keep], du_c[keep], dw_c[keep], det[keep]
     # The field as a plane per triangle: f = k + g_u u + g_w w.
@@ -230,25 +239,33 @@ def RasteriseTriangles(grid: RemovalGrid, triangles_G: np.ndarray, values: np.nd
     pair = np.repeat(np.arange(total), width)
     j = np.repeat(j0, width) + np.arange(cells_total) - np.repeat(np.cumsum(width) - width, width)
     tp, ip = t[pair], i[pair]
-    return ip * columns + j, k[tp] + g_u[tp] * j + g_w[tp] * ip
+    return ip * columns + j, k[tp] + g_u[tp] * j + g_w[tp] * ip, kept[tp]
 
 
 def RemovalIncrement(grid: RemovalGrid, elements: ContactElements, specific_energy_J_per_m3: float,
                      dt: float) -> tuple[np.ndarray, np.ndarray, float]:
     """The depth one update of ``dt`` adds: (flat cell indices (n,), depths (n,) [m], lost [m^3]).
 
-    The hydroelastic triangles are rasterised (module doc: the rate
-    c p v / e_c at each covered cell's centre, times dt); a point contact
-    adds c N v dt / e_c over its cell. ``lost`` is the volume of what fell
-    outside the grid.
+    Each element removes c N_e v_e dt / e_c, its share of the drag's power
+    (GrindingForce's) over e_c. The hydroelastic triangles' volume is spread
+    over the cells their projections on the face cover, in proportion to the
+    rate c p v at the cells' centres (module doc), so the map's shape is the
+    field's and its volume the drag's; a point contact (or triangles that
+    cover no cell centre at all, a contact smaller than a cell) put theirs
+    in the cell their point lies in. ``lost`` is the volume of those outside
+    the grid.
     """
     c = elements.coefficient
-    if c == 0.0 or elements.points_W.shape[0] == 0:
+    k = elements.points_W.shape[0]
+    if c == 0.0 or k == 0:
         return np.zeros(0, int), np.zeros(0), 0.0
-    scale = c * dt / specific_energy_J_per_m3
     tri = elements.triangles_W
-    cells, p = RasteriseTriangles(grid, grid.ToWall(tri.reshape(-1, 3)).reshape(-1, 3, 2),
-                                  elements.vertex_pressures_Pa)
+    m = tri.shape[0]
+    # Every element's volume [m^3] (triangles first, then point contacts).
+    volume = (c * dt / specific_energy_J_per_m3) * np.maximum(elements.normal_forces_N, 0.0) \
+        * elements.sliding_speeds_m_per_s
+    cells, p, _ = RasteriseTriangles(
+        grid, grid.ToWall(tri.reshape(-1, 3)).reshape(-1, 3, 2), elements.vertex_pressures_Pa)
     columns, h = grid.shape[1], grid.cell_m
     x = grid.origin_m[0] + h * (cells % columns + 0.5)
     y = grid.origin_m[1] + h * (cells // columns + 0.5)
@@ -256,17 +273,20 @@ def RemovalIncrement(grid: RemovalGrid, elements: ContactElements, specific_ener
     # plus a translation (PlanarSlidingMotion), so the in-plane speed is
     # |(a_x - w_z y, a_y + w_z x)|.
     w_z, a = PlanarSlidingMotion(grid, elements)
-    depth = scale * np.maximum(p, 0.0) * np.hypot(a[0] - w_z * y, a[1] + w_z * x)
-    # Triangles past the grid's edge: counted by their centroids.
-    lost = _OutsideVolume(grid, elements, scale) if tri.shape[0] else 0.0
-    points = elements.areas_m2 <= 0.0
-    if np.any(points):
-        volume = scale * np.maximum(elements.normal_forces_N[points], 0.0) \
-            * elements.sliding_speeds_m_per_s[points]
-        index, inside = grid.CellIndex(grid.ToWall(elements.points_W[points]))
-        lost += float(volume[~inside].sum())
+    rate = np.maximum(p, 0.0) * np.hypot(a[0] - w_z * y, a[1] + w_z * x)
+    sampled = float(rate.sum()) * grid.cell_area_m2
+    spread = sampled > 0.0
+    depth = rate * (float(volume[:m].sum()) / sampled) if spread else np.zeros(cells.size)
+    # The rest (point contacts; the triangles if they cover no cell centre),
+    # each in the cell its point lies in.
+    rest = np.arange(m if spread else 0, k)
+    rest = rest[volume[rest] > 0.0]
+    lost = 0.0
+    if rest.size:
+        index, inside = grid.CellIndex(grid.ToWall(elements.points_W[rest]))
+        lost = float(volume[rest][~inside].sum())
         cells = np.concatenate([cells, index[inside]])
-        depth = np.concatenate([depth, volume[inside] / grid.cell_area_m2])
+        depth = np.concatenate([depth, volume[rest][inside] / grid.cell_area_m2])
     return cells, depth, lost
 
 
@@ -285,16 +305,6 @@ def PlanarSlidingMotion(grid: RemovalGrid, elements: ContactElements
     b = v_o - np.cross(elements.spin_W, elements.p_WT) - np.cross(w_B, elements.p_WB)
     a = R.T @ (np.cross(omega, p_G) + b)
     return float(R[:, 2] @ omega), a[:2]
-
-
-def _OutsideVolume(grid: RemovalGrid, elements: ContactElements, scale: float) -> float:
-    """The volume of the triangles' elements whose centroids lie outside the grid [m^3]."""
-    triangles = elements.areas_m2 > 0.0
-    _, inside = grid.CellIndex(grid.ToWall(elements.points_W[triangles]))
-    if np.all(inside):
-        return 0.0
-    N = np.maximum(elements.normal_forces_N[triangles][~inside], 0.0)
-    return float(scale * N @ elements.sliding_speeds_m_per_s[triangles][~inside])
 
 
 class MaterialRemoval(LeafSystem):
