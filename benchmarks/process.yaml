@@ -14,8 +14,7 @@ description: >-
   raster's passes span 125 mm across), at normal forces of 40, 80, 120 N and path
   speeds of 5, 15, 30 mm/s. The removal map is the simulated cell's (the contact's
   pressure field, grinding.cell.removal; e_c = 10 J/mm^3); its metrics are over the
-  intended region (the passes' rectangle widened by the disc's radius across:
-  grinding.evaluation.removal_map).
+  intended region (the raster's patch: grinding.evaluation.removal_map).
 scenario_name: Paper
 set: ["camera.enabled=false", "task.waypoints_m=null", "task.raster.origin_m=[-0.1, -0.05]",
       "task.raster.size_m=[0.2, 0.1]", "task.raster.direction=x"]
@@ -24,11 +23,13 @@ grid:
   task.v_max_m_per_s: [0.005, 0.015, 0.03]
   task.raster.step_over_m: [0.03125, 0.0625, 0.125]
 figures: true
-# What the default controller must hold at every point; the removal's bounds are
-# those the paper's settings (80 N, 15 mm/s) meet at step-overs up to 0.5 diameters.
+# What the default controller must hold at every point, and an even surface:
+# the removal's bounds are those the paper's force and speeds (80 N, 5-30 mm/s)
+# meet at step-overs up to half the disc's diameter, and a whole diameter misses
+# (benchmarks/process.md); tests/test_removal_run.py holds a short raster to them.
 bounds:
   completed: {equals: true}
   force_error_rms_N: {max: 2.0}
   path_error_max_mm: {max: 5.0}
-  removal_coverage_fraction: {min: 0.95}
-  removal_uniformity: {max: 0.35}
+  removal_coverage_fraction: {min: 0.99}
+  removal_uniformity: {max: 0.3}

@@ -153,39 +153,102 @@ def main(argv=None) -> int:
     table = ReportMarkdown(spec, rows, command, [*spec.columns, *COLUMNS])
     text = [table, "![uniformity against step-over](process_uniformity.png)", "",
             "![removal rate against force and speed](process_removal_rate.png)", "",
-            *Findings(rows, model)]
+            *Findings(rows, model, spec)]
     (args.out / "process.md").write_text("\n".join(text) + "\n")
     print(f"wrote {args.out / 'process.md'} and its two plots ({len(rows)} points)")
     return 0
 
 
-def Findings(rows: list[dict], model: float) -> list[str]:
-    """The findings, from the rows (numbers computed, not typed in)."""
-    ok = [r for r in rows if r.get("exit_code") in (0, 1)]
-    if not ok:
+def Findings(rows: list[dict], model: float, spec) -> list[str]:
+    """What the study says, from the rows (every number computed, not typed in)."""
+    ran = [r for r in rows if r.get("exit_code") in (0, 1)]
+    if not ran:
         return ["No point ran."]
 
     def at(force, speed, step):
-        return next((r for r in ok if r[FORCE] == force and r[SPEED] == speed
+        return next((r for r in ran if r[FORCE] == force and r[SPEED] == speed
                      and r["step_over_diameters"] == step), None)
 
+    def num(r, key):
+        return Finite(r.get(key)) if r is not None else math.nan
+
+    bounds = spec.bounds
+    u_max = bounds["removal_uniformity"]["max"]
+    c_min = bounds["removal_coverage_fraction"]["min"]
+    steps = sorted({r["step_over_diameters"] for r in ran})
+    forces = sorted({r[FORCE] for r in ran})
+    speeds = sorted({r[SPEED] for r in ran})
     out = ["## What the study says", ""]
-    rates = np.array([[r[FORCE], Finite(r.get("removal_rate_mm3_per_s"))] for r in ok])
+    # Step-over, at the paper's force and speed.
+    paper = {step: at(80, 0.015, step) for step in steps}
+    even = [step for step in steps if num(paper[step], "removal_uniformity") <= u_max
+            and num(paper[step], "removal_coverage_fraction") >= c_min]
+    cells = "; ".join(
+        f"{step:g} D: {num(r, 'removal_uniformity'):.2f} "
+        f"({num(r, 'removal_uniformity_interior'):.2f} away from the passes' ends), "
+        f"coverage {100 * num(r, 'removal_coverage_fraction'):.1f} %"
+        for step, r in paper.items() if r is not None)
+    time = {step: num(r, "sim_time_s") for step, r in paper.items()}
+    out.append(f"- **Step-over.** At the paper's settings (80 N, 15 mm/s) the uniformity "
+               f"(depth std / mean over the patch) is {cells}. "
+               + (f"Step-overs up to {max(even):g} D meet the bounds (uniformity <= {u_max:g},"
+                  f" coverage >= {100 * c_min:g} %); " if even else "No step-over meets the "
+                  "bounds; ")
+               + "a whole diameter leaves a shallow seam midway between passes, where "
+               "only the two rims reach. "
+               + (f"Take {max(even):g} D: as even as {min(steps):g} D, in "
+                  f"{time[max(even)]:.0f} s instead of {time[min(steps)]:.0f} s "
+                  "(the run, approach included)." if even and len(even) > 1 else ""))
+    # Force: the removal rate.
+    rates = np.array([[r[FORCE], num(r, "removal_rate_mm3_per_s")] for r in ran])
     rates = rates[np.isfinite(rates[:, 1])]
-    slope = float(rates[:, 0] @ rates[:, 1] / (rates[:, 0] @ rates[:, 0]))
+    slope = float(np.sum(rates[:, 0] * rates[:, 1]) / np.sum(rates[:, 0] ** 2))
     spread = float(np.max(np.abs(rates[:, 1] / (slope * rates[:, 0]) - 1.0)))
-    out.append(f"- Removal rate: {slope:.2f} mm^3/s per newton of normal force "
-               f"(least squares through 0; every point within {100 * spread:.0f} % of it), "
-               f"against {model:.2f} for the drag of an evenly pressed disc: the rate is set "
-               "by the force (the grinding power c F v_rim), not by the path speed.")
-    steps = sorted({r["step_over_diameters"] for r in ok})
-    paper = [at(80, 0.015, step) for step in steps]
-    if all(paper):
-        cells = ", ".join(f"{step:g} D: {Finite(r.get('removal_uniformity_interior')):.2f}"
-                          f" ({Finite(r.get('removal_uniformity')):.2f})"
-                          for step, r in zip(steps, paper, strict=True))
-        out.append("- Uniformity at the paper's settings (80 N, 15 mm/s), away from the "
-                   f"passes' ends (over the whole region): {cells}.")
+    out.append(f"- **Force sets the removal rate:** {slope:.2f} mm^3/s per newton of normal "
+               f"force (every point within {100 * spread:.0f} % of it; the evenly pressed "
+               f"disc's drag gives {model:.2f}), {slope * 80:.0f} mm^3/s at 80 N, whatever the "
+               "path speed: the grinding power is c F times the rim's speed (48 m/s), "
+               "against which the path's few mm/s count for nothing.")
+    # Speed: depth and time; the controller's errors.
+    slow, fast = (at(80, speeds[0], min(steps)), at(80, speeds[-1], min(steps)))
+    if slow is not None and fast is not None:
+        out.append(
+            f"- **Speed sets the depth and the time:** the depth of a pass goes as F / V; at "
+            f"80 N and {min(steps):g} D, {1000 * speeds[0]:g} mm/s grinds "
+            f"{num(slow, 'removal_depth_mean_um'):.0f} um on average in "
+            f"{num(slow, 'sim_time_s'):.0f} s, {1000 * speeds[-1]:g} mm/s "
+            f"{num(fast, 'removal_depth_mean_um'):.0f} um in {num(fast, 'sim_time_s'):.0f} s. "
+            f"The faster path costs tracking: the path error reaches "
+            f"{num(fast, 'path_error_max_mm'):.1f} mm (bound 5 mm) against "
+            f"{num(slow, 'path_error_max_mm'):.1f} mm.")
+    # The force's limit on this patch.
+    for force in forces[::-1]:
+        group = [r for r in ran if r[FORCE] == force]
+        stopped = [r for r in group if r.get("completed") is not True]
+        if stopped:
+            reasons = sorted({str(r.get("safety_stop") or r.get("failure")) for r in stopped})
+            out.append(f"- **{force:g} N:** {len(stopped)} of {len(group)} runs did not "
+                       f"complete ({', '.join(reasons)}): "
+                       + ("the grinding's reaction torque about the spindle (c F 2/3 R, "
+                          f"{0.2 * force * 0.0625 * 2 / 3:.2f} N.m) winds the wrist's roll "
+                          "(joint 7, held by the wrist impedance's 10 N.m/rad) onto its "
+                          "limit near the patch's upper left corner, and the supervisor "
+                          "retracts. Press less there, or move the patch."
+                          if "joint_position" in reasons else "see their rows."))
+    # Where the map is uneven whatever the step-over.
+    r = paper.get(min(steps))
+    if r is not None:
+        out.append(
+            f"- **Hot spots at the turnarounds:** the deepest cells "
+            f"({num(r, 'removal_depth_max_um'):.0f} um against a mean of "
+            f"{num(r, 'removal_depth_mean_um'):.0f} um at 80 N, 15 mm/s, {min(steps):g} D) lie "
+            "within a radius of the passes' ends, where the step-over move drags the disc "
+            "along the patch's edge, and most at the left ends: the disc presses harder on "
+            "its +x half (the centre of pressure "
+            f"{num(r, 'cop_median_offset_mm'):.0f} mm off its centre), which lies inside "
+            "the patch there. Run the passes a disc radius beyond the patch so that the "
+            "turnarounds fall outside it, and touch down outside it: the dwell before the "
+            "first pass grinds a ring there.")
     return out
 
 

@@ -14,11 +14,12 @@ from grinding.evaluation.figures import REMOVAL_FIGURE, REMOVAL_LOG_KEYS
 from grinding.evaluation.run import RunScenario
 
 SPEC = yaml.safe_load((ModelsDir().parent / "benchmarks" / "process.yaml").read_text())
-# A short raster at the study's default settings (80 N, 15 mm/s, a step-over
-# of a quarter of the disc's diameter): two 60 mm passes.
+# A short raster of the study (benchmarks/process.yaml): its patch's corner, its
+# passes' length, 80 N, a step-over of a quarter of the disc's diameter, at the
+# study's fastest speed (30 mm/s), but two passes instead of five: 21 s simulated.
 SHORT_RASTER = ["camera.enabled=false", "task.waypoints_m=null",
-                "task.raster.origin_m=[-0.06, 0.0]", "task.raster.size_m=[0.06, 0.03125]",
-                "task.raster.step_over_m=0.03125"]
+                "task.raster.origin_m=[-0.1, -0.05]", "task.raster.size_m=[0.2, 0.03125]",
+                "task.raster.step_over_m=0.03125", "task.v_max_m_per_s=0.03"]
 
 
 @pytest.fixture(scope="module")
