@@ -33,7 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from grinding.config import Scenario, ScenarioError
+from grinding.config import PathWaypoints, Scenario, ScenarioError
 from grinding.framework.timing import Timed
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import WallFacePose, WristToDiscFace
@@ -469,7 +469,7 @@ def MakePath(scenario: Scenario, model: ArmModel | None = None) -> PathTrajector
     p0 = plant.CalcRelativeTransform(context, plant.world_frame(),
                                      model.handles.wrist_frame).translation()
     targets = [X_WP.multiply([x, y, -task.approach_overtravel_m]) + L * n_W
-               for x, y in task.waypoints_m]
+               for x, y in PathWaypoints(task)]
     D0 = float((X_WP.inverse().multiply(p0 - L * n_W))[2])
     if D0 <= scenario.transition.D_final_m:
         field = ("robot.initial_q_deg" if scenario.robot.initial_q_deg is not None

@@ -18,7 +18,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from grinding.config import Scenario, ScenarioError
+from grinding.config import PathWaypoints, Scenario, ScenarioError
 from grinding.model.cell_model import (
     POSITIONING_JOINTS,
     DesiredToolOrientation,
@@ -98,8 +98,15 @@ def SolveToolOnWall(
 
 def _StartPoseKey(scenario: Scenario) -> str:
     """What the start pose depends on, as text (the cache's key)."""
-    return repr((scenario.robot, scenario.tool, scenario.wall, scenario.task.waypoints_m[0],
+    return repr((scenario.robot, scenario.tool, scenario.wall, PathWaypoints(scenario.task)[0],
                  scenario.task.start_distance_m))
+
+
+def PathField(scenario: Scenario, first: bool = False) -> str:
+    """The scenario field that gives the path (its first point if ``first``), for messages."""
+    if scenario.task.raster is not None:
+        return "task.raster.origin_m" if first else "task.raster"
+    return "task.waypoints_m[0]" if first else "task.waypoints_m"
 
 
 # Solved start poses by _StartPoseKey: a memo of a pure function of the scenario.
@@ -109,16 +116,17 @@ _SOLVED: dict[str, np.ndarray] = {}
 def _SolvedStartPose(scenario: Scenario) -> np.ndarray:
     key = _StartPoseKey(scenario)
     if key not in _SOLVED:
-        x, y = scenario.task.waypoints_m[0]
+        x, y = PathWaypoints(scenario.task)[0]
+        first = PathField(scenario, first=True)
         q = SolveToolOnWall(scenario, [x, y, scenario.task.start_distance_m])
         if q is None and SolveToolOnWall(scenario, [x, y, 0.0]) is None:
             raise ScenarioError(
-                f"scenario field 'task.waypoints_m[0]': ({x}, {y}) on the wall is out of the "
+                f"scenario field '{first}': ({x}, {y}) on the wall is out of the "
                 "arm's reach with the disc facing the wall")
         if q is None:
             raise ScenarioError(
                 f"scenario field 'task.start_distance_m': no start pose puts the disc "
-                f"{scenario.task.start_distance_m} m in front of task.waypoints_m[0] "
+                f"{scenario.task.start_distance_m} m in front of {first} "
                 f"({x}, {y}) facing the wall within the joint limits; move the path or give "
                 "robot.initial_q_deg")
         if len(_SOLVED) > 64:

@@ -15,10 +15,10 @@ import math
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from grinding.config import Scenario, ScenarioError
+from grinding.config import PathWaypoints, Scenario, ScenarioError
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import WallFacePose
-from grinding.model.kinematics import CheckStartPose, SolveToolOnWall, StartPose
+from grinding.model.kinematics import CheckStartPose, PathField, SolveToolOnWall, StartPose
 
 # Beyond the supervisor's own margins, what the check keeps free for the
 # run's deviations from the nominal path: joint angle [deg], and the share
@@ -70,14 +70,16 @@ def CheckPathReachable(scenario: Scenario) -> None:
     plant.SetPositions(context, q)
     p0_W = plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
     start_P = X_WP.inverse().multiply(p0_W)
-    waypoints = [np.array([x, y, 0.0]) for x, y in task.waypoints_m]
+    # A raster is checked as the waypoints it expands into (its corners).
+    waypoints = [np.array([x, y, 0.0]) for x, y in PathWaypoints(task)]
+    path_field = PathField(scenario)
     legs = [("the approach from the start pose to waypoint 0", "robot.initial_q_deg"
              if scenario.robot.initial_q_deg is not None else "task.start_distance_m",
              start_P, waypoints[0], task.approach_speed_m_per_s, False)]
-    legs += [(f"between waypoints {i} and {i + 1}", "task.waypoints_m", waypoints[i],
+    legs += [(f"between waypoints {i} and {i + 1}", path_field, waypoints[i],
               waypoints[i + 1], task.v_max_m_per_s, True) for i in range(len(waypoints) - 1)]
     if len(waypoints) == 1:
-        legs.append(("at waypoint 0", "task.waypoints_m", waypoints[0], waypoints[0],
+        legs.append(("at waypoint 0", path_field, waypoints[0], waypoints[0],
                      task.v_max_m_per_s, True))
     for what, field_name, a, b, speed, on_wall in legs:
         points = _Samples(a, b, PATH_STEP_M) if np.linalg.norm(b - a) > 0 else [b]
@@ -86,7 +88,7 @@ def CheckPathReachable(scenario: Scenario) -> None:
             where = f"{what}, at ({p_P[0]:.3f}, {p_P[1]:.3f}) on the wall"
             q_next = SolveToolOnWall(scenario, p_P, q, (plant, handles), roll_q7=roll)
             if q_next is None:
-                field = "task.waypoints_m" if on_wall else field_name
+                field = path_field if on_wall else field_name
                 raise ScenarioError(
                     f"scenario field '{field}': {where} is out of the arm's reach with the disc "
                     "facing the wall")
