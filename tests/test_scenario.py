@@ -223,6 +223,20 @@ def test_repeat_grinds_the_path_back_and_forth():
         RepeatPath(LoadScenario(overrides=["task.waypoints_m=[[0.0, 0.0]]"]), 2)
 
 
+def test_repeat_takes_a_raster_as_the_waypoints_it_expands_into():
+    # The main job passes every scenario through RepeatPath, rasters too.
+    from grinding.config import PathWaypoints, RepeatPath
+
+    s = LoadScenario(overrides=["task.waypoints_m=null", "task.raster.origin_m=[-0.1, -0.05]",
+                                "task.raster.size_m=[0.1, 0.05]",
+                                "task.raster.step_over_m=0.025"])
+    assert RepeatPath(s, 1) is s
+    corners = [list(p) for p in PathWaypoints(s.task)]
+    two = RepeatPath(s, 2)
+    assert two.task.raster is None and s.task.raster is not None
+    assert two.task.waypoints_m == corners + corners[::-1][1:]
+
+
 def test_the_seed_is_one_field_for_the_whole_run():
     assert LoadScenario(overrides=["seed=123"]).seed == 123
     with pytest.raises(ScenarioError, match="ft_sensor.seed"):  # moved to the top level

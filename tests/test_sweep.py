@@ -119,6 +119,12 @@ def test_a_python_that_dies_on_start_is_a_failure_not_an_incomplete_run(tmp_path
     assert row["exit_code"] == 1 and row["error"] == "ImportError: no grinding"
     assert "ImportError" in (tmp_path / "point-000" / "stderr.txt").read_text()
     assert sweep._Line(row, 1, 1, {}).endswith("failed: ImportError: no grinding")
+    # grinding-sweep's count of points that failed to run (its exit code) agrees.
+    assert sweep.FailedToRun(row)
+    assert not sweep.FailedToRun({"exit_code": 2, "error": "scenario field 'task.force_N': ..."})
+    assert not sweep.FailedToRun({"exit_code": 1, "error": None})
+
+
 def test_a_results_csv_reads_back_typed_and_reports_the_same(tmp_path):
     from grinding.evaluation.sweep import ReadResultsCsv, ReportMarkdown, WriteResultsCsv
 

@@ -6,7 +6,13 @@ from pathlib import Path
 
 from grinding.apps.common import OneLineParser
 from grinding.config import ScenarioError
-from grinding.evaluation.sweep import LoadSweepSpec, ReportMarkdown, SpecPoints, SpecRun
+from grinding.evaluation.sweep import (
+    FailedToRun,
+    LoadSweepSpec,
+    ReportMarkdown,
+    SpecPoints,
+    SpecRun,
+)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -59,7 +65,7 @@ def main(argv=None) -> int:
     report.parent.mkdir(parents=True, exist_ok=True)
     command = "grinding-sweep " + " ".join(argv if argv is not None else sys.argv[1:])
     report.write_text(ReportMarkdown(spec, rows, command, spec.columns))
-    failed = [r for r in rows if r.get("exit_code") not in (0, 1, 2)]
+    failed = [r for r in rows if FailedToRun(r)]
     print(f"wrote {args.out}/results.csv and {report} ({len(rows)} rows, "
           f"{len(failed)} failed to run)")
     return 1 if failed else 0

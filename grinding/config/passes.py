@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import copy
 
-from grinding.config.scenario import Scenario, ScenarioError
+from grinding.config.scenario import PathWaypoints, Scenario, ScenarioError
 from grinding.config.validation import ValidateScenario
 
 
 def RepeatPath(scenario: Scenario, passes: int) -> Scenario:
     """A copy of the scenario that grinds its path ``passes`` times, back and forth.
 
-    Pass 1 follows ``task.waypoints_m``, pass 2 the same points in reverse,
+    Pass 1 follows the path (``task.waypoints_m``, or the waypoints a
+    ``task.raster`` expands into, which the copy then lists), pass 2 the same points in reverse,
     pass 3 forward again, and so on: [w0 .. wn] becomes [w0 .. wn, wn-1 ..
     w0, w1 .. wn, ...]. The approach, the touch-down, the dwell and each
     segment's profile are the path's own (``grinding.control.trajectory``
@@ -19,11 +20,15 @@ def RepeatPath(scenario: Scenario, passes: int) -> Scenario:
 
     Raises:
         ScenarioError: If ``passes`` < 1, or the path has a single waypoint.
+
+    One pass returns ``scenario`` itself.
     """
     if passes < 1:
         raise ScenarioError(f"--repeat must be >= 1 pass, got {passes}")
-    points = [list(p) for p in scenario.task.waypoints_m]
-    if passes > 1 and len(points) < 2:
+    if passes == 1:
+        return scenario
+    points = [list(p) for p in PathWaypoints(scenario.task)]
+    if len(points) < 2:
         raise ScenarioError("scenario field 'task.waypoints_m': one waypoint has no path to "
                             "grind back and forth")
     out = copy.deepcopy(scenario)
@@ -32,5 +37,6 @@ def RepeatPath(scenario: Scenario, passes: int) -> Scenario:
         leg = points[::-1] if k % 2 else points
         waypoints += [list(p) for p in leg[1:]]
     out.task.waypoints_m = waypoints
+    out.task.raster = None
     ValidateScenario(out)
     return out

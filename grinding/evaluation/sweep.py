@@ -332,9 +332,18 @@ def RunPoints(points: Sequence[SweepPoint], out_dir: Path, *, scenario_name: str
     return [rows[n] for n in names if n in rows]
 
 
+def FailedToRun(row: dict) -> bool:
+    """Whether a point failed to run: neither a run (exit 0 or 1 with its
+    metrics) nor a refusal at load (exit 2)."""
+    code = row.get("exit_code")
+    return code not in (0, 1, 2) or (code != 2 and bool(row.get("error")))
+
+
 def _Line(row: dict, done: int, total: int, values: dict) -> str:
     code = row.get("exit_code")
-    if row.get("error"):
+    if code == 2:
+        status = f"refused at load: {row.get('error')}"
+    elif FailedToRun(row):
         status = f"failed: {row.get('error')}"
     elif code == 0:
         status = "completed"
@@ -421,7 +430,7 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
         code = r.get("exit_code")
         if code == 2:
             verdict = f"refused at load: {r.get('error')}"
-        elif code not in (0, 1) or r.get("error"):
+        elif FailedToRun(r):
             verdict = f"failed to run: {r.get('error')}"
         else:
             missed = Violations(r, spec.bounds)
