@@ -9,6 +9,13 @@ description: >-
   supervisor acting) with the overrides in its row, the start pose solved. A point
   that physics rules out is refused when the scenario loads (exit 2, the reason
   in the verdict); every other point is held to the closed-loop bounds below.
+  A wall pitched +8 deg (its top leaning away) is the known miss: on the first
+  stroke the true contact force ripples at 3.5-4 Hz by +-5 N while the filtered
+  force holds (the 200-sample moving average, a 0.2 s window, all but removes
+  that band from the force loop's view). The ripple is a limit cycle of our
+  wrist-moment compensation (gains.wrist_moment_compensation), which acts on the
+  moving average's lateral force, 0.1 s late; the last two points run the same
+  wall with the compensation off, and with twice Table 1's wrist damping.
 scenario_name: Paper
 set: ["camera.enabled=false"]
 bounds:
@@ -71,3 +78,8 @@ points:
   - ["wall.yaw_deg=-8", "wall.pitch_deg=8", "wall.hydroelastic_modulus_Pa=1e7"]
   - ["wall.distance_m=0.82", "wall.height_m=0.45"]
   - ["wall.distance_m=0.96", "wall.height_m=0.65"]
+  # The wall pitched +8 deg again, with the wrist-moment compensation off
+  # (Eq. 14 alone) and with twice the wrist's damping (d_i = 2): which of the
+  # two the +8 deg point's force ripple comes from (benchmarks/robustness.md).
+  - ["wall.pitch_deg=8", "gains.wrist_moment_compensation=false"]
+  - ["wall.pitch_deg=8", "gains.d_i=2.0"]

@@ -34,20 +34,28 @@ DEFAULT = "Paper"
 
 @dataclass(frozen=True)
 class Addition:
-    """One addition of ours: its name, the scenario fields that switch it, what it does."""
+    """One addition of ours: its name, the scenario fields that switch it, what it does.
+
+    ``requires`` names the additions it cannot act without (approach braking
+    is the force damping applied earlier: without D_f it does nothing): a
+    row that turns it on alone turns those on too, and a row that removes
+    one of those from the default removes it as well.
+    """
 
     name: str
     fields: tuple[str, ...]
     what: str
+    requires: tuple[str, ...] = ()
 
 
 ADDITIONS = (
     Addition("force_damping", ("gains.force_damping_Ns_per_m",),
              "damping D_f along the force direction from the first felt contact "
              "(F_cmd -= D_f v_n; Eq. 7 has none)"),
-    Addition("approach_braking", ("gains.force_damping_Ns_per_m", "gains.approach_damping"),
+    Addition("approach_braking", ("gains.approach_damping",),
              "D_f also before the contact: through S_f it brakes the approach in the transition "
-             "range (velocity-proportional impact control, not the transition itself)"),
+             "range (velocity-proportional impact control, not the transition itself)",
+             requires=("force_damping",)),
     Addition("matched_feedback", ("gains.force_feedback",),
              "Eq. 7's error against the reference through the same moving average, from the "
              "felt contact on (as printed: against F_d, from the start)"),
@@ -106,13 +114,42 @@ def RowSets(on: set[str]) -> list[str]:
     return [*sets, RECORD_ONLY]
 
 
+def _Requirements(name: str) -> set[str]:
+    """The additions ``name`` needs, recursively (``name`` excluded)."""
+    by = {a.name: a for a in ADDITIONS}
+    out, todo = set(), list(by[name].requires)
+    while todo:
+        n = todo.pop()
+        if n not in out:
+            out.add(n)
+            todo += by[n].requires
+    return out
+
+
+def _Dependants(name: str) -> set[str]:
+    """The additions that need ``name``, recursively (``name`` excluded)."""
+    return {a.name for a in ADDITIONS if name in _Requirements(a.name)}
+
+
+def AloneLabel(name: str) -> str:
+    """The row of the paper's law with addition ``name`` (and what it needs) on."""
+    needs = sorted(_Requirements(name))
+    return f"+ {name}" + (f" (with {', '.join(needs)})" if needs else "")
+
+
+def WithoutLabel(name: str) -> str:
+    """The row of the default less addition ``name`` (and what needs it)."""
+    dependants = sorted(_Dependants(name))
+    return f"default - {name}" + (f" (and {', '.join(dependants)})" if dependants else "")
+
+
 def AblationRows() -> list[tuple[str, set[str]]]:
     """(label, additions on) of every row, in the table's order."""
     every = {a.name for a in ADDITIONS}
     rows = [("as printed", set())]
-    rows += [(f"+ {a.name}", {a.name}) for a in ADDITIONS]
+    rows += [(AloneLabel(a.name), {a.name} | _Requirements(a.name)) for a in ADDITIONS]
     rows += [("all (default)", every)]
-    rows += [(f"default - {a.name}", every - {a.name}) for a in ADDITIONS]
+    rows += [(WithoutLabel(a.name), every - {a.name} - _Dependants(a.name)) for a in ADDITIONS]
     return rows
 
 
@@ -165,22 +202,30 @@ def _Delta(a: dict, b: dict, key: str) -> float:
 
 
 def Effects(rows: list[dict]) -> list[str]:
-    """Per addition: what it changes alone (on the paper's law) and removed from the default."""
+    """Per addition: what it changes alone (on the paper's law) and removed from the default.
+
+    "Alone" compares the row ``AloneLabel`` with the paper's law; "removed"
+    the row ``WithoutLabel`` with the default. An addition whose removal
+    changes nothing is said so: it buys nothing here.
+    """
     by = {r.get("row"): r for r in rows}
     printed, default = by.get("as printed", {}), by.get("all (default)", {})
     lines = []
     for a in ADDITIONS:
-        alone, without = by.get(f"+ {a.name}", {}), by.get(f"default - {a.name}", {})
-        parts = []
+        alone, without = by.get(AloneLabel(a.name), {}), by.get(WithoutLabel(a.name), {})
+        parts, moved = [], False
         for key, label, unit, _ in SUMMARY:
             d_alone, d_removed = _Delta(printed, alone, key), _Delta(default, without, key)
             if math.isnan(d_alone) and math.isnan(d_removed):
                 continue
+            moved |= any(abs(d) >= 0.05 for d in (d_alone, d_removed) if not math.isnan(d))
             parts.append(f"{label} {d_alone:+.1f} {unit} alone, {d_removed:+.1f} {unit} "
                          "when removed")
         done = (f"; completes alone: {_Cell(alone.get('completed'), None)}, without it: "
                 f"{_Cell(without.get('completed'), None)}")
-        lines.append(f"- **{a.name}** ({a.what}): " + "; ".join(parts) + done + ".")
+        nothing = ("" if moved else " Alone or removed it changes none of these metrics: "
+                   "here it buys nothing measurable.")
+        lines.append(f"- **{a.name}** ({a.what}): " + "; ".join(parts) + done + "." + nothing)
     return lines
 
 
@@ -192,7 +237,9 @@ def AblationMarkdown(results: dict, command: str) -> str:
            "law as printed is `PaperAsPrinted` (models/scenarios); an addition is named by its "
            "switch:", ""]
     for a in ADDITIONS:
-        out.append(f"- `{a.name}` ({', '.join(f'`{f}`' for f in a.fields)}): {a.what}.")
+        needs = (f"; needs {', '.join(f'`{n}`' for n in a.requires)}, on with it alone and "
+                 "removed with it" if a.requires else "")
+        out.append(f"- `{a.name}` ({', '.join(f'`{f}`' for f in a.fields)}{needs}): {a.what}.")
     out += ["", "Metrics (grinding.evaluation.metrics.ComputeMetrics): the touch-down window "
             "runs from the first contact to t_impact + w, the grinding window from t_impact + w "
             "to the path's end (the filtered-force error from 0.5 s later); `CoP` is the centre "

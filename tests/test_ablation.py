@@ -1,0 +1,61 @@
+"""The ablation's rows and its report: what each addition buys, said from the numbers."""
+
+from grinding.config import LoadScenario
+from grinding.evaluation.ablation import (
+    ADDITIONS,
+    AblationRows,
+    AloneLabel,
+    Effects,
+    RowSets,
+    WithoutLabel,
+)
+
+
+def _Sets(on):
+    return dict(s.split("=", 1) for s in RowSets(on))
+
+
+def test_the_rows_are_the_paper_each_addition_all_and_all_less_each():
+    rows = dict(AblationRows())
+    every = {a.name for a in ADDITIONS}
+    assert rows["as printed"] == set() and rows["all (default)"] == every
+    assert len(rows) == 2 + 2 * len(ADDITIONS)
+    # Approach braking is D_f applied before contact: alone it comes with the
+    # damping, and removing the damping from the default removes it too
+    # (else "default - force_damping" would still damp: a row that cannot differ).
+    assert rows[AloneLabel("approach_braking")] == {"approach_braking", "force_damping"}
+    assert rows[WithoutLabel("force_damping")] == every - {"force_damping", "approach_braking"}
+    assert rows[WithoutLabel("approach_braking")] == every - {"approach_braking"}
+
+
+def test_a_row_sets_the_paper_or_the_default_value_of_each_switch():
+    default, printed = LoadScenario(name="Paper"), LoadScenario(name="PaperAsPrinted")
+    off, on = _Sets(set()), _Sets({a.name for a in ADDITIONS})
+    assert float(off["gains.force_damping_Ns_per_m"]) == printed.gains.force_damping_Ns_per_m == 0
+    assert float(on["gains.force_damping_Ns_per_m"]) == default.gains.force_damping_Ns_per_m > 0
+    assert off["gains.force_feedback"] == "eq7" and on["gains.force_feedback"] == "matched"
+    assert off["safety.enabled"] == on["safety.enabled"] == "false"  # recording only
+    without_damping = _Sets(dict(AblationRows())[WithoutLabel("force_damping")])
+    assert float(without_damping["gains.force_damping_Ns_per_m"]) == 0.0
+    # Every addition's switches differ between the two scenarios: each row can differ.
+    for a in ADDITIONS:
+        assert any(off[f] != on[f] for f in a.fields), a.name
+
+
+def test_the_report_says_when_an_addition_buys_nothing():
+    base = {"touchdown_peak_N": 84.0, "force_error_ramp_max_N": 25.0,
+            "force_error_true_max_N": 4.0, "path_error_max_mm": 3.0,
+            "cop_median_offset_mm": 30.0, "completed": True}
+    rows = [{"row": "as printed", **base}, {"row": "all (default)", **base,
+                                            "touchdown_peak_N": 80.0}]
+    for a in ADDITIONS:
+        rows.append({"row": AloneLabel(a.name), **base})
+        rows.append({"row": WithoutLabel(a.name), **base, "touchdown_peak_N": 80.0})
+    # matched_feedback alone lowers the peak by 4 N; removed from the default it adds 4 N.
+    rows[[r["row"] for r in rows].index(AloneLabel("matched_feedback"))]["touchdown_peak_N"] = 80.0
+    rows[[r["row"] for r in rows].index(WithoutLabel("matched_feedback"))][
+        "touchdown_peak_N"] = 84.0
+    lines = {line.split("**")[1]: line for line in Effects(rows)}
+    assert "touch-down peak -4.0 N alone, +4.0 N when removed" in lines["matched_feedback"]
+    assert "buys nothing measurable" not in lines["matched_feedback"]
+    assert "buys nothing measurable" in lines["contact_latch"]
