@@ -48,6 +48,9 @@ from grinding.model.arm_model import ArmModel
 COMMANDS = ("joint_position_command", "joint_torque_command", "joint_stiffness",
             "joint_damping")
 MEASUREMENTS = ("joint_position_measured", "joint_velocity_estimated", "ft_wrench_S")
+# The smooth controller's optional inputs (runtime_inputs=True): the force target [N]
+# and the path's speed scale [-].
+RUNTIME_INPUTS = ("F_final", "speed_scale")
 
 # What is logged, at the control rate: (subsystem, port, size).
 LOGGED = (
@@ -163,7 +166,7 @@ def _ConnectThrough(builder: DiagramBuilder, source, sink, names, layer=None) ->
 
 def BuildClosedLoop(scenario: Scenario, *, meshcat: Meshcat | None = None,
                     controller: str = "smooth", distance: str = "geometric",
-                    faults=()) -> ClosedLoop:
+                    faults=(), force_law=None, runtime_inputs: bool = False) -> ClosedLoop:
     """The station and the controller, connected port by port, plus a logger.
 
     The closed loop by hand, in order::
@@ -191,6 +194,10 @@ def BuildClosedLoop(scenario: Scenario, *, meshcat: Meshcat | None = None,
     MeasurementFaults and ImageFault between the station and the controller,
     CommandDelay between the controller and the station, and the controller
     built from ControllerScenario (what a wrong calibration makes it believe).
+    ``force_law`` and ``runtime_inputs`` go to ``MakeController`` (the smooth
+    controller only); with ``runtime_inputs`` the closed loop exports the
+    controller's optional inputs ``F_final`` and ``speed_scale`` as its own
+    (unconnected: the scenario's values).
 
     After building, call ``grinding.diagrams.station.InitializeContext`` once
     on the root context (``loop.diagram``), before the Simulator's Initialize
@@ -207,7 +214,11 @@ def BuildClosedLoop(scenario: Scenario, *, meshcat: Meshcat | None = None,
     model = ArmModel(believed)  # the controller's one arm model
     path = MakePath(scenario, model)
     controller = builder.AddNamedSystem("controller", MakeController(
-        believed, controller=controller, path=path, distance=distance, model=model))
+        believed, controller=controller, path=path, distance=distance, model=model,
+        force_law=force_law, runtime_inputs=runtime_inputs))
+    if runtime_inputs:
+        for name in RUNTIME_INPUTS:
+            builder.ExportInput(controller.GetInputPort(name), name)
     if distance == "camera":
         image = station.GetOutputPort("camera_rgb")
         lost = next((f for f in faults if f.layer == "image"), None)

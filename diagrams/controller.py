@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from pydrake.systems.framework import Diagram
+from pydrake.systems.framework import Diagram, System
 
 from grinding.config import Scenario, ScenarioError
 from grinding.control.baselines import CONTROLLER_NAMES
@@ -35,7 +35,9 @@ assert tuple(CONTROLLERS) == CONTROLLER_NAMES
 
 def MakeController(scenario: Scenario, *, controller: str = "smooth",
                    path: PathTrajectory | None = None,
-                   distance: str = "geometric", model: ArmModel | None = None) -> Diagram:
+                   distance: str = "geometric", model: ArmModel | None = None,
+                   force_law: Callable[[Scenario], System] | None = None,
+                   runtime_inputs: bool = False) -> Diagram:
     """The controller diagram called ``controller`` (one of CONTROLLER_NAMES).
 
     Connect it to a station (``grinding.MakeStation``) port by port, or let
@@ -54,14 +56,21 @@ def MakeController(scenario: Scenario, *, controller: str = "smooth",
         distance: The source of D_wall, "geometric" or "camera" (the smooth
             controller only; the controller then takes ``camera_rgb``).
         model: The controller's arm model (default: one built here, once).
+        force_law: The smooth controller only: makes the block in the force
+            loop's place from the scenario, with ForceLoop's ports
+            (``MakeSmoothController``); None: the paper's ForceLoop.
+        runtime_inputs: The smooth controller only: export the optional
+            inputs ``F_final`` [N] and ``speed_scale`` [-] (unconnected:
+            the scenario's force and the planned path's speed).
 
     After building: the controller's only random source is the geometric
     distance's noise; one ``SetRandomContext`` of the root diagram seeds it
     (``grinding.diagrams.station.InitializeContext``).
 
     Raises:
-        ScenarioError: An unknown controller or distance, or the camera with
-            a baseline (the message names the value).
+        ScenarioError: An unknown controller or distance, or the camera, a
+            force law or the runtime inputs with a baseline (the message
+            names the value).
     """
     if controller not in CONTROLLERS:
         raise ScenarioError(f"unknown controller '{controller}' "
@@ -71,7 +80,11 @@ def MakeController(scenario: Scenario, *, controller: str = "smooth",
     if controller != "smooth" and distance != "geometric":
         raise ScenarioError(f"the camera distance drives the smooth controller only, "
                             f"not '{controller}'")
+    if controller != "smooth" and (force_law is not None or runtime_inputs):
+        raise ScenarioError(f"force_law and runtime_inputs are the smooth controller's, "
+                            f"not '{controller}'s")
     model = ArmModel(scenario) if model is None else model
     if controller == "smooth":
-        return MakeSmoothController(scenario, path, distance=distance, model=model)
+        return MakeSmoothController(scenario, path, distance=distance, model=model,
+                                    force_law=force_law, runtime_inputs=runtime_inputs)
     return CONTROLLERS[controller](scenario, path, model=model)

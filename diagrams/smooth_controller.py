@@ -14,6 +14,10 @@ Outputs for logs and figures (controller-internal signals):
     p_disc_W, v_disc_W, D_wall, S_f, S_v, t_impact, F_normal (raw F_res),
     F_filtered, F_d, F_cmd; with distance="camera" also D_cam, distance_valid,
     measurement_age_s, marker_lost_frames, stop_approach
+Optional inputs (only with ``runtime_inputs=True``; unconnected, the
+scenario's values): F_final (1) [N], the force target (ForceLoop's
+``F_final``); speed_scale (1) [-], the path's speed as a fraction of the
+planned one (TrajectoryGenerator's ``speed_scale``)
 
 Blocks: TrajectoryGenerator -> PositionLoopSystem (Eq. 8) ->
 OperationalSpaceCombiner (Eq. 1-6) <- TransitionSelector (Eq. 9-12) <-
@@ -45,8 +49,10 @@ After building: nothing to set but the seed of the diagram it is part of
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from pydrake.common import RandomDistribution
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import Adder, RandomSource, Saturation
 
 from grinding.config import ContactThreshold, Scenario, ScenarioError
@@ -76,8 +82,29 @@ CAMERA_OUTPUTS = ("D_cam", "distance_valid", "measurement_age_s", "marker_lost_f
                   "stop_approach")
 
 
+# The force loop's ports, which a force law in its place must have (MakeSmoothController).
+FORCE_LAW_INPUTS = ("t_impact", "t_contact", "F_filtered", "v_normal")
+FORCE_LAW_OUTPUTS = ("F_d", "F_cmd")
+
+
+def MakeForceLoop(scenario: Scenario, target_input: bool = False) -> ForceLoop:
+    """The paper's force loop (Eq. 7, 13) with the scenario's task and gains: the default law.
+
+    ``target_input`` declares its optional ``F_final`` input (ForceLoop).
+    """
+    task, g = scenario.task, scenario.gains
+    return ForceLoop(
+        task.force_N, task.ramp_time_s, task.initial_force_N, g.K_PF,
+        g.force_damping_Ns_per_m, scenario.control.rate_hz,
+        window_s=g.filter_samples / scenario.ft_sensor.rate_hz,
+        feedback=g.force_feedback, approach_damping=g.approach_damping,
+        target_input=target_input)
+
+
 def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
-                        distance: str = "geometric", model: ArmModel | None = None) -> Diagram:
+                        distance: str = "geometric", model: ArmModel | None = None, *,
+                        force_law: Callable[[Scenario], System] | None = None,
+                        runtime_inputs: bool = False) -> Diagram:
     """Builds the controller diagram for ``scenario`` (ports in the module doc).
 
     Args:
@@ -90,6 +117,20 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
             marker_lost_frames, stop_approach).
         model: The controller's arm model (default: one built here, the one
             every block gets).
+        force_law: Makes the block in the force loop's place (subsystem
+            "force_loop") from the scenario: a System with the inputs
+            ``FORCE_LAW_INPUTS`` (t_impact, t_contact, F_filtered, v_normal)
+            and the outputs ``FORCE_LAW_OUTPUTS`` (F_d, F_cmd), ForceLoop's
+            names, sizes 1, positive pressing. None: the paper's
+            (:func:`MakeForceLoop`).
+        runtime_inputs: Export the optional inputs ``F_final`` and
+            ``speed_scale`` (module doc); with a ``force_law``, the law must
+            then have an ``F_final`` input too.
+
+    Raises:
+        ScenarioError: An unknown distance.
+        ValueError: A force law without ForceLoop's ports (the message
+            names the port).
     """
     if distance not in DISTANCE_SOURCES:
         raise ScenarioError(f"distance must be one of {DISTANCE_SOURCES}, got '{distance}'")
@@ -97,7 +138,6 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     rate = scenario.control.rate_hz
     period = 1.0 / rate
     g = scenario.gains
-    task = scenario.task
     model = ArmModel(scenario) if model is None else model
     path = MakePath(scenario, model) if path is None else path
 
@@ -109,7 +149,8 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(q, kin.GetInputPort("q"))
     builder.Connect(v, kin.GetInputPort("v"))
 
-    traj = builder.AddNamedSystem("trajectory", TrajectoryGenerator(path, rate, hold_input=True))
+    traj = builder.AddNamedSystem("trajectory", TrajectoryGenerator(
+        path, rate, hold_input=True, speed_input=runtime_inputs))
     pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
     for name in ("r_d", "r_d_dot", "r_d_ddot"):
         builder.Connect(traj.GetOutputPort(name), pos.GetInputPort(name))
@@ -149,10 +190,13 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
         scenario, g.filter_samples, scenario.ft_sensor.rate_hz))
     builder.Connect(force.GetOutputPort("F_wall_W"), filt.GetInputPort("F_wall_W"))
     builder.Connect(filt.GetOutputPort("F_filtered"), selector.GetInputPort("F_normal"))
-    loop = builder.AddNamedSystem("force_loop", ForceLoop(
-        task.force_N, task.ramp_time_s, task.initial_force_N, g.K_PF,
-        g.force_damping_Ns_per_m, rate, window_s=g.filter_samples / scenario.ft_sensor.rate_hz,
-        feedback=g.force_feedback, approach_damping=g.approach_damping))
+    law = (MakeForceLoop(scenario, target_input=runtime_inputs) if force_law is None
+           else force_law(scenario))
+    CheckForceLaw(law, target_input=runtime_inputs)
+    loop = builder.AddNamedSystem("force_loop", law)
+    if runtime_inputs:
+        builder.ExportInput(loop.GetInputPort("F_final"), "F_final")
+        builder.ExportInput(traj.GetInputPort("speed_scale"), "speed_scale")
     builder.Connect(selector.GetOutputPort("t_impact"), loop.GetInputPort("t_impact"))
     builder.Connect(selector.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
     builder.Connect(filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
@@ -214,3 +258,19 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     diagram = builder.Build()
     diagram.set_name("grinding_controller")
     return diagram
+
+
+def CheckForceLaw(law: System, target_input: bool = False) -> None:
+    """Raises ValueError unless ``law`` has the force loop's ports (sizes 1; ``F_final`` too
+    with ``target_input``)."""
+    if not isinstance(law, System):
+        raise ValueError(f"force_law must return a Drake System, got {type(law).__name__}")
+    needed = [(name, "input") for name in FORCE_LAW_INPUTS + (
+        ("F_final",) if target_input else ())] + [(name, "output") for name in FORCE_LAW_OUTPUTS]
+    for name, kind in needed:
+        has = law.HasInputPort(name) if kind == "input" else law.HasOutputPort(name)
+        port = (law.GetInputPort(name) if kind == "input" else law.GetOutputPort(name)
+                ) if has else None
+        if port is None or port.size() != 1:
+            raise ValueError(f"force law '{law.get_name()}': needs a vector {kind} port "
+                             f"'{name}' of size 1 (ForceLoop's ports)")

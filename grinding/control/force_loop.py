@@ -271,6 +271,7 @@ class ForceLoopLaw(LeafSystem):
 
     One Python callback per tick. ``last`` is its own output at the previous
     tick (a memory in :class:`ForceLoop`), held when an input is not finite.
+    ``F_final`` (declared with ``target_input``): see :class:`ForceLoop`.
 
     .. pydrake_system::
 
@@ -281,12 +282,14 @@ class ForceLoopLaw(LeafSystem):
         - F_filtered
         - v_normal
         - last
+        - F_final (optional)
         output_ports:
         - y
     """
 
     def __init__(self, F_final: float, w: float, F_0: float, K_PF: float, D_f: float,
-                 rate_hz: float, window_s: float, feedback: str, approach_damping: bool):
+                 rate_hz: float, window_s: float, feedback: str, approach_damping: bool,
+                 target_input: bool = False):
         super().__init__()
         self._F_final, self._w, self._F_0 = float(F_final), float(w), float(F_0)
         self._K_PF, self._D_f = float(K_PF), float(D_f)
@@ -298,6 +301,7 @@ class ForceLoopLaw(LeafSystem):
         self._F_filtered = self.DeclareVectorInputPort("F_filtered", 1)
         self._v_normal = self.DeclareVectorInputPort("v_normal", 1)
         self._last = self.DeclareVectorInputPort("last", 2)
+        self._target = self.DeclareVectorInputPort("F_final", 1) if target_input else None
         self.DeclareVectorOutputPort(
             "y", 2, Timed(self, self._calc),
             prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()})
@@ -315,19 +319,29 @@ class ForceLoopLaw(LeafSystem):
             t_impact = math.inf  # No impact known.
         if math.isnan(t_contact):
             t_contact = math.inf
-        F_d = ForceReference(t, t_impact, self._F_final, self._w, self._F_0)
+        F_final = self._F_final
+        if self._target is not None and self._target.HasValue(context):
+            F_final = ForceTarget(self._target.Eval(context)[0], F_final)
+        F_d = ForceReference(t, t_impact, F_final, self._w, self._F_0)
         touched = t > t_contact
         D_f = self._D_f if (touched or self._approach_damping) else 0.0
         if not self._matched:
             F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n)
         elif touched:
-            F_ref = FilteredReference(t, t_impact, t_contact, self._F_final, self._w,
+            F_ref = FilteredReference(t, t_impact, t_contact, F_final, self._w,
                                       self._F_0, self._window)
             F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n, F_ref)
         else:  # No feedback before the disc touches.
             F_cmd = ForceCommand(F_d, 0.0, self._K_PF, D_f, v_n, 0.0)
         out.SetAtIndex(0, F_d)
         out.SetAtIndex(1, F_cmd)
+
+
+def ForceTarget(value: float, F_final: float) -> float:
+    """F_final from an ``F_final`` input: the value, >= 0; ``F_final`` (the
+    scenario's) if it is not finite."""
+    value = float(value)
+    return max(0.0, value) if math.isfinite(value) else float(F_final)
 
 
 def TickTime(t: float, rate_hz: float) -> float:
@@ -363,6 +377,16 @@ class ForceLoop(Diagram):
     on, as a hard switch would apply it. If F_filtered or v_normal is not
     finite the tick holds the previous outputs (0 before the first tick).
 
+    Optional ``F_final`` input (1, [N]; declared with ``target_input=True``,
+    an addition of ours for live tuning, e.g. a slider): when connected, its
+    value (>= 0; a non-finite value: the constructor's) replaces
+    ``F_final`` at each tick, in F_d (Eq. 13) and in the matched reference.
+    A change is a step of F_final: the matched reference is F_d through the
+    filter as if the new target had always held, so a step of dF reaches
+    F_cmd at once, plus K_PF dF decaying over the filter's window (the
+    measured force lags it). Unconnected (the default), F_final is the
+    constructor's: the law above.
+
     One Python callback per tick (:class:`ForceLoopLaw`); what it holds is
     its previous output, in a C++ memory (``AddMemory``), and MatrixGains
     hand out F_d and F_cmd.
@@ -375,6 +399,7 @@ class ForceLoop(Diagram):
         - t_contact
         - F_filtered
         - v_normal
+        - F_final (optional)
         output_ports:
         - F_d
         - F_cmd
@@ -393,6 +418,7 @@ class ForceLoop(Diagram):
         window_s: float = 0.2,
         feedback: str = "matched",
         approach_damping: bool = True,
+        target_input: bool = False,
     ):
         """
         Args:
@@ -406,6 +432,8 @@ class ForceLoop(Diagram):
             feedback: "matched" or "eq7" (see the class doc).
             approach_damping: D_f acts before the first felt contact too
                 (see the class doc); false: from t_contact on.
+            target_input: Declare the ``F_final`` input port (see the class
+                doc; unconnected: ``F_final``).
         """
         super().__init__()
         for name, value in (("F_final", F_final), ("F_0", F_0)):
@@ -421,10 +449,12 @@ class ForceLoop(Diagram):
             raise ValueError(f"feedback must be one of {self.FEEDBACKS}, got '{feedback}'")
         builder = DiagramBuilder()
         law = builder.AddNamedSystem("law", ForceLoopLaw(
-            F_final, w, F_0, K_PF, D_f, rate_hz, window_s, feedback, approach_damping))
+            F_final, w, F_0, K_PF, D_f, rate_hz, window_s, feedback, approach_damping,
+            target_input))
         y = law.GetOutputPort("y")
         builder.Connect(AddMemory(builder, y, 1.0 / rate_hz, "last"), law.GetInputPort("last"))
-        for name in ("t_impact", "t_contact", "F_filtered", "v_normal"):
+        for name in ("t_impact", "t_contact", "F_filtered", "v_normal") + (
+                ("F_final",) if target_input else ()):
             builder.ExportInput(law.GetInputPort(name), name)
         for name, port in AddSelectors(builder, y, _LOOP_OUTPUTS).items():
             builder.ExportOutput(port, name)

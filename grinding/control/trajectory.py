@@ -341,11 +341,21 @@ class TrajectoryGenerator(LeafSystem):
     hold at start). Undeclared or unconnected, the block samples
     path.eval(t) exactly as described above.
 
+    Optional ``speed_scale`` input (1; declared with ``speed_input=True``,
+    an addition of ours for live tuning, e.g. a slider): when connected, the
+    clock's rate s ramps (at the same 1 / ``hold_ramp_s``) to the input's
+    value instead of 1 (negative values count as 0: the path never runs
+    backward; a non-finite value as 1), so the whole path, approach and
+    strokes, runs at that fraction of its planned speed. Unconnected (the
+    default), the rate's target is 1: the planned path, as above. A hold
+    still ramps s to 0.
+
     .. pydrake_system::
 
         name: TrajectoryGenerator
         input_ports:
         - hold (optional)
+        - speed_scale (optional)
         output_ports:
         - r_d
         - r_d_dot
@@ -359,7 +369,7 @@ class TrajectoryGenerator(LeafSystem):
     """
 
     def __init__(self, path: PathTrajectory, rate_hz: float, hold_input: bool = False,
-                 hold_ramp_s: float = 0.2):
+                 hold_ramp_s: float = 0.2, speed_input: bool = False):
         """
         Args:
             path: The trajectory to sample.
@@ -367,6 +377,8 @@ class TrajectoryGenerator(LeafSystem):
             hold_input: Declare the ``hold`` input port (pausable clock).
             hold_ramp_s: Time for the clock rate s to go from 1 to 0 (or back)
                 when the ``hold`` input is connected [s], > 0.
+            speed_input: Declare the ``speed_scale`` input port (the clock's
+                rate follows it; unconnected: 1).
 
         Raises:
             ValueError: rate_hz or hold_ramp_s is not positive.
@@ -376,7 +388,9 @@ class TrajectoryGenerator(LeafSystem):
         self._period = 1.0 / _check_positive("rate_hz", rate_hz)
         self._hold_ramp = _check_positive("hold_ramp_s", hold_ramp_s)
         self._hold = self.DeclareVectorInputPort("hold", 1) if hold_input else None
-        self._clock = self.DeclareDiscreteState([0.0, 1.0, 0.0]) if hold_input else None
+        self._speed = self.DeclareVectorInputPort("speed_scale", 1) if speed_input else None
+        self._clock = (self.DeclareDiscreteState([0.0, 1.0, 0.0])
+                       if hold_input or speed_input else None)
         r0, v0, a0 = path.eval(0.0)
         self._groups = [
             self.DeclareDiscreteState(r0),
@@ -406,12 +420,16 @@ class TrajectoryGenerator(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
-        if self._hold is None or not self._hold.HasValue(context):
+        hold = self._hold is not None and self._hold.HasValue(context)
+        speed = self._speed is not None and self._speed.HasValue(context)
+        if not (hold or speed):
             self._sample(t, 1.0, 0.0, discrete_state)
             return
         tau, s, t_last = context.get_discrete_state(self._clock).get_value().tolist()
+        target = SpeedTarget(self._speed.Eval(context)[0]) if speed else 1.0
         tau, s, s_dot = HoldClock(tau, s, t - t_last,
-                                  self._hold.Eval(context)[0] > 0.5, self._hold_ramp)
+                                  hold and self._hold.Eval(context)[0] > 0.5, self._hold_ramp,
+                                  target)
         discrete_state.set_value(self._clock, np.array([tau, s, t]))
         self._sample(tau, s, s_dot, discrete_state)
 
@@ -426,24 +444,38 @@ class TrajectoryGenerator(LeafSystem):
         discrete_state.set_value(segment, np.array([float(self._path.segment_at(tau))]))
 
 
-def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float
-              ) -> tuple[float, float, float]:
-    """One step of a pausable path clock: tau advances at rate s, s ramps to 0 or 1.
+def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float,
+              target: float = 1.0) -> tuple[float, float, float]:
+    """One step of a pausable path clock: tau advances at rate s, s ramps to 0 or ``target``.
 
     Args:
         tau: The path's time at the previous step [s].
-        s: Its rate at the previous step, in [0, 1].
+        s: Its rate at the previous step, >= 0.
         dt: Time since the previous step [s], >= 0.
-        hold: Whether to slow to a stop (s -> 0) rather than run (s -> 1).
-        ramp_s: Time for s to go from 1 to 0 [s].
+        hold: Whether to slow to a stop (s -> 0) rather than run (s -> target).
+        ramp_s: Time for s to change by 1 [s] (from 1 to 0).
+        target: The running rate, >= 0 (1: the planned path; the
+            ``speed_scale`` input sets it).
 
     Returns:
         (tau, s, ds/dt) at this step; tau advances by the trapezoid of s.
     """
-    rate = (-1.0 if hold else 1.0) / ramp_s
-    s_new = min(1.0, max(0.0, s + rate * dt))
+    goal = 0.0 if hold else target
+    step = (1.0 / ramp_s) * dt
+    if goal < s:
+        s_new = max(goal, s - step)
+    elif goal > s:
+        s_new = min(goal, s + step)
+    else:
+        s_new = s
     s_dot = (s_new - s) / dt if dt > 0 else 0.0
     return tau + 0.5 * (s + s_new) * dt, s_new, s_dot
+
+
+def SpeedTarget(speed_scale: float) -> float:
+    """The clock's running rate from a ``speed_scale`` input: >= 0, 1 if not finite."""
+    speed_scale = float(speed_scale)
+    return max(0.0, speed_scale) if math.isfinite(speed_scale) else 1.0
 
 
 def MakePath(scenario: Scenario, model: ArmModel | None = None) -> PathTrajectory:
