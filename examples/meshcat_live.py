@@ -12,7 +12,9 @@ controller's optional runtime inputs (``runtime_inputs=True``):
   supervisor's force limits stay the scenario's: 1.5 x ``task.force_N``, so
   the slider stops at 1.25 x);
 - "path speed [x]" -> ``speed_scale``: the path's clock rate (0: the path
-  stops, 1: as planned; ramped over the trajectory's 0.2 s hold ramp).
+  stops, 1: as planned; ramped over the trajectory's 0.2 s hold ramp). The
+  run still ends at ``--duration`` (default: the planned path plus
+  ``settle_time_s``): a slowed path needs a longer one to be finished.
 
 Unconnected, both inputs are the scenario's values; here a small source
 system, ``MeshcatSliders``, samples the sliders at 50 Hz into its discrete
