@@ -63,6 +63,13 @@ def MapMetrics(folder: Path) -> dict:
     if d.size and d.mean() > 0:
         out["removal_uniformity_interior"] = float(d.std() / d.mean())
         out["removal_coverage_interior"] = float(np.mean(d >= COVERAGE_SHARE * d.mean()))
+    # Where the intended region's deepest cell lies, in the patch (from its corner).
+    depth = np.where(log["removal_region"], log["removal_depth_m"], -np.inf)
+    row, col = np.unravel_index(int(np.argmax(depth)), depth.shape)
+    _, y = grid.Centres()
+    out["removal_max_x_mm"] = 1000 * float(x[col] - raster.origin_m[0])
+    out["removal_max_y_mm"] = 1000 * float(y[row] - raster.origin_m[1])
+    out["removal_max_at_pass_end"] = bool(not inner[col])
     return out
 
 
@@ -235,20 +242,25 @@ def Findings(rows: list[dict], model: float, spec) -> list[str]:
                           "limit near the patch's upper left corner, and the supervisor "
                           "retracts. Press less there, or move the patch."
                           if "joint_position" in reasons else "see their rows."))
-    # Where the map is uneven whatever the step-over.
+    # Where the map is uneven whatever the step-over (computed from the map).
     r = paper.get(min(steps))
     if r is not None:
-        out.append(
-            f"- **Hot spots at the turnarounds:** the deepest cells "
-            f"({num(r, 'removal_depth_max_um'):.0f} um against a mean of "
-            f"{num(r, 'removal_depth_mean_um'):.0f} um at 80 N, 15 mm/s, {min(steps):g} D) lie "
-            "within a radius of the passes' ends, where the step-over move drags the disc "
-            "along the patch's edge, and most at the left ends: the disc presses harder on "
-            "its +x half (the centre of pressure "
-            f"{num(r, 'cop_median_offset_mm'):.0f} mm off its centre), which lies inside "
-            "the patch there. Run the passes a disc radius beyond the patch so that the "
-            "turnarounds fall outside it, and touch down outside it: the dwell before the "
-            "first pass grinds a ring there.")
+        whole, inner = num(r, "removal_uniformity"), num(r, "removal_uniformity_interior")
+        where = ("within a disc radius of a pass's end" if r.get("removal_max_at_pass_end")
+                 else "away from the passes' ends")
+        text = (f"- **Where the map is uneven:** at 80 N, 15 mm/s and {min(steps):g} D the "
+                f"uniformity is {inner:.2f} away from the passes' ends (a disc radius from "
+                f"either end) against {whole:.2f} over the whole patch. The deepest cell "
+                f"({num(r, 'removal_depth_max_um'):.0f} um against a mean of "
+                f"{num(r, 'removal_depth_mean_um'):.0f} um) lies {where}, "
+                f"{num(r, 'removal_max_x_mm'):.0f} mm along and "
+                f"{num(r, 'removal_max_y_mm'):.0f} mm across the patch from its corner.")
+        if inner < whole:
+            text += (" The ends (the touch-down's dwell, the turnarounds, the step-over moves "
+                     "along the patch's edges) make the difference: run the passes a disc "
+                     "radius beyond the patch, and touch down outside it, to leave only the "
+                     "step-over's unevenness on it.")
+        out.append(text)
     return out
 
 
