@@ -9,13 +9,16 @@ description: >-
   supervisor acting) with the overrides in its row, the start pose solved. A point
   that physics rules out is refused when the scenario loads (exit 2, the reason
   in the verdict); every other point is held to the closed-loop bounds below.
-  A wall pitched +8 deg (its top leaning away) is the known miss: on the first
-  stroke the true contact force ripples at 3.5-4 Hz by +-5 N while the filtered
-  force holds (the 200-sample moving average, a 0.2 s window, all but removes
-  that band from the force loop's view). The ripple is a limit cycle of our
-  wrist-moment compensation (gains.wrist_moment_compensation), which acts on the
-  moving average's lateral force, 0.1 s late; the last two points run the same
-  wall with the compensation off, and with twice Table 1's wrist damping.
+  Half of the points that miss are our wrist-moment compensation's
+  (gains.wrist_moment_compensation): on a wall pitched +8 deg, for one, the
+  true contact force ripples at 3.5-4 Hz by +-5 N on the first stroke while the
+  filtered force holds (the 200-sample moving average, a 0.2 s window, all but
+  removes that band from the force loop's view), a limit cycle of the
+  compensation, which acts on the moving average's lateral force 0.1 s late.
+  The last two points run that wall with the compensation off and with twice
+  Table 1's wrist damping; benchmarks/robustness_compensation.yaml runs every
+  point that misses again with the compensation off, which tells its misses
+  from those with other causes.
 scenario_name: Paper
 set: ["camera.enabled=false"]
 bounds:

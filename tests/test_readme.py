@@ -71,3 +71,32 @@ def test_a_bare_pip_install_is_not_through_a_venv():
 def test_venv_and_runs_are_ignored_by_git():
     ignored = (ROOT / ".gitignore").read_text().splitlines()
     assert ".venv/" in ignored and "runs/" in ignored
+
+
+def _CodeBlocks(text: str, language: str) -> list[str]:
+    return re.findall(rf"^```{language}\n(.*?)^```", text, re.M | re.S)
+
+
+def test_every_program_the_readme_runs_exists():
+    # Each ".venv/bin/NAME" is a console script of pyproject.toml, pip or python;
+    # each "python benchmarks/X.py" or "examples/X.py" a file of the checkout.
+    import tomllib
+
+    text = (ROOT / "README.md").read_text()
+    scripts = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"])
+    named = set(re.findall(r"\.venv/bin/([\w-]+)", text))
+    assert named, "the README runs nothing through the venv"
+    assert named <= scripts | {"pip", "python"}, named - scripts
+    for path in re.findall(r"\.venv/bin/python ((?:benchmarks|examples)/[\w/]+\.py)", text):
+        assert (ROOT / path).is_file(), path
+
+
+def test_the_readmes_python_runs_as_written(tmp_path, monkeypatch):
+    # The Python API section's snippets, executed as a user would paste them
+    # (in a scratch folder: the first writes runs/short/).
+    blocks = _CodeBlocks((ROOT / "README.md").read_text(), "python")
+    assert len(blocks) >= 2
+    monkeypatch.chdir(tmp_path)
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})
+    assert (tmp_path / "runs" / "short" / "metrics.json").is_file()

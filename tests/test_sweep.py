@@ -141,6 +141,12 @@ def test_a_results_csv_reads_back_typed_and_reports_the_same(tmp_path):
     assert "| point | task.force_N | completed | removal_uniformity | verdict |" in text
     assert ReportMarkdown(spec, again, "x", spec.columns) == ReportMarkdown(
         spec, rows, "x", spec.columns)
+    # A point list's empty set (the scenario as it is) reads back as an empty cell.
+    listed = SweepSpec(points=[[], ["task.force_N=60"]], bounds={"completed": {"equals": True}})
+    empty = [{"point": "point-000", "set": "", "exit_code": 0, "completed": True, "error": None}]
+    WriteResultsCsv(tmp_path / "listed.csv", empty)
+    text = ReportMarkdown(listed, ReadResultsCsv(tmp_path / "listed.csv"), "x")
+    assert "| point-000 |  | True | meets the bounds |" in text
 
 
 def test_a_spec_with_bad_columns_is_refused(tmp_path):

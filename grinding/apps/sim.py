@@ -25,18 +25,29 @@ from grinding.config import (
 )
 from grinding.control.baselines import CONTROLLER_NAMES
 
+# The console's summary, window by window (grinding.evaluation.metrics):
+# approach, touch-down, grinding (true and filtered force), the removal map.
 SUMMARY = (
     ("first_contact_time_s", "first contact", "s"), ("impact_time_s", "impact latched", "s"),
-    ("impact_overshoot_N", "impact overshoot", "N"),
-    ("contact_force_max_N", "max contact force", "N"),
-    ("force_error_rms_N", "force error rms", "N"), ("force_error_max_N", "force error max", "N"),
-    ("path_error_rms_mm", "path error rms", "mm"), ("path_error_max_mm", "path error max", "mm"),
     ("free_space_error_max_mm", "free-space error max", "mm"),
-    ("wrist_torque_max_Nm", "wrist torque max (J5, J6)", "N.m"),
-    ("zmp_inside_fraction", "ZMP inside the disc", ""),
     ("wall_distance_error_rms_mm", "D_wall error rms (approach)", "mm"),
     ("wall_distance_error_max_mm", "D_wall error max (approach)", "mm"),
     ("marker_lost_frames", "marker lost frames", ""),
+    ("touchdown_peak_N", "touch-down peak", "N"),
+    ("force_error_ramp_max_N", "ramp error max (touch-down)", "N"),
+    ("impact_overshoot_N", "impact overshoot", "N"),
+    ("contact_force_max_N", "max contact force", "N"),
+    ("contact_force_min_grinding_N", "min contact force (grinding)", "N"),
+    ("force_error_true_rms_N", "true force error rms", "N"),
+    ("force_error_true_max_N", "true force error max", "N"),
+    ("force_error_rms_N", "filtered force error rms", "N"),
+    ("force_error_max_N", "filtered force error max", "N"),
+    ("path_error_rms_mm", "path error rms", "mm"), ("path_error_max_mm", "path error max", "mm"),
+    ("cop_median_offset_mm", "centre of pressure, median", "mm"),
+    ("wrist_torque_max_Nm", "wrist torque max (J5, J6)", "N.m"),
+    ("removed_volume_mm3", "removed volume", "mm^3"),
+    ("removal_depth_mean_um", "removal depth mean", "um"),
+    ("removal_uniformity", "removal uniformity", ""),
     ("realtime_factor", "realtime factor", "x"),
 )
 

@@ -421,7 +421,7 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
             "| point | " + " | ".join(keys + bounded + extra) + " | verdict |",
             "|---|" + "---|" * (len(keys) + len(bounded) + len(extra) + 1)]
     for r in sorted(rows, key=lambda r: str(r.get("point"))):
-        cells = [str(r.get(k, "")) for k in keys]
+        cells = ["" if r.get(k) is None else str(r[k]) for k in keys]
         for k in bounded + extra:
             v = r.get(k)
             x = Finite(v)
