@@ -21,9 +21,9 @@ from grinding.cell.removal import (
 from grinding.config import LoadScenario
 from grinding.config.paths import ModelsDir
 from grinding.evaluation.removal_map import (
+    BandMask,
     DiscPressure,
     EstimatedRemovalMap,
-    BandMask,
     IntendedRegion,
     RemovalMetrics,
 )
