@@ -154,3 +154,25 @@ def test_a_spec_with_bad_columns_is_refused(tmp_path):
     spec.write_text(SHORT + "grid: {task.force_N: [60]}\ncolumns: removal_uniformity\n")
     with pytest.raises(ScenarioError, match="'columns'"):
         LoadSweepSpec(spec)
+
+
+def test_report_only_writes_the_report_again_from_the_csv(tmp_path):
+    from grinding.evaluation.sweep import WriteResultsCsv
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(SHORT + "description: the first words\ngrid:\n  task.force_N: [60, 80]\n"
+                    "bounds: {force_error_max_N: {max: 5.0}}\n")
+    out = tmp_path / "out"
+    assert main([str(spec), "--out", str(out), "--report-only"]) == 2  # nothing to report
+    out.mkdir()
+    WriteResultsCsv(out / "results.csv", [
+        {"point": "point-000", "task.force_N": 60, "exit_code": 0, "error": None,
+         "force_error_max_N": 1.0},
+        {"point": "point-001", "task.force_N": 80, "exit_code": 1, "error": None,
+         "force_error_max_N": 7.5}])
+    spec.write_text(spec.read_text().replace("the first words", "the second words"))
+    assert main([str(spec), "--out", str(out), "--report-only"]) == 0
+    text = (out / "results.md").read_text()
+    assert "the second words" in text and "--report-only" not in text
+    assert "misses: force_error_max_N = 7.5 > 5" in text
+    assert not (out / "point-000").exists()  # nothing ran

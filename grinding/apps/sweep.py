@@ -9,6 +9,7 @@ from grinding.config import ScenarioError
 from grinding.evaluation.sweep import (
     FailedToRun,
     LoadSweepSpec,
+    ReadResultsCsv,
     ReportMarkdown,
     SpecPoints,
     SpecRun,
@@ -34,6 +35,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--report", type=Path, default=None,
                    help="also write a markdown report of every point against the spec's "
                    "bounds (default: DIR/results.md)")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: write the report again from DIR/results.csv (after the "
+                   "spec's description or bounds changed)")
     return p
 
 
@@ -50,10 +54,16 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         print(f"grinding-sweep: error: {e}", file=sys.stderr)
         return 2
-    print(f"grinding-sweep: {n} points into {args.out}/", file=sys.stderr)
+    csv = args.out / "results.csv"
+    if args.report_only and not csv.is_file():
+        print(f"grinding-sweep: error: --report-only: no {csv}", file=sys.stderr)
+        return 2
+    if not args.report_only:
+        print(f"grinding-sweep: {n} points into {args.out}/", file=sys.stderr)
     try:
-        rows = SpecRun(spec, args.out, args.scheduler, args.workers,
-                       echo=lambda line: print(line, file=sys.stderr, flush=True))
+        rows = (ReadResultsCsv(csv) if args.report_only else
+                SpecRun(spec, args.out, args.scheduler, args.workers,
+                        echo=lambda line: print(line, file=sys.stderr, flush=True)))
     except ScenarioError as e:
         print(f"grinding-sweep: error: {e}", file=sys.stderr)
         return 2
@@ -63,7 +73,8 @@ def main(argv=None) -> int:
         return 130
     report = args.report or args.out / "results.md"
     report.parent.mkdir(parents=True, exist_ok=True)
-    command = "grinding-sweep " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "grinding-sweep " + " ".join(
+        a for a in (argv if argv is not None else sys.argv[1:]) if a != "--report-only")
     report.write_text(ReportMarkdown(spec, rows, command, spec.columns))
     failed = [r for r in rows if FailedToRun(r)]
     print(f"wrote {args.out}/results.csv and {report} ({len(rows)} rows, "
