@@ -121,7 +121,8 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory,
     builder.Connect(f.kin.GetOutputPort("R_WB"), f.wrist.GetInputPort("R_WB"))
     f.wrist_tau = None
     if scenario.gains.wrist_moment_compensation:  # the wrist's additive torques, as smooth's
-        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation())
+        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation(
+            scenario.gains.wrist_moment_compensation_fraction))
         builder.Connect(f.filt.GetOutputPort("F_lateral_W"), moment.GetInputPort("F_lateral_W"))
         for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
             builder.Connect(f.kin.GetOutputPort(name), moment.GetInputPort(name))

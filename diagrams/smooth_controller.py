@@ -214,7 +214,8 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
 
     tau = combiner.GetOutputPort("tau")
     if g.wrist_moment_compensation:
-        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation())
+        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation(
+            scenario.gains.wrist_moment_compensation_fraction))
         builder.Connect(filt.GetOutputPort("F_lateral_W"), moment.GetInputPort("F_lateral_W"))
         for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
             builder.Connect(kin.GetOutputPort(name), moment.GetInputPort(name))

@@ -619,6 +619,14 @@ def test_wrist_moment_torques_cancel_the_lateral_force(model, scenario, rng):
         tau = dut.GetOutputPort("tau").Eval(ctx)
         np.testing.assert_array_equal(tau[:4], 0.0)
         np.testing.assert_allclose(tau[4:], got, atol=1e-12)
+        # A fraction of the compensation cancels that share of the moment.
+        part = WristMomentCompensation(0.4)
+        part_ctx = part.CreateDefaultContext()
+        for name, value in (("F_lateral_W", F), ("p_wrist_W", p_E), ("p_disc_W", p_T),
+                            ("J_w_wrist", J_w.ravel())):
+            part.GetInputPort(name).FixValue(part_ctx, value)
+        np.testing.assert_allclose(part.GetOutputPort("tau").Eval(part_ctx)[4:], 0.4 * got,
+                                   atol=1e-12)
 
 
 # --- NormalForce, DiscWallDistance, NormalForceEstimate ---------------------------

@@ -445,6 +445,10 @@ class GainsConfig:
     # the wrist centre (the paper's "active orientation control" outlook; see
     # grinding.control.wrist_impedance); false: Eq. 14 alone.
     wrist_moment_compensation: bool = True
+    # The share of that moment the wrist motors cancel [-], in (0, 1] (1: all
+    # of it). The compensation acts on the moving average's lateral force,
+    # 0.1 s late; cancelling all of it can ring (benchmarks/robustness.md).
+    wrist_moment_compensation_fraction: float = 1.0
     # Eq. 14's setpoints q_FRI of the wrist joints 5-7: "flat_on_wall" (ours:
     # the wrist angles that put the disc flat on the wall at the measured
     # positioning joints, every tick) or "initial" (the paper's fixed q_FRI:

@@ -268,6 +268,9 @@ def ValidateScenario(s: Scenario) -> None:
              f"must be 'disc' or 'wrist', got '{g.position_point}'")
     _require(g.wrist_setpoint in ("flat_on_wall", "initial"), "gains.wrist_setpoint",
              f"must be 'flat_on_wall' or 'initial', got '{g.wrist_setpoint}'")
+    _require(0.0 < g.wrist_moment_compensation_fraction <= 1.0,
+             "gains.wrist_moment_compensation_fraction",
+             f"must be in (0, 1], got {g.wrist_moment_compensation_fraction}")
 
     _positive(s.control.rate_hz, "control.rate_hz")
     _non_negative(s.control.distance_noise_std_m, "control.distance_noise_std_m")

@@ -239,7 +239,8 @@ class WristMomentCompensation(LeafSystem):
 
     Inputs: the filtered lateral force F_lateral_W, the wrist centre p_wrist_W,
     the disc face centre p_disc_W and J_w_wrist (row-major 3x3), all from the
-    measured state. Output ``tau``: zero except on joints 5-7.
+    measured state. Output ``tau``: zero except on joints 5-7, ``fraction``
+    (``gains.wrist_moment_compensation_fraction``) of the cancelling torques.
 
     .. pydrake_system::
 
@@ -253,8 +254,9 @@ class WristMomentCompensation(LeafSystem):
         - tau
     """
 
-    def __init__(self):
+    def __init__(self, fraction: float = 1.0):
         super().__init__()
+        self._fraction = float(fraction)
         self._ports = [self.DeclareVectorInputPort(name, size) for name, size in (
             ("F_lateral_W", 3), ("p_wrist_W", 3), ("p_disc_W", 3), ("J_w_wrist", 9))]
         self._wrist = list(WRIST_JOINTS)
@@ -264,4 +266,5 @@ class WristMomentCompensation(LeafSystem):
     def _calc(self, context, out) -> None:
         tau = out.get_mutable_value()
         tau[:] = 0.0
-        tau[self._wrist] = WristMomentTorques(*(p.Eval(context) for p in self._ports))
+        tau[self._wrist] = self._fraction * WristMomentTorques(
+            *(p.Eval(context) for p in self._ports))
