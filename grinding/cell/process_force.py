@@ -149,15 +149,6 @@ def TriangleElements(vertices: np.ndarray, pressures: np.ndarray
     return area, (a + b + c) / 3.0, pressures.mean(axis=1)
 
 
-def SurfaceElements(surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(area (m,), centroid (m, 3), mean pressure (m,)) of a hydroelastic contact surface.
-
-    The surface's polygons (or triangles) as triangles (``SurfaceTriangles``,
-    ``TriangleElements``).
-    """
-    return TriangleElements(*SurfaceTriangles(surface))
-
-
 @dataclass(frozen=True)
 class ContactElements:
     """The disc's contact elements at one plant step, from which GrindingProcess sums its drag.

@@ -109,15 +109,6 @@ def FtZeroMomentPoint(wrench_S: np.ndarray, R_WS: np.ndarray, tool_mass_kg: floa
     return out
 
 
-def P50P99(values) -> tuple[float, float]:
-    """The 50th and 99th percentiles of ``values`` (NaN, NaN if empty)."""
-    values = np.asarray(values, float)
-    if not values.size:
-        return math.nan, math.nan
-    p50, p99 = np.percentile(values, [50, 99])
-    return float(p50), float(p99)
-
-
 def WallDistanceMetrics(log: Mapping[str, np.ndarray], transition_start_m: float,
                         first_contact_s: float) -> dict:
     """The controller's D_wall against the truth over the approach, and marker losses.
