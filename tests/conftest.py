@@ -1,5 +1,7 @@
 """Shared fixtures: scenarios for tests (short, quiet, camera off unless asked)."""
 
+import math
+
 import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
@@ -7,7 +9,9 @@ from pydrake.systems.framework import DiagramBuilder
 from grinding.config import LoadScenario
 from grinding.control.opspace import ArmKinematics
 from grinding.hardware import fri_packets as fri
+from grinding.model.cell_model import JointLimits, MakeArmModel
 from grinding.model.kinematics import SolveToolOnWall
+from grinding.model.reach import EXTRA_JOINT_MARGIN_DEG
 
 QUIET = ("camera.enabled=false", "ft_sensor.force_noise_std_N=0",
          "ft_sensor.torque_noise_std_Nm=0", "ft_sensor.vibration_force_N=[]")
@@ -24,6 +28,25 @@ def contact_pose(scenario, p_P=None):
     q = SolveToolOnWall(scenario, [x, y, 0.0] if p_P is None else p_P)
     assert q is not None
     return q
+
+
+def ElbowMarginBetweenEnds(path: list[str]) -> float:
+    """A supervisor joint margin [deg] that a vertical stroke's ends respect and its middle not.
+
+    ``path`` puts the disc on a stroke along y from (0, -0.2) to (0, 0.2) on
+    a low, near wall, where the elbow (joint 4) folds most in the middle;
+    that premise is asserted. Reachability checked at the waypoints alone
+    would pass a scenario with this margin, along the stroke it must not.
+    """
+    base = LoadScenario(overrides=path)
+    plant, h = MakeArmModel(base)
+    upper = math.degrees(JointLimits(plant, h.arm)["position_upper"][3])
+    ends = [SolveToolOnWall(base, [0.0, y, 0.0]) for y in (-0.2, 0.2)]
+    middle = SolveToolOnWall(base, [0.0, 0.0, 0.0])
+    q4_ends = max(math.degrees(q[3]) for q in ends)
+    q4_middle = math.degrees(middle[3])
+    assert q4_middle > q4_ends + 2.0  # the premise: the elbow bends most in the middle
+    return upper - 0.5 * (q4_ends + q4_middle) - EXTRA_JOINT_MARGIN_DEG
 
 
 def MeasurementPacket(seq, q, quality=fri.QUALITY_PERFECT, state=fri.STATE_CMD, ft=None):

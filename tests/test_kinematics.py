@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from conftest import ElbowMarginBetweenEnds
 from grinding.config import LoadScenario, ScenarioError
-from grinding.model.cell_model import JointLimits, MakeArmModel, WallFacePose
-from grinding.model.kinematics import SolveToolOnWall, StartPose, StartPoseProblem
-from grinding.model.reach import EXTRA_JOINT_MARGIN_DEG, CheckPathReachable
+from grinding.model.cell_model import MakeArmModel, WallFacePose
+from grinding.model.kinematics import StartPose, StartPoseProblem
+from grinding.model.reach import CheckPathReachable
 
 
 def _Disc(scenario, q):
@@ -63,17 +64,9 @@ def test_a_path_that_crosses_the_margin_between_waypoints_is_refused():
     # (The start pose 1 cm off the wall: the approach bends the elbow less.)
     path = ["wall.distance_m=0.75", "wall.height_m=0.35",
             "task.waypoints_m=[[0.0, -0.2], [0.0, 0.2]]", "task.start_distance_m=0.01"]
-    base = LoadScenario(overrides=path)
-    plant, h = MakeArmModel(base)
-    upper = math.degrees(JointLimits(plant, h.arm)["position_upper"][3])
-    ends = [SolveToolOnWall(base, [0.0, y, 0.0]) for y in (-0.2, 0.2)]
-    middle = SolveToolOnWall(base, [0.0, 0.0, 0.0])
-    q4_ends = max(math.degrees(q[3]) for q in ends)
-    q4_middle = math.degrees(middle[3])
-    assert q4_middle > q4_ends + 2.0  # the premise: the elbow bends most in the middle
-    CheckPathReachable(base)  # with the default margin, it passes
+    margin = ElbowMarginBetweenEnds(path)
+    CheckPathReachable(LoadScenario(overrides=path))  # with the default margin, it passes
     # A supervisor margin that the ends respect and the middle does not.
-    margin = upper - 0.5 * (q4_ends + q4_middle) - EXTRA_JOINT_MARGIN_DEG
     s = LoadScenario(overrides=[*path, f"safety.joint_limit_margin_deg={margin}"])
     with pytest.raises(ScenarioError, match=r"'task.waypoints_m'.*between waypoints 0 and 1"
                                             r".*joint 4"):

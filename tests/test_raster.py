@@ -1,10 +1,10 @@
 """Raster paths as scenario input: ``task.raster``, expanded, validated, checked like waypoints."""
 
-import math
 
 import numpy as np
 import pytest
 
+from conftest import ElbowMarginBetweenEnds
 from grinding.config import (
     LoadScenario,
     PathWaypoints,
@@ -15,9 +15,8 @@ from grinding.config import (
     WriteScenario,
 )
 from grinding.control.trajectory import MakePath
-from grinding.model.cell_model import JointLimits, MakeArmModel, WallFacePose, WristToDiscFace
-from grinding.model.kinematics import SolveToolOnWall
-from grinding.model.reach import EXTRA_JOINT_MARGIN_DEG, CheckPathReachable
+from grinding.model.cell_model import WallFacePose, WristToDiscFace
+from grinding.model.reach import CheckPathReachable
 
 RASTER = ["task.waypoints_m=null"]
 
@@ -93,16 +92,8 @@ def test_a_raster_is_checked_along_its_passes_not_only_at_its_corners():
     path = ["wall.distance_m=0.75", "wall.height_m=0.35", *RASTER,
             "task.raster.origin_m=[0.0, -0.2]", "task.raster.size_m=[0.0, 0.4]",
             "task.raster.direction=y", "task.start_distance_m=0.01"]
-    base = LoadScenario(overrides=path)
-    plant, h = MakeArmModel(base)
-    upper = math.degrees(JointLimits(plant, h.arm)["position_upper"][3])
-    ends = [SolveToolOnWall(base, [0.0, y, 0.0]) for y in (-0.2, 0.2)]
-    middle = SolveToolOnWall(base, [0.0, 0.0, 0.0])
-    q4_ends = max(math.degrees(q[3]) for q in ends)
-    q4_middle = math.degrees(middle[3])
-    assert q4_middle > q4_ends + 2.0
-    CheckPathReachable(base)
-    margin = upper - 0.5 * (q4_ends + q4_middle) - EXTRA_JOINT_MARGIN_DEG
+    margin = ElbowMarginBetweenEnds(path)
+    CheckPathReachable(LoadScenario(overrides=path))
     s = LoadScenario(overrides=[*path, f"safety.joint_limit_margin_deg={margin}"])
     with pytest.raises(ScenarioError, match=r"'task.raster'.*between waypoints 0 and 1.*joint 4"):
         CheckPathReachable(s)
