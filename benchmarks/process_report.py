@@ -160,14 +160,18 @@ def main(argv=None) -> int:
     table = ReportMarkdown(spec, rows, command, [*spec.columns, *COLUMNS])
     text = [table, "![uniformity against step-over](process_uniformity.png)", "",
             "![removal rate against force and speed](process_removal_rate.png)", "",
-            *Findings(rows, model, spec)]
+            *Findings(rows, model, spec, s)]
     (args.out / "process.md").write_text("\n".join(text) + "\n")
     print(f"wrote {args.out / 'process.md'} and its two plots ({len(rows)} points)")
     return 0
 
 
-def Findings(rows: list[dict], model: float, spec) -> list[str]:
-    """What the study says, from the rows (every number computed, not typed in)."""
+def Findings(rows: list[dict], model: float, spec, scenario) -> list[str]:
+    """What the study says, from the rows (every number computed, not typed in).
+
+    "The paper's settings" are ``scenario``'s force and path speed (the
+    study's base scenario, Paper: 80 N, 15 mm/s).
+    """
     ran = [r for r in rows if r.get("exit_code") in (0, 1)]
     if not ran:
         return ["No point ran."]
@@ -185,9 +189,12 @@ def Findings(rows: list[dict], model: float, spec) -> list[str]:
     steps = sorted({r["step_over_diameters"] for r in ran})
     forces = sorted({r[FORCE] for r in ran})
     speeds = sorted({r[SPEED] for r in ran})
+    v_mean = (scenario.tool.spindle_rpm * 2 * math.pi / 60) * scenario.tool.disc_diameter_m / 3
+    F0, V0 = scenario.task.force_N, scenario.task.v_max_m_per_s
+    settings = f"{F0:g} N, {1000 * V0:g} mm/s"
     out = ["## What the study says", ""]
     # Step-over, at the paper's force and speed.
-    paper = {step: at(80, 0.015, step) for step in steps}
+    paper = {step: at(F0, V0, step) for step in steps}
     even = [step for step in steps if num(paper[step], "removal_uniformity") <= u_max
             and num(paper[step], "removal_coverage_fraction") >= c_min]
     cells = "; ".join(
@@ -196,14 +203,18 @@ def Findings(rows: list[dict], model: float, spec) -> list[str]:
         f"coverage {100 * num(r, 'removal_coverage_fraction'):.1f} %"
         for step, r in paper.items() if r is not None)
     time = {step: num(r, "sim_time_s") for step, r in paper.items()}
-    out.append(f"- **Step-over.** At the paper's settings (80 N, 15 mm/s) the uniformity "
+    out.append(f"- **Step-over.** At the paper's settings ({settings}) the uniformity "
                f"(depth std / mean over the patch) is {cells}. "
                + (f"Step-overs up to {max(even):g} D meet the bounds (uniformity <= {u_max:g},"
                   f" coverage >= {100 * c_min:g} %); " if even else "No step-over meets the "
                   "bounds; ")
-               + "a whole diameter leaves a shallow seam midway between passes, where "
-               "only the two rims reach. "
-               + (f"Take {max(even):g} D: as even as {min(steps):g} D, in "
+               + (f"the widest, {max(steps):g} D, does not (uniformity "
+                  f"{num(paper[max(steps)], 'removal_uniformity'):.2f}, coverage "
+                  f"{100 * num(paper[max(steps)], 'removal_coverage_fraction'):.1f} %: a "
+                  "shallower band between the passes). " if max(steps) not in even else "")
+               + (f"Take {max(even):g} D: uniformity "
+                  f"{num(paper[max(even)], 'removal_uniformity'):.2f} against "
+                  f"{num(paper[min(steps)], 'removal_uniformity'):.2f} at {min(steps):g} D, in "
                   f"{time[max(even)]:.0f} s instead of {time[min(steps)]:.0f} s "
                   "(the run, approach included)." if even and len(even) > 1 else ""))
     # Force: the removal rate.
@@ -213,15 +224,16 @@ def Findings(rows: list[dict], model: float, spec) -> list[str]:
     spread = float(np.max(np.abs(rates[:, 1] / (slope * rates[:, 0]) - 1.0)))
     out.append(f"- **Force sets the removal rate:** {slope:.2f} mm^3/s per newton of normal "
                f"force (every point within {100 * spread:.0f} % of it; the evenly pressed "
-               f"disc's drag gives {model:.2f}), {slope * 80:.0f} mm^3/s at 80 N, whatever the "
-               "path speed: the grinding power is c F times the rim's speed (48 m/s), "
+               f"disc's drag gives {model:.2f}), {slope * F0:.0f} mm^3/s at {F0:g} N, "
+               "whatever the path speed: the grinding power is c F times the sliding speed "
+               f"at 2/3 of the disc's radius ({v_mean:.0f} m/s for an even pressure), "
                "against which the path's few mm/s count for nothing.")
     # Speed: depth and time; the controller's errors.
-    slow, fast = (at(80, speeds[0], min(steps)), at(80, speeds[-1], min(steps)))
+    slow, fast = (at(F0, speeds[0], min(steps)), at(F0, speeds[-1], min(steps)))
     if slow is not None and fast is not None:
         out.append(
             f"- **Speed sets the depth and the time:** the depth of a pass goes as F / V; at "
-            f"80 N and {min(steps):g} D, {1000 * speeds[0]:g} mm/s grinds "
+            f"{F0:g} N and {min(steps):g} D, {1000 * speeds[0]:g} mm/s grinds "
             f"{num(slow, 'removal_depth_mean_um'):.0f} um on average in "
             f"{num(slow, 'sim_time_s'):.0f} s, {1000 * speeds[-1]:g} mm/s "
             f"{num(fast, 'removal_depth_mean_um'):.0f} um in {num(fast, 'sim_time_s'):.0f} s. "
@@ -235,20 +247,14 @@ def Findings(rows: list[dict], model: float, spec) -> list[str]:
         if stopped:
             reasons = sorted({str(r.get("safety_stop") or r.get("failure")) for r in stopped})
             out.append(f"- **{force:g} N:** {len(stopped)} of {len(group)} runs did not "
-                       f"complete ({', '.join(reasons)}): "
-                       + ("the grinding's reaction torque about the spindle (c F 2/3 R, "
-                          f"{0.2 * force * 0.0625 * 2 / 3:.2f} N.m) winds the wrist's roll "
-                          "(joint 7, held by the wrist impedance's 10 N.m/rad) onto its "
-                          "limit near the patch's upper left corner, and the supervisor "
-                          "retracts. Press less there, or move the patch."
-                          if "joint_position" in reasons else "see their rows."))
+                       f"complete ({', '.join(reasons)}); see their rows.")
     # Where the map is uneven whatever the step-over (computed from the map).
     r = paper.get(min(steps))
     if r is not None:
         whole, inner = num(r, "removal_uniformity"), num(r, "removal_uniformity_interior")
         where = ("within a disc radius of a pass's end" if r.get("removal_max_at_pass_end")
                  else "away from the passes' ends")
-        text = (f"- **Where the map is uneven:** at 80 N, 15 mm/s and {min(steps):g} D the "
+        text = (f"- **Where the map is uneven:** at {settings} and {min(steps):g} D the "
                 f"uniformity is {inner:.2f} away from the passes' ends (a disc radius from "
                 f"either end) against {whole:.2f} over the whole patch. The deepest cell "
                 f"({num(r, 'removal_depth_max_um'):.0f} um against a mean of "
