@@ -75,8 +75,15 @@ def SlidingVelocities(x_W: np.ndarray, p_WT: np.ndarray, spin_W: np.ndarray,
     return v
 
 
+def InPlane(v_W: np.ndarray, n_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(v (k, 3), |v| (k,)): velocities v_W's part in the plane of normal n_W, and its norm."""
+    v = np.asarray(v_W, float)
+    v = v - np.outer(v @ n_W, n_W)
+    return v, np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
 def GrindingForce(normal_N: np.ndarray, x_W: np.ndarray, v_W: np.ndarray, n_W: np.ndarray,
-                  p_WT: np.ndarray, coefficient: float
+                  p_WT: np.ndarray, coefficient: float, in_plane=None,
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The process's drag on the disc, summed over contact elements.
 
@@ -87,6 +94,7 @@ def GrindingForce(normal_N: np.ndarray, x_W: np.ndarray, v_W: np.ndarray, n_W: n
         n_W: the wall's unit outward normal.
         p_WT: the disc face centre (the point the torque is about) [m].
         coefficient: c, tangential over normal force.
+        in_plane: ``InPlane(v_W, n_W)``, if the caller has it already.
 
     Returns:
         (F [N], tau about p_WT [N.m], power [W]): the net drag force, its
@@ -95,9 +103,7 @@ def GrindingForce(normal_N: np.ndarray, x_W: np.ndarray, v_W: np.ndarray, n_W: n
     N = np.maximum(np.asarray(normal_N, float), 0.0)
     if N.size == 0 or coefficient == 0.0:
         return np.zeros(3), np.zeros(3), 0.0
-    v = np.asarray(v_W, float)
-    v = v - np.outer(v @ n_W, n_W)  # the wall plane's part
-    speed = np.sqrt(np.einsum("ij,ij->i", v, v))
+    v, speed = InPlane(v_W, n_W) if in_plane is None else in_plane  # the wall plane's part
     moving = speed > 1e-12
     f = np.zeros_like(v)
     f[moving] = -(coefficient * N[moving] / speed[moving])[:, None] * v[moving]
@@ -191,9 +197,8 @@ class ContactElements:
 
     def SlidingSpeeds(self, x_W: np.ndarray) -> np.ndarray:
         """The disc's sliding speed in the wall plane at the points x_W (k, 3) [m/s]."""
-        v = SlidingVelocities(x_W, self.p_WT, self.spin_W, self.V_WB, self.p_WB)
-        v = v - np.outer(v @ self.n_W, self.n_W)
-        return np.sqrt(np.einsum("ij,ij->i", v, v))
+        return InPlane(SlidingVelocities(x_W, self.p_WT, self.spin_W, self.V_WB, self.p_WB),
+                       self.n_W)[1]
 
     def Power(self) -> float:
         """The drag's power c sum N_e |v_e| [W] (GrindingForce's third value)."""
@@ -393,10 +398,10 @@ class GrindingProcess(LeafSystem):
                 centroid = point
         spin = self._w * R_WT[:, 2]
         v_e = SlidingVelocities(x_e, p_WT, spin, V_WB, X_WB.translation())
-        f, tau, power = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c)
-        v_plane = v_e - np.outer(v_e @ self._n_W, self._n_W)
+        in_plane = InPlane(v_e, self._n_W)
+        f, tau, power = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c, in_plane)
         contact = ContactElements(
-            triangles, pressures, x_e, A_e, N_e, np.sqrt(np.einsum("ij,ij->i", v_plane, v_plane)),
+            triangles, pressures, x_e, A_e, N_e, in_plane[1],
             scale * self._c, spin, p_WT.copy(), np.asarray(V_WB, float).copy(),
             X_WB.translation().copy(), self._n_W)
         value.set_value((np.concatenate([
