@@ -108,7 +108,8 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory,
     builder.Connect(f.kin.GetOutputPort("R_WS"), f.force.GetInputPort("R_WS"))
     builder.Connect(f.kin.GetOutputPort("v_disc_W"), f.force.GetInputPort("v_disc_W"))
     f.filt = builder.AddNamedSystem("force_filter", WallForceFilter(
-        scenario, scenario.gains.filter_samples, scenario.ft_sensor.rate_hz))
+        scenario, scenario.gains.filter_samples, scenario.ft_sensor.rate_hz,
+        scenario.gains.wrist_moment_filter_samples or None))
     builder.Connect(f.force.GetOutputPort("F_wall_W"), f.filt.GetInputPort("F_wall_W"))
 
     # The contact signal and threshold of the smooth transition's latch.

@@ -187,7 +187,8 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(kin.GetOutputPort("v_disc_W"), force.GetInputPort("v_disc_W"))
 
     filt = builder.AddNamedSystem("force_filter", WallForceFilter(
-        scenario, g.filter_samples, scenario.ft_sensor.rate_hz))
+        scenario, g.filter_samples, scenario.ft_sensor.rate_hz,
+        scenario.gains.wrist_moment_filter_samples or None))
     builder.Connect(force.GetOutputPort("F_wall_W"), filt.GetInputPort("F_wall_W"))
     builder.Connect(filt.GetOutputPort("F_filtered"), selector.GetInputPort("F_normal"))
     law = (MakeForceLoop(scenario, target_input=runtime_inputs) if force_law is None

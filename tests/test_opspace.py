@@ -722,13 +722,17 @@ def test_wall_force_estimate_holds_its_last_finite_value(scenario, rng):
     assert np.isfinite(dut.GetOutputPort("F_normal").Eval(context)).all()
 
 
-def test_wall_force_filter_is_the_normal_and_lateral_averages(scenario, rng):
+@pytest.mark.parametrize("n_lateral", [None, 3])
+def test_wall_force_filter_is_the_normal_and_lateral_averages(scenario, rng, n_lateral):
     """One filter of F_wall_W, projected = the mean of the last n projected samples.
 
     Read at each sample's tick, before its update: the tick's own sample is in.
+    With ``n_lateral`` the lateral force has a window of its own
+    (gains.wrist_moment_filter_samples), the normal force keeps n.
     """
     n_samples, rate = 5, 1000.0
-    dut = WallForceFilter(scenario, n_samples, rate)
+    dut = WallForceFilter(scenario, n_samples, rate, n_lateral)
+    m_samples = n_lateral or n_samples
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
     port = dut.GetInputPort("F_wall_W")
@@ -748,7 +752,7 @@ def test_wall_force_filter_is_the_normal_and_lateral_averages(scenario, rng):
         assert dut.GetOutputPort("F_filtered").Eval(context)[0] == pytest.approx(
             np.mean(normals[-n_samples:]), abs=1e-9)
         np.testing.assert_allclose(dut.GetOutputPort("F_lateral_W").Eval(context),
-                                   np.mean(laterals[-n_samples:], axis=0), atol=1e-9)
+                                   np.mean(laterals[-m_samples:], axis=0), atol=1e-9)
 
 
 @pytest.mark.parametrize("dynamics", ["gravity", "gravity_coriolis"])

@@ -53,10 +53,11 @@ PERIOD = 0.002
 
 # Python callbacks per control period, per block, in the running closed loop.
 # The wall-force estimate runs at the F/T's 1 kHz (two samples per period); the
-# wrist's constant stiffness and damping are computed once per Context, not per tick.
+# wrist's constant stiffness and damping are computed once per Context, not per tick;
+# the wrist-moment compensation (off by default) adds one.
 COMMON = {"LastFinite": 1, "DirectKinematics": 1, "TrajectoryGenerator": 1,
           "GeometricWallDistance": 1, "WallForceEstimate": 2, "WristImpedance": 1,
-          "WristMomentCompensation": 1, "SafetySupervisor": 1}
+          "SafetySupervisor": 1}
 CALLBACKS = {
     "smooth": {**COMMON, "TransitionLatch": 1, "ForceLoopLaw": 1,
                "OperationalSpaceCombiner": 1},
@@ -71,9 +72,11 @@ CALLBACKS = {
 STATION = {"KukaJointImpedance": 1, "WeldWrench": 1}
 
 
+@pytest.mark.parametrize("compensation", [False, True])
 @pytest.mark.parametrize("controller", list(CALLBACKS))
-def test_one_python_callback_per_block_and_tick(controller):
-    s = quiet_scenario(name="Short")
+def test_one_python_callback_per_block_and_tick(controller, compensation):
+    s = quiet_scenario(f"gains.wrist_moment_compensation={str(compensation).lower()}",
+                       name="Short")
     counts = CallbackTimes(clock=None)  # counts only
     with counts:
         loop = BuildClosedLoop(s, controller=controller)
@@ -88,13 +91,13 @@ def test_one_python_callback_per_block_and_tick(controller):
     per_period = {key.split(":")[1]: (counts.calls[key] - before.get(key, 0)) / periods
                   for key in counts.calls}
     per_period = {key: n for key, n in per_period.items() if n}
-    expected = {**CALLBACKS[controller], **STATION}
-    assert per_period == expected
+    own = {**CALLBACKS[controller], **({"WristMomentCompensation": 1} if compensation else {})}
+    assert per_period == {**own, **STATION}
     # The controller diagram's count per period, from its structure.
-    assert sum(CALLBACKS[controller].values()) == 12
+    assert sum(own.values()) == 11 + compensation
     assert counts.GroupCalls("controller") == pytest.approx(
         sum(before.get(k, 0) for k in before if k.startswith("controller:"))
-        + 12 * periods)
+        + (11 + compensation) * periods)
 
 
 def test_the_camera_controller_adds_its_frames_and_distances():

@@ -443,12 +443,19 @@ class GainsConfig:
     force_feedback: str = "matched"
     # The wrist motors cancel the moment of the measured lateral force about
     # the wrist centre (the paper's "active orientation control" outlook; see
-    # grinding.control.wrist_impedance); false: Eq. 14 alone.
-    wrist_moment_compensation: bool = True
+    # grinding.control.wrist_impedance); false (the default): Eq. 14 alone.
+    # Off by default because it rings: it acts on the moving average's
+    # lateral force 0.1 s late, a 3.5-4 Hz limit cycle on a wall pitched
+    # +8 deg (benchmarks/robustness_compensation.md), and on a faster
+    # estimate it feeds on the tool's own inertia, which the F/T sensor
+    # feels (gains.wrist_moment_filter_samples).
+    wrist_moment_compensation: bool = False
     # The share of that moment the wrist motors cancel [-], in (0, 1] (1: all
-    # of it). The compensation acts on the moving average's lateral force,
-    # 0.1 s late; cancelling all of it can ring (benchmarks/robustness.md).
+    # of it).
     wrist_moment_compensation_fraction: float = 1.0
+    # The moving average of the lateral force the compensation acts on
+    # [samples at ft_sensor.rate_hz]; 0: the force loop's (gains.filter_samples).
+    wrist_moment_filter_samples: int = 0
     # Eq. 14's setpoints q_FRI of the wrist joints 5-7: "flat_on_wall" (ours:
     # the wrist angles that put the disc flat on the wall at the measured
     # positioning joints, every tick) or "initial" (the paper's fixed q_FRI:
@@ -570,13 +577,16 @@ class SafetyConfig:
     enabled: bool = True
     # F_max = max_force_ratio x task.force_N [-]: the raw normal force above
     # it on 2 of the last 3 ticks retracts the disc along the wall normal by
-    # retract_distance_m [m], with the force command at zero.
+    # retract_distance_m [m], with the force command at zero. F_max is at
+    # least task.force_N plus the raw force's noise band (RawForceNoiseBand:
+    # 4 x ft_sensor.force_noise_std_N), so noise alone never trips it.
     max_force_ratio: float = 1.5
     retract_distance_m: float = 0.02
     # While grinding (from t_impact + task.ramp_time_s on), the same median
     # above F_d + force_error_ratio x task.force_N [-] retracts too: the
     # force loop has lost hold of the force (a bump, an unstable loop) before
-    # it reaches F_max. 0 turns the check off.
+    # it reaches F_max; the band is at least the raw force's noise band
+    # (RawForceNoiseBand). 0 turns the check off.
     force_error_ratio: float = 0.3
     # Contact lost while grinding (from t_impact + task.ramp_time_s on): the
     # raw normal force below contact_loss_ratio x task.force_N [-] for
@@ -719,3 +729,19 @@ def ContactThreshold(s: Scenario) -> float:
         return float(s.transition.contact_force_N)
     white, vibration = FilteredSensorNoise(s)
     return max(1.0, 10.0 * white + 2.0 * vibration)
+
+
+# The raw normal force's noise band, in standard deviations of its white noise.
+RAW_FORCE_NOISE_SIGMAS = 4.0
+
+
+def RawForceNoiseBand(s: Scenario) -> float:
+    """How far the raw normal force strays by noise alone [N]: 4 x ``ft_sensor.force_noise_std_N``.
+
+    The safety supervisor's force checks act on the median of the last 3 raw
+    ticks; with the band at 4 sigma the median crosses it by noise alone with
+    a probability of 3 p^2 (p = 3.2e-5, one sample beyond 4 sigma), 3e-9 a
+    tick: once in about 20 hours at 500 Hz. The spindle's vibration rotates
+    in the disc's plane, across the wall normal, and is left out.
+    """
+    return RAW_FORCE_NOISE_SIGMAS * s.ft_sensor.force_noise_std_N

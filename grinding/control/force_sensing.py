@@ -156,15 +156,22 @@ class WallForceFilter(Diagram):
         - F_lateral_W
     """
 
-    def __init__(self, scenario: Scenario, n: int, rate_hz: float):
+    def __init__(self, scenario: Scenario, n: int, rate_hz: float,
+                 n_lateral: int | None = None):
         super().__init__()
         n_row, in_plane = _NormalRows(WallFacePose(scenario.wall).rotation().matrix()[:, 2])
         builder = DiagramBuilder()
         mean = builder.AddNamedSystem("moving_average", MovingAverageFilter(n, rate_hz, size=3))
         builder.ExportInput(mean.get_input_port(), "F_wall_W")
-        for name, rows in (("F_filtered", n_row), ("F_lateral_W", in_plane)):
+        lateral = mean
+        if n_lateral is not None and n_lateral != n:
+            lateral = builder.AddNamedSystem("lateral_moving_average", MovingAverageFilter(
+                n_lateral, rate_hz, size=3))
+            builder.ConnectInput("F_wall_W", lateral.get_input_port())
+        for name, rows, source in (("F_filtered", n_row, mean),
+                                   ("F_lateral_W", in_plane, lateral)):
             gain = builder.AddNamedSystem(name, MatrixGain(rows))
-            builder.Connect(mean.get_output_port(), gain.get_input_port())
+            builder.Connect(source.get_output_port(), gain.get_input_port())
             builder.ExportOutput(gain.get_output_port(), name)
         builder.BuildInto(self)
 

@@ -2,8 +2,10 @@
 
 Rows, on ``Paper`` (the whole path) and ``Short`` (one 3 cm stroke):
 the paper's controller as printed (``PaperAsPrinted``), each addition alone
-on top of it, all of them (the default controller), and the default less each
-addition. Every row runs with the safety supervisor recording only
+on top of it, the default controller (every addition it has on), the
+default less each of those, and the default plus each addition it leaves
+off (``Addition.on``: the wrist-moment compensation, which rings). Every
+row runs with the safety supervisor recording only
 (``safety.enabled: false``: the paper has none, and a trip would cut the run
 short; the column ``would trip`` says what the default's supervisor would
 have done), and otherwise the scenario's sensors, noise and process force.
@@ -12,7 +14,8 @@ told it is flat), the paper's law, the default, and the default with a
 stiff wrist: what the compliant wrist does.
 
 An addition is its scenario fields set to the default scenario's values
-(``ADDITIONS``; their off values are ``PaperAsPrinted``'s). The runs go
+(``ADDITIONS``; their off values are ``PaperAsPrinted``'s), or to its own
+``on`` values for one the default leaves off. The runs go
 through ``grinding.evaluation.sweep`` (Dask). ``AblationMarkdown`` writes
 the table and, per addition, what it changes alone and what removing it from
 the default costs, from the numbers.
@@ -40,12 +43,22 @@ class Addition:
     is the force damping applied earlier: without D_f it does nothing): a
     row that turns it on alone turns those on too, and a row that removes
     one of those from the default removes it as well.
+
+    ``on``, for an addition the default scenario leaves off, gives its
+    fields' values when it is on (as ``--set`` text, one per field); empty,
+    the default scenario's values are the on values.
     """
 
     name: str
     fields: tuple[str, ...]
     what: str
     requires: tuple[str, ...] = ()
+    on: tuple[str, ...] = ()
+
+    @property
+    def in_default(self) -> bool:
+        """Whether the default controller has it on."""
+        return not self.on
 
 
 ADDITIONS = (
@@ -66,8 +79,11 @@ ADDITIONS = (
              "(as printed: fixed at the start pose's)"),
     Addition("moment_compensation", ("gains.wrist_moment_compensation",),
              "the wrist motors cancel the measured lateral force's moment about the wrist "
-             "centre (the paper's outlook)"),
+             "centre (the paper's outlook; off by default: it rings, see robustness.md)",
+             on=("true",)),
 )
+# The additions the default controller has on.
+IN_DEFAULT = frozenset(a.name for a in ADDITIONS if a.in_default)
 RECORD_ONLY = "safety.enabled=false"
 # The columns of the tables: (metric key, header, digits).
 COLUMNS = (
@@ -107,11 +123,14 @@ def _Text(value) -> str:
 def RowSets(on: set[str]) -> list[str]:
     """``--set`` overrides for a row with the additions ``on`` (by name) and the others off."""
     default, printed = LoadScenario(name=DEFAULT), LoadScenario(name=AS_PRINTED)
-    fields = {f for a in ADDITIONS for f in a.fields}
-    on_fields = {f for a in ADDITIONS if a.name in on for f in a.fields}
-    sets = [f"{f}={_Text(_FieldValue(default if f in on_fields else printed, f))}"
-            for f in sorted(fields)]
-    return [*sets, RECORD_ONLY]
+    values = {}
+    for a in ADDITIONS:
+        for i, f in enumerate(a.fields):
+            if a.name not in on:
+                values[f] = _Text(_FieldValue(printed, f))
+            else:
+                values[f] = a.on[i] if a.on else _Text(_FieldValue(default, f))
+    return [*(f"{f}={values[f]}" for f in sorted(values)), RECORD_ONLY]
 
 
 def _Requirements(name: str) -> set[str]:
@@ -143,13 +162,26 @@ def WithoutLabel(name: str) -> str:
     return f"default - {name}" + (f" (and {', '.join(dependants)})" if dependants else "")
 
 
+def WithLabel(name: str) -> str:
+    """The row of the default plus addition ``name``, one the default leaves off."""
+    return f"default + {name}"
+
+
+def ChangedLabel(name: str) -> str:
+    """The row that changes the default by addition ``name``: less it, or plus it."""
+    return WithoutLabel(name) if name in IN_DEFAULT else WithLabel(name)
+
+
 def AblationRows() -> list[tuple[str, set[str]]]:
     """(label, additions on) of every row, in the table's order."""
-    every = {a.name for a in ADDITIONS}
+    default = set(IN_DEFAULT)
     rows = [("as printed", set())]
     rows += [(AloneLabel(a.name), {a.name} | _Requirements(a.name)) for a in ADDITIONS]
-    rows += [("all (default)", every)]
-    rows += [(WithoutLabel(a.name), every - {a.name} - _Dependants(a.name)) for a in ADDITIONS]
+    rows += [("default", default)]
+    rows += [(WithoutLabel(a.name), default - {a.name} - _Dependants(a.name))
+             for a in ADDITIONS if a.in_default]
+    rows += [(WithLabel(a.name), default | {a.name} | _Requirements(a.name))
+             for a in ADDITIONS if not a.in_default]
     return rows
 
 
@@ -166,9 +198,9 @@ def RunAblation(out_dir: Path, scenarios=("Paper", "Short"), workers: int | None
                         common_sets=["camera.enabled=false"], workers=workers,
                         scheduler=scheduler, echo=echo)
         results["scenarios"][name] = ran
-    tilt = [("as printed", RowSets(set())), ("default", RowSets({a.name for a in ADDITIONS})),
+    tilt = [("as printed", RowSets(set())), ("default", RowSets(set(IN_DEFAULT))),
             ("default, stiff wrist (k_i = 200 N.m/rad)",
-             [*RowSets({a.name for a in ADDITIONS}), "gains.k_i_Nm_per_rad=200"])]
+             [*RowSets(set(IN_DEFAULT)), "gains.k_i_Nm_per_rad=200"])]
     points = [SweepPoint(f"UnknownTilt-{i:02d}", sets, {"row": label})
               for i, (label, sets) in enumerate(tilt)]
     results["unknown_tilt"] = RunPoints(points, Path(out_dir) / "UnknownTilt",
@@ -202,29 +234,32 @@ def _Delta(a: dict, b: dict, key: str) -> float:
 
 
 def Effects(rows: list[dict]) -> list[str]:
-    """Per addition: what it changes alone (on the paper's law) and removed from the default.
+    """Per addition: what it changes alone (on the paper's law) and in the default.
 
     "Alone" compares the row ``AloneLabel`` with the paper's law; "removed"
-    the row ``WithoutLabel`` with the default. An addition whose removal
-    changes nothing is said so: it buys nothing here.
+    the row ``WithoutLabel`` with the default, or, for an addition the
+    default leaves off, "added" the row ``WithLabel``. An addition that
+    changes nothing either way is said so: it buys nothing here.
     """
     by = {r.get("row"): r for r in rows}
-    printed, default = by.get("as printed", {}), by.get("all (default)", {})
+    printed, default = by.get("as printed", {}), by.get("default", {})
     lines = []
     for a in ADDITIONS:
-        alone, without = by.get(AloneLabel(a.name), {}), by.get(WithoutLabel(a.name), {})
+        alone, changed = by.get(AloneLabel(a.name), {}), by.get(ChangedLabel(a.name), {})
         parts, moved = [], False
         for key, label, unit, _ in SUMMARY:
-            d_alone, d_removed = _Delta(printed, alone, key), _Delta(default, without, key)
-            if math.isnan(d_alone) and math.isnan(d_removed):
+            d_alone = _Delta(printed, alone, key)
+            d_changed = _Delta(default, changed, key)
+            if math.isnan(d_alone) and math.isnan(d_changed):
                 continue
-            moved |= any(abs(d) >= 0.05 for d in (d_alone, d_removed) if not math.isnan(d))
-            parts.append(f"{label} {d_alone:+.1f} {unit} alone, {d_removed:+.1f} {unit} "
-                         "when removed")
-        done = (f"; completes alone: {_Cell(alone.get('completed'), None)}, without it: "
-                f"{_Cell(without.get('completed'), None)}")
-        nothing = ("" if moved else " Alone or removed it changes none of these metrics: "
-                   "here it buys nothing measurable.")
+            moved |= any(abs(d) >= 0.05 for d in (d_alone, d_changed) if not math.isnan(d))
+            parts.append(f"{label} {d_alone:+.1f} {unit} alone, {d_changed:+.1f} {unit} "
+                         + ("when removed" if a.in_default else "added to the default"))
+        done = (f"; completes alone: {_Cell(alone.get('completed'), None)}, "
+                + ("without it" if a.in_default else "with it in the default")
+                + f": {_Cell(changed.get('completed'), None)}")
+        nothing = ("" if moved else " Alone or " + ("removed" if a.in_default else "added")
+                   + " it changes none of these metrics: here it buys nothing measurable.")
         lines.append(f"- **{a.name}** ({a.what}): " + "; ".join(parts) + done + "." + nothing)
     return lines
 
@@ -239,7 +274,10 @@ def AblationMarkdown(results: dict, command: str) -> str:
     for a in ADDITIONS:
         needs = (f"; needs {', '.join(f'`{n}`' for n in a.requires)}, on with it alone and "
                  "removed with it" if a.requires else "")
-        out.append(f"- `{a.name}` ({', '.join(f'`{f}`' for f in a.fields)}{needs}): {a.what}.")
+        off = ("" if a.in_default else "; the default leaves it off: on is "
+               + ", ".join(f"`{f}={v}`" for f, v in zip(a.fields, a.on, strict=True)))
+        out.append(f"- `{a.name}` ({', '.join(f'`{f}`' for f in a.fields)}{needs}{off}): "
+                   f"{a.what}.")
     out += ["", "Metrics (grinding.evaluation.metrics.ComputeMetrics): the touch-down window "
             "runs from the first contact to t_impact + w, the grinding window from t_impact + w "
             "to the path's end (the filtered-force error from 0.5 s later); `CoP` is the centre "
