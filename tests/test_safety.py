@@ -171,6 +171,28 @@ def test_force_error_band_only_while_grinding(scenario, limits):
     assert Mode(int(f(x).mode)) == Mode.RUN
 
 
+def test_the_force_bands_stay_outside_the_raw_force_noise():
+    """At 30 N under 3x the F/T noise (std 6 N) the ratios' bands lie inside the noise.
+
+    force_error_ratio x 30 N = 9 N (1.5 sigma) and F_max = 45 N would be
+    crossed by the median of 3 raw ticks of noise alone every few hundred
+    ticks; both widen to the raw force's noise band (4 sigma, 24 N), which
+    200000 ticks of the same noise never cross. On the paper's 80 N and 2 N
+    noise the ratios rule, unchanged.
+    """
+    s = LoadScenario(name="Paper", overrides=["task.force_N=30",
+                                              "ft_sensor.force_noise_std_N=6.0"])
+    lim = SafetyLimits.FromScenario(s)
+    assert lim.force_error == pytest.approx(24.0) and lim.F_max == pytest.approx(54.0)
+    paper = SafetyLimits.FromScenario(LoadScenario(name="Paper"))
+    assert paper.force_error == pytest.approx(24.0) and paper.F_max == pytest.approx(120.0)
+    F = 30.0 + np.random.default_rng(3).normal(scale=6.0, size=200_000)
+    median = np.median(np.lib.stride_tricks.sliding_window_view(F, 3), axis=1)
+    assert (median > 30.0 + lim.force_error).sum() == 0 and (median > lim.F_max).sum() == 0
+    assert (median > 30.0 + 0.3 * 30.0).sum() > 500  # the ratio's band alone: noise trips it
+    assert (median > 1.5 * 30.0).sum() > 0
+
+
 def test_contact_loss_needs_its_time_then_reapproaches(scenario, limits):
     x = _settled(scenario, limits)
     low = 0.5 * limits.F_contact_loss

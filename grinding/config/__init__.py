@@ -29,6 +29,7 @@ from grinding.config.scenario import (
     PathWaypoints,
     RasterConfig,
     RasterWaypoints,
+    RawForceNoiseBand,
     RemovalConfig,
     RemovalUpdatePeriod,
     RobotConfig,
@@ -46,6 +47,7 @@ from grinding.config.validation import Ipv4Problem, ValidateScenario
 __all__ = [
     "ContactThreshold",
     "FilteredSensorNoise",
+    "RawForceNoiseBand",
     "BaselinesConfig",
     "CameraSpec",
     "ControlConfig",

@@ -27,7 +27,9 @@ Modes (:class:`Mode`, by severity) and what trips them (:class:`Reason`):
 - ``retract`` (latched): the raw normal force above F_max on 2 of the last 3
   ticks (``overforce``; a single-sample outlier never trips), or above F_d +
   ``force_error_ratio`` x F_final while grinding (``force_error``: a force
-  loop going unstable, a bump), a frozen F/T reading in contact
+  loop going unstable, a bump; both bands at least the raw force's noise
+  band, ``grinding.config.RawForceNoiseBand``, so the sensor's noise alone
+  never trips them), a frozen F/T reading in contact
   (``ft_stale``), or the measured force far from the commanded one for a
   while in contact (``ft_mismatch``: a drifting bias): the
   force command goes to zero (no additive torque) and the positioning joints
@@ -71,7 +73,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ZeroOrderHold
 
-from grinding.config import ContactThreshold, Scenario
+from grinding.config import ContactThreshold, RawForceNoiseBand, Scenario
 from grinding.control.opspace import POSITIONING_JOINTS
 from grinding.framework.selectors import AddSelectors
 from grinding.framework.timing import Timed
@@ -173,9 +175,10 @@ class SafetyLimits:
         f = scenario.safety
         limits = (model if model is not None else ArmModel(scenario)).limits
         margin = math.radians(f.joint_limit_margin_deg)
+        F, noise = scenario.task.force_N, RawForceNoiseBand(scenario)
         return cls(
-            F_max=f.max_force_ratio * scenario.task.force_N, F_final=scenario.task.force_N,
-            force_error=f.force_error_ratio * scenario.task.force_N,
+            F_max=max(f.max_force_ratio * F, F + noise), F_final=F,
+            force_error=max(f.force_error_ratio * F, noise) if f.force_error_ratio > 0 else 0.0,
             F_contact_loss=f.contact_loss_ratio * scenario.task.force_N,
             contact_loss_time=f.contact_loss_time_s, ramp_time=scenario.task.ramp_time_s,
             contact_force=ContactThreshold(scenario),
