@@ -45,6 +45,11 @@ CASES = [
      "task.waypoints_m[1]"),
     ("waypoint out of reach", ["--set", "wall.distance_m=1.6"], "task.waypoints_m[0]"),
     ("force the joints cannot produce", ["--set", "task.force_N=3000"], "task.force_N"),
+    ("force the wrist cannot hold on a soft wall",
+     ["--set", "task.force_N=120", "--set", "wall.hydroelastic_modulus_Pa=1e5"],
+     "'gains.k_i_Nm_per_rad'"),
+    ("compliant disc on a compliant wall", ["--set", "tool.disc_hydroelastic=compliant"],
+     "'wall.hydroelastic'"),
     ("negative speed", ["--set", "task.v_max_m_per_s=-0.01"], "task.v_max_m_per_s"),
     # The start pose: singular, beyond the supervisor's joint range, at the wall.
     ("singular start (arm straight up)", ["--set", "robot.initial_q_deg=[0,0,0,0,0,0,0]"],

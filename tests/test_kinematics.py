@@ -4,12 +4,22 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Cylinder,
+    HydroelasticContactRepresentation,
+    ProximityProperties,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import CoulombFriction
 
 from conftest import ElbowMarginBetweenEnds
 from grinding.config import LoadScenario, ScenarioError
 from grinding.model.cell_model import MakeArmModel, WallFacePose
 from grinding.model.kinematics import StartPose, StartPoseProblem
-from grinding.model.reach import CheckPathReachable
+from grinding.model.reach import CheckPathReachable, CheckWristHoldsTheForce, WristTiltStiffness
 
 
 def _Disc(scenario, q):
@@ -81,3 +91,92 @@ def test_a_force_the_joints_cannot_hold_is_refused_naming_the_force():
 def test_an_unreachable_first_waypoint_is_named():
     with pytest.raises(ScenarioError, match=r"'task.waypoints_m\[0\]'.*reach"):
         StartPose(LoadScenario(overrides=["wall.distance_m=1.5"]))
+
+
+def _ContactMomentPerTilt(scenario, tilt_rad: float, depth_m: float) -> float:
+    """Drake's hydroelastic pressure's moment on the disc about its face centre, per radian of tilt.
+
+    The scenario's wall (AddWall) and its disc (a free body with the tool's
+    collision geometry), the face ``depth_m`` into the wall at its centre and
+    turned by ``tilt_rad`` about the face's Px.
+    """
+    from pydrake.math import RollPitchYaw
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.multibody.tree import SpatialInertia
+    from pydrake.systems.framework import DiagramBuilder
+
+    from grinding.cell.process_force import SurfaceTriangles, TriangleElements
+    from grinding.model.cell_model import AddWall
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.001,
+                                                      contact_model="hydroelastic"), builder)
+    X_WP = AddWall(plant, scenario, with_marker=False)
+    disc = plant.AddRigidBody("disc", SpatialInertia.SolidCylinderWithMass(
+        1.0, 0.0625, 0.01, [0, 0, 1]))
+    t = scenario.tool
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=0.0, point_stiffness=None,
+                       friction=CoulombFriction(0.0, 0.0), properties=props)
+    if t.disc_hydroelastic == "rigid":
+        AddRigidHydroelasticProperties(0.004, props)
+    else:
+        AddCompliantHydroelasticProperties(0.004, t.disc_hydroelastic_modulus_Pa, props)
+    # The face (Dz = +half thickness) toward the wall: the disc's z along -Pz.
+    plant.RegisterCollisionGeometry(disc, RigidTransform([0, 0, -t.disc_thickness_m / 2]),
+                                    Cylinder(t.disc_diameter_m / 2, t.disc_thickness_m),
+                                    "disc", props)
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    # Disc frame D: its face centre at the origin, z out of the face; R_PD
+    # faces the wall (Dz = -Pz), then tilts about Px.
+    R_PD = RotationMatrix(RollPitchYaw(math.pi + tilt_rad, 0.0, 0.0))
+    X_PD = RigidTransform(R_PD, [0.0, 0.0, -depth_m])
+    plant.SetFreeBodyPose(pc, disc, X_WP @ X_PD)
+    surfaces = plant.get_geometry_query_input_port().Eval(pc).ComputeContactSurfaces(
+        HydroelasticContactRepresentation.kPolygon)
+    assert len(surfaces) == 1
+    vertices, p = SurfaceTriangles(surfaces[0])
+    area = TriangleElements(vertices, p)[0]
+    # The pressure pushes the disc out of the wall (+Pz); its moment about the
+    # face centre on Px comes from the integral of Py p over each triangle,
+    # exact for a linear field: A / 12 (sum y_i p_i + sum y_i sum p_i).
+    R_WP = X_WP.rotation().matrix()
+    y = (vertices - (X_WP @ X_PD).translation()) @ R_WP[:, 1]
+    moment = area / 12.0 * ((y * p).sum(axis=1) + y.sum(axis=1) * p.sum(axis=1))
+    return abs(float(moment.sum())) / abs(tilt_rad)
+
+
+@pytest.mark.parametrize("overrides", [
+    ["wall.hydroelastic_modulus_Pa=1e5"], [],
+    ["tool.disc_hydroelastic=compliant", "wall.hydroelastic=rigid"]])
+def test_the_wall_tilt_stiffness_is_the_pressure_fields(overrides):
+    """WristTiltStiffness's wall term against Drake's hydroelastic pressure on a tilted disc.
+
+    Shallow (0.3 mm, a 0.1 deg tilt), where the face alone carries the
+    pressure; deeper into a compliant wall, the rim's side adds to it (the
+    term is the face's).
+    """
+    s = LoadScenario(overrides=overrides)
+    tilting, holding = WristTiltStiffness(s, 0.29)
+    assert tilting == pytest.approx((1 + s.tool.tangential_force_coefficient)
+                                    * s.task.force_N * 0.29)
+    k_wall = holding - s.gains.k_i_Nm_per_rad
+    shallow = _ContactMomentPerTilt(s, math.radians(0.1), 0.0003)
+    assert shallow == pytest.approx(k_wall, rel=0.03)
+    if s.wall.hydroelastic == "compliant":
+        assert _ContactMomentPerTilt(s, math.radians(0.1), 0.002) > shallow
+
+
+def test_a_force_the_wrist_cannot_hold_on_a_soft_wall_is_refused():
+    """120 N on a wall of 1e5 Pa tilts the paper's wrist (k_i = 10 N.m/rad) over; 80 N does not."""
+    CheckWristHoldsTheForce(LoadScenario(overrides=["wall.hydroelastic_modulus_Pa=1e5"]))
+    soft = ["task.force_N=120", "wall.hydroelastic_modulus_Pa=1e5"]
+    with pytest.raises(ScenarioError, match=r"gains.k_i_Nm_per_rad.*at least 23 N.m/rad"):
+        CheckWristHoldsTheForce(LoadScenario(overrides=soft))
+    for k_i in ("20", "22"):
+        with pytest.raises(ScenarioError, match="gains.k_i_Nm_per_rad"):
+            CheckWristHoldsTheForce(LoadScenario(overrides=[*soft, f"gains.k_i_Nm_per_rad={k_i}"]))
+    CheckWristHoldsTheForce(LoadScenario(overrides=[*soft, "gains.k_i_Nm_per_rad=23"]))

@@ -140,9 +140,10 @@ def main(argv=None) -> int:
             from grinding.perception.camera_calibration import CameraCalibrationFor
 
             CameraCalibrationFor(scenario.camera)  # a bad calibration file fails here
-        from grinding.model.reach import CheckPathReachable
+        from grinding.model.reach import CheckPathReachable, CheckWristHoldsTheForce
 
         CheckPathReachable(scenario)  # the start pose, then the whole path
+        CheckWristHoldsTheForce(scenario)
         if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
             raise ScenarioError(f"--duration must be > 0, got {args.duration}")
         if args.meshcat_wait is not None and not (args.meshcat_wait >= 0

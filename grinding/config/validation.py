@@ -186,6 +186,11 @@ def ValidateScenario(s: Scenario) -> None:
         w.hydroelastic in ("rigid", "compliant"), "wall.hydroelastic",
         f"must be 'rigid' or 'compliant', got '{w.hydroelastic}'",
     )
+    _require(
+        t.disc_hydroelastic == "rigid" or w.hydroelastic == "rigid",
+        "wall.hydroelastic", "a compliant disc needs a rigid wall (the wall collides as a "
+        "half-space, and Drake has no compliant hydroelastic contact with a compliant half-space)",
+    )
     dev = s.wall_deviation
     for name in ("yaw_deg", "pitch_deg", "normal_offset_m"):
         _require(math.isfinite(getattr(dev, name)), f"wall_deviation.{name}",
@@ -262,6 +267,8 @@ def ValidateScenario(s: Scenario) -> None:
     for name in ("K_PF", "d_i", "force_damping_Ns_per_m"):
         _non_negative(getattr(g, name), f"gains.{name}")
     _require(g.filter_samples >= 1, "gains.filter_samples", "must be >= 1")
+    _require(g.wrist_moment_filter_samples >= 0, "gains.wrist_moment_filter_samples",
+             "must be >= 0 (0: gains.filter_samples)")
     _require(g.force_feedback in ("matched", "eq7"), "gains.force_feedback",
              f"must be 'matched' or 'eq7', got '{g.force_feedback}'")
     _require(g.position_point in ("disc", "wrist"), "gains.position_point",

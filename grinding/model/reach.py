@@ -6,6 +6,8 @@ supervisor's joint-position, velocity and torque margins, so a scenario
 that loads does not end in one of those trips on its nominal path. The
 torques are the ones the controller adds: the arm's own gravity is the KUKA
 controller's (``ArmModel``'s gravity is the part it leaves to us).
+``CheckWristHoldsTheForce`` checks that the compliant wrist, pushed along
+its tool by the target force, does not buckle on the wall's compliance.
 """
 
 from __future__ import annotations
@@ -33,6 +35,68 @@ def _Samples(a: np.ndarray, b: np.ndarray, step: float) -> list[np.ndarray]:
     """Points from a (excluded) to b (included), at most ``step`` apart."""
     n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
     return [a + (b - a) * k / n for k in range(1, n + 1)]
+
+
+def WristTiltStiffness(scenario: Scenario, lever_m: float) -> tuple[float, float]:
+    """(what tilts the disc, what holds it) about the wrist centre [N.m/rad], at task.force_N.
+
+    The disc pressed on the wall with the force N, the wrist centre held by
+    the position loop, a tilt theta of the tool about the wrist centre
+    carries the face's centre sideways by L theta (L: ``lever_m``, wrist
+    centre to face), where the wall's push N turns it further: N L theta,
+    a column's buckling load. The process's drag adds a moment of its own
+    as the pressure gathers on one side (c N through the same lever,
+    across the tilt, ``tool.tangential_force_coefficient``), counted here as
+    a further c N L: what tilts is (1 + c) N L. What holds it: the wrist's
+    stiffness about joint 6 (k_i; the axis across the disc's, the wrist's
+    softest: joint 5 turns the disc's axis by sin q6 of its angle only) and
+    the wall's, the pressure field's moment on a tilted face, pi R^4 / 4 per
+    unit of the field's pressure per depth, E / h (E the hydroelastic
+    modulus, h the field's depth scale: half the wall's thickness, as
+    ``grinding.model.cell_model.AddWall`` builds it, or, for a compliant
+    disc on a rigid wall, the disc's own modulus over half its thickness).
+    The face alone: the rim's side, pressed into a soft wall, holds a
+    little more (tested against Drake's field).
+    """
+    w, tool = scenario.wall, scenario.tool
+    R = tool.disc_diameter_m / 2
+    if w.hydroelastic == "compliant":
+        per_depth = w.hydroelastic_modulus_Pa / (w.size_m[2] / 2)  # [Pa/m]
+    else:
+        per_depth = tool.disc_hydroelastic_modulus_Pa / (tool.disc_thickness_m / 2)
+    k_wall = per_depth * math.pi * R ** 4 / 4
+    tilting = (1.0 + tool.tangential_force_coefficient) * scenario.task.force_N * lever_m
+    return tilting, scenario.gains.k_i_Nm_per_rad + k_wall
+
+
+def CheckWristHoldsTheForce(scenario: Scenario) -> None:
+    """Raises ScenarioError naming ``gains.k_i_Nm_per_rad`` where the wrist would give way.
+
+    What tilts the disc (WristTiltStiffness, the lever from the start pose)
+    must stay under ``HEADROOM`` x what the wrist and the wall hold; beyond
+    it the disc rolls toward its rim along the first stroke and the run ends
+    in a trip. Measured on Paper's path at 120 N on a wall of 1e5 Pa (what
+    tilts: 42 N.m/rad): k_i = 10 and 20 N.m/rad (34 and 44 hold) end in a
+    trip, 40 completes within the bounds; 80 N on the same wall with k_i = 10
+    (28 against 34) completes within them (benchmarks/robustness.md).
+    """
+    model = ArmModel(scenario)
+    plant, handles = model.plant, model.handles
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, StartPose(scenario))
+    world = plant.world_frame()
+    lever = float(np.linalg.norm(
+        plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
+        - plant.CalcRelativeTransform(context, world, handles.wrist_frame).translation()))
+    tilting, holding = WristTiltStiffness(scenario, lever)
+    if tilting > HEADROOM * holding:
+        k_i = math.ceil(tilting / HEADROOM - (holding - scenario.gains.k_i_Nm_per_rad))
+        raise ScenarioError(
+            f"scenario field 'gains.k_i_Nm_per_rad': {scenario.task.force_N:g} N at the "
+            f"{lever:.2f} m lever tilts the disc with {tilting:.0f} N.m/rad, above {HEADROOM:g} x "
+            f"the {holding:.0f} N.m/rad the wrist ({scenario.gains.k_i_Nm_per_rad:g}) and the "
+            f"wall hold: the disc would roll toward its rim; a wrist stiffness of at least "
+            f"{k_i} N.m/rad (or a stiffer wall, a smaller force) holds it")
 
 
 def CheckPathReachable(scenario: Scenario) -> None:
