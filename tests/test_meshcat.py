@@ -5,6 +5,7 @@ The replay itself, in a browser, is test_replay_browser.py's.
 """
 
 import logging
+import os
 import re
 import signal
 import struct
@@ -133,7 +134,20 @@ def test_the_camera_looks_at_the_first_waypoint_from_the_side():
 def _Start(*extra: str, out: Path) -> subprocess.Popen:
     argv = [sys.executable, "-m", "grinding", "--scenario-name", "Short", "--quiet",
             "--no-replay", "--duration", "0.05", "--out", str(out), *extra]
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # faulthandler: a process that does not exit is sent SIGABRT (_Wait) and
+    # prints where each of its threads is.
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONFAULTHANDLER": "1"})
+
+
+def _Wait(process: subprocess.Popen, timeout_s: float) -> int:
+    """The process's exit code; if it is still running after ``timeout_s``, why, and fail."""
+    try:
+        return process.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGABRT)
+        _, err = process.communicate(timeout=30)
+        raise AssertionError(f"still running after {timeout_s} s; its threads:\n{err[-6000:]}")
 
 
 def _ReadUntil(stream, pattern: str, timeout_s: float = 120) -> re.Match:
@@ -159,7 +173,7 @@ def test_meshcat_serves_after_the_run_until_ctrl_c(tmp_path):
         time.sleep(1.0)
         assert process.poll() is None  # still serving
         process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=60) == 1  # the run's own code: 0.05 s is not the path
+        assert _Wait(process, 60) == 1  # the run's own code: 0.05 s is not the path
     finally:
         if process.poll() is None:
             process.kill()
@@ -170,7 +184,7 @@ def test_meshcat_wait_serves_for_that_long(tmp_path):
     try:
         _ReadUntil(process.stderr, r"Meshcat: serving the run at http://\S+ for 1.5 s")
         served = time.monotonic()
-        assert process.wait(timeout=30) == 1
+        assert _Wait(process, 30) == 1
         assert time.monotonic() - served > 1.0
     finally:
         if process.poll() is None:
