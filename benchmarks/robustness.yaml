@@ -8,17 +8,15 @@ description: >-
   the sensors' noise and vibration and the grinding process on, the safety
   supervisor acting) with the overrides in its row, the start pose solved. A point
   that physics rules out is refused when the scenario loads (exit 2, the reason
-  in the verdict); every other point is held to the closed-loop bounds below.
-  Half of the points that miss are our wrist-moment compensation's
-  (gains.wrist_moment_compensation): on a wall pitched +8 deg, for one, the
-  true contact force ripples at 3.5-4 Hz by +-5 N on the first stroke while the
-  filtered force holds (the 200-sample moving average, a 0.2 s window, all but
-  removes that band from the force loop's view), a limit cycle of the
-  compensation, which acts on the moving average's lateral force 0.1 s late.
-  The last two points run that wall with the compensation off and with twice
-  Table 1's wrist damping; benchmarks/robustness_compensation.yaml runs every
-  point that misses again with the compensation off, which tells its misses
-  from those with other causes.
+  in the verdict: reach, joint limits, torque, or a wrist too soft for the force
+  on a soft wall, which names the stiffness that holds it); every other point is
+  held to the closed-loop bounds below. The default controller leaves our
+  wrist-moment compensation off (gains.wrist_moment_compensation): it rings, a
+  3.5-4 Hz limit cycle through the moving average's 0.1 s lag on the wall pitched
+  +8 deg (the last points run it on, whole and half;
+  benchmarks/robustness_compensation.md runs every point it made miss). Under 3x
+  the F/T noise the supervisor's force bands widen to the raw force's noise band
+  (4 sigma), so the noise alone never trips them.
 scenario_name: Paper
 set: ["camera.enabled=false"]
 bounds:
@@ -81,8 +79,13 @@ points:
   - ["wall.yaw_deg=-8", "wall.pitch_deg=8", "wall.hydroelastic_modulus_Pa=1e7"]
   - ["wall.distance_m=0.82", "wall.height_m=0.45"]
   - ["wall.distance_m=0.96", "wall.height_m=0.65"]
-  # The wall pitched +8 deg again, with the wrist-moment compensation off
-  # (Eq. 14 alone) and with twice the wrist's damping (d_i = 2): which of the
-  # two the +8 deg point's force ripple comes from (benchmarks/robustness.md).
-  - ["wall.pitch_deg=8", "gains.wrist_moment_compensation=false"]
-  - ["wall.pitch_deg=8", "gains.d_i=2.0"]
+  # The fix the soft wall's refusal names: a wrist stiff enough for 120 N.
+  - ["task.force_N=120", "wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=25"]
+  # 3x the F/T noise with twice the paper's moving average (the impact's overshoot).
+  - ["ft_sensor.force_noise_std_N=6.0", "ft_sensor.torque_noise_std_Nm=0.15",
+     "gains.filter_samples=400"]
+  # The wall pitched +8 deg with the wrist-moment compensation on, whole and
+  # half (gains.wrist_moment_compensation_fraction): why the default leaves it off.
+  - ["wall.pitch_deg=8", "gains.wrist_moment_compensation=true"]
+  - ["wall.pitch_deg=8", "gains.wrist_moment_compensation=true",
+     "gains.wrist_moment_compensation_fraction=0.5"]
