@@ -79,8 +79,9 @@ points:
   - ["wall.yaw_deg=-8", "wall.pitch_deg=8", "wall.hydroelastic_modulus_Pa=1e7"]
   - ["wall.distance_m=0.82", "wall.height_m=0.45"]
   - ["wall.distance_m=0.96", "wall.height_m=0.65"]
-  # The fix the soft wall's refusal names: a wrist stiff enough for 120 N.
-  - ["task.force_N=120", "wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=25"]
+  # The fix the soft wall's refusals name: a wrist stiff enough for the force.
+  - ["wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=15"]
+  - ["task.force_N=120", "wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=24"]
   # 3x the F/T noise with twice the paper's moving average (the impact's overshoot).
   - ["ft_sensor.force_noise_std_N=6.0", "ft_sensor.torque_noise_std_Nm=0.15",
      "gains.filter_samples=400"]

@@ -31,7 +31,7 @@ points:
   - ["wall.height_m=0.45"]
   - ["tool.tangential_force_coefficient=0.4"]
   - ["ft_sensor.force_noise_std_N=6.0", "ft_sensor.torque_noise_std_Nm=0.15"]
-  - ["task.force_N=120", "wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=25"]
+  - ["task.force_N=120", "wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=24"]
   - ["task.v_max_m_per_s=0.03", "wall.yaw_deg=8", "wall.pitch_deg=-8"]
   - ["ft_sensor.force_noise_std_N=6.0", "task.force_N=30"]
   - ["tool.tangential_force_coefficient=0.4", "task.force_N=120"]

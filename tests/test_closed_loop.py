@@ -15,6 +15,7 @@ import pytest
 from grinding.apps.sim import main
 from grinding.config import LoadScenario
 from grinding.evaluation.run import RunScenario
+from grinding.model.reach import CheckWristHoldsTheForce
 
 SCENARIOS = ("Paper", "TiltedWall", "NearWall")
 _RUNS: dict = {}
@@ -128,11 +129,14 @@ def _Bounds(s, m):
 
 @pytest.mark.parametrize("overrides", [
     ("wall.yaw_deg=6", "wall.pitch_deg=-6"),  # a compound tilt, the start pose solved
-    ("wall.hydroelastic_modulus_Pa=1e5",),  # a wall 10x softer
+    # A wall 10x softer, with the wrist stiffness its refusal names for k_i = 10
+    # (CheckWristHoldsTheForce; tests/test_kinematics.py).
+    ("wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=15"),
 ])
 def test_the_default_meets_its_bounds_on_other_walls(overrides):
     s, m, _ = _run("Short", *overrides)
     assert s.robot.initial_q_deg is None
+    CheckWristHoldsTheForce(s)  # grinding-sim would run it
     _Bounds(s, m)
 
 

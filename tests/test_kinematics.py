@@ -153,30 +153,33 @@ def _ContactMomentPerTilt(scenario, tilt_rad: float, depth_m: float) -> float:
     ["wall.hydroelastic_modulus_Pa=1e5"], [],
     ["tool.disc_hydroelastic=compliant", "wall.hydroelastic=rigid"]])
 def test_the_wall_tilt_stiffness_is_the_pressure_fields(overrides):
-    """WristTiltStiffness's wall term against Drake's hydroelastic pressure on a tilted disc.
+    """WristTiltStiffness against Drake's hydroelastic pressure on a tilted disc.
 
     Shallow (0.3 mm, a 0.1 deg tilt), where the face alone carries the
     pressure; deeper into a compliant wall, the rim's side adds to it (the
     term is the face's).
     """
     s = LoadScenario(overrides=overrides)
-    tilting, holding = WristTiltStiffness(s, 0.29)
-    assert tilting == pytest.approx((1 + s.tool.tangential_force_coefficient)
-                                    * s.task.force_N * 0.29)
-    k_wall = holding - s.gains.k_i_Nm_per_rad
+    k_wall = WristTiltStiffness(s)
     shallow = _ContactMomentPerTilt(s, math.radians(0.1), 0.0003)
     assert shallow == pytest.approx(k_wall, rel=0.03)
     if s.wall.hydroelastic == "compliant":
         assert _ContactMomentPerTilt(s, math.radians(0.1), 0.002) > shallow
 
 
-def test_a_force_the_wrist_cannot_hold_on_a_soft_wall_is_refused():
-    """120 N on a wall of 1e5 Pa tilts the paper's wrist (k_i = 10 N.m/rad) over; 80 N does not."""
-    CheckWristHoldsTheForce(LoadScenario(overrides=["wall.hydroelastic_modulus_Pa=1e5"]))
-    soft = ["task.force_N=120", "wall.hydroelastic_modulus_Pa=1e5"]
-    with pytest.raises(ScenarioError, match=r"gains.k_i_Nm_per_rad.*at least 23 N.m/rad"):
+@pytest.mark.parametrize("force, needed", [(80, 15), (120, 24)])
+def test_a_force_the_wrist_cannot_hold_on_a_soft_wall_is_refused(force, needed):
+    """On a wall of 1e5 Pa the paper's wrist (k_i = 10 N.m/rad) lets the disc roll over.
+
+    The stiffness the refusal names is one measured to hold it
+    (CheckWristHoldsTheForce's docstring: at 80 N the one below it was
+    measured to let it roll); on the paper's wall k_i = 10 holds either force.
+    """
+    CheckWristHoldsTheForce(LoadScenario(overrides=[f"task.force_N={force}"]))
+    soft = ["wall.hydroelastic_modulus_Pa=1e5", f"task.force_N={force}"]
+    with pytest.raises(ScenarioError, match=rf"gains.k_i_Nm_per_rad.*at least {needed} N.m/rad"):
         CheckWristHoldsTheForce(LoadScenario(overrides=soft))
-    for k_i in ("20", "22"):
-        with pytest.raises(ScenarioError, match="gains.k_i_Nm_per_rad"):
-            CheckWristHoldsTheForce(LoadScenario(overrides=[*soft, f"gains.k_i_Nm_per_rad={k_i}"]))
-    CheckWristHoldsTheForce(LoadScenario(overrides=[*soft, "gains.k_i_Nm_per_rad=23"]))
+    with pytest.raises(ScenarioError, match="gains.k_i_Nm_per_rad"):
+        CheckWristHoldsTheForce(LoadScenario(overrides=[
+            *soft, f"gains.k_i_Nm_per_rad={needed - 1}"]))
+    CheckWristHoldsTheForce(LoadScenario(overrides=[*soft, f"gains.k_i_Nm_per_rad={needed}"]))

@@ -100,3 +100,39 @@ def test_the_readmes_python_runs_as_written(tmp_path, monkeypatch):
     for block in blocks:
         exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})
     assert (tmp_path / "runs" / "short" / "metrics.json").is_file()
+
+
+def StatusRows(text: str) -> list[list[str]]:
+    """The cells of the README status table's rows (the one headed ``| scenario | law |``)."""
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| scenario | law |"))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([cell.strip() for cell in line.strip("|").split("|")])
+    return rows
+
+
+def test_the_status_table_is_the_ablations_numbers():
+    """Every number of the README's status table is benchmarks/ablation.json's, as rounded."""
+    import json
+
+    ablation = json.loads((ROOT / "benchmarks" / "ablation.json").read_text())
+    by = {(name, r["row"]): r for name, rows in ablation["scenarios"].items() for r in rows}
+    by.update({("UnknownTilt", r["row"]): r for r in ablation["unknown_tilt"]})
+    rows = StatusRows((ROOT / "README.md").read_text())
+    assert len(rows) >= 6
+    for scenario, law, *cells in rows:
+        label = law.replace("(k_i = 200)", "(k_i = 200 N.m/rad)")
+        r = by[(scenario.strip("`"), label)]
+
+        def N(key, digits=1, r=r):
+            return f"{r[key]:.{digits}f}"
+
+        expected = [f"{N('touchdown_peak_N')} N", f"{N('force_error_ramp_max_N')} N",
+                    f"{N('contact_force_max_N')} N",
+                    f"{N('force_error_true_rms_N', 2)} / {N('force_error_true_max_N')} N",
+                    f"{N('force_error_max_N')} N", f"{N('path_error_max_mm')} mm",
+                    f"{N('cop_median_offset_mm')} mm", "yes" if r["completed"] else "no"]
+        assert cells == expected, (scenario, law)

@@ -27,6 +27,10 @@ from grinding.model.kinematics import CheckStartPose, PathField, SolveToolOnWall
 # of the velocity and torque limits.
 EXTRA_JOINT_MARGIN_DEG = 2.0
 HEADROOM = 0.9
+# CheckWristHoldsTheForce's rule, measured: k_i + WALL_TILT_SHARE x the wall's
+# tilt stiffness >= TILT_MARGIN x N L.
+TILT_MARGIN = 0.78
+WALL_TILT_SHARE = 0.15
 # The path is checked at points this far apart [m].
 PATH_STEP_M = 0.005
 
@@ -37,25 +41,15 @@ def _Samples(a: np.ndarray, b: np.ndarray, step: float) -> list[np.ndarray]:
     return [a + (b - a) * k / n for k in range(1, n + 1)]
 
 
-def WristTiltStiffness(scenario: Scenario, lever_m: float) -> tuple[float, float]:
-    """(what tilts the disc, what holds it) about the wrist centre [N.m/rad], at task.force_N.
+def WristTiltStiffness(scenario: Scenario) -> float:
+    """The wall's stiffness against a tilt of the disc pressed on it [N.m/rad].
 
-    The disc pressed on the wall with the force N, the wrist centre held by
-    the position loop, a tilt theta of the tool about the wrist centre
-    carries the face's centre sideways by L theta (L: ``lever_m``, wrist
-    centre to face), where the wall's push N turns it further: N L theta,
-    a column's buckling load. The process's drag adds a moment of its own
-    as the pressure gathers on one side (c N through the same lever,
-    across the tilt, ``tool.tangential_force_coefficient``), counted here as
-    a further c N L: what tilts is (1 + c) N L. What holds it: the wrist's
-    stiffness about joint 6 (k_i; the axis across the disc's, the wrist's
-    softest: joint 5 turns the disc's axis by sin q6 of its angle only) and
-    the wall's, the pressure field's moment on a tilted face, pi R^4 / 4 per
-    unit of the field's pressure per depth, E / h (E the hydroelastic
-    modulus, h the field's depth scale: half the wall's thickness, as
-    ``grinding.model.cell_model.AddWall`` builds it, or, for a compliant
-    disc on a rigid wall, the disc's own modulus over half its thickness).
-    The face alone: the rim's side, pressed into a soft wall, holds a
+    The pressure field's moment on a tilted face: pi R^4 / 4 per unit of the
+    field's pressure per depth, E / h (E the hydroelastic modulus, h the
+    field's depth scale: half the wall's thickness, as
+    ``grinding.model.cell_model.AddWall`` builds it, or, for a compliant disc
+    on a rigid wall, the disc's own modulus over half its thickness). The
+    face alone: the rim's side, pressed deep into a soft wall, holds a
     little more (tested against Drake's field).
     """
     w, tool = scenario.wall, scenario.tool
@@ -64,21 +58,26 @@ def WristTiltStiffness(scenario: Scenario, lever_m: float) -> tuple[float, float
         per_depth = w.hydroelastic_modulus_Pa / (w.size_m[2] / 2)  # [Pa/m]
     else:
         per_depth = tool.disc_hydroelastic_modulus_Pa / (tool.disc_thickness_m / 2)
-    k_wall = per_depth * math.pi * R ** 4 / 4
-    tilting = (1.0 + tool.tangential_force_coefficient) * scenario.task.force_N * lever_m
-    return tilting, scenario.gains.k_i_Nm_per_rad + k_wall
+    return per_depth * math.pi * R ** 4 / 4
 
 
 def CheckWristHoldsTheForce(scenario: Scenario) -> None:
     """Raises ScenarioError naming ``gains.k_i_Nm_per_rad`` where the wrist would give way.
 
-    What tilts the disc (WristTiltStiffness, the lever from the start pose)
-    must stay under ``HEADROOM`` x what the wrist and the wall hold; beyond
-    it the disc rolls toward its rim along the first stroke and the run ends
-    in a trip. Measured on Paper's path at 120 N on a wall of 1e5 Pa (what
-    tilts: 42 N.m/rad): k_i = 10 and 20 N.m/rad (34 and 44 hold) end in a
-    trip, 40 completes within the bounds; 80 N on the same wall with k_i = 10
-    (28 against 34) completes within them (benchmarks/robustness.md).
+    The disc pressed on the wall with the force N, the wrist centre held by
+    the position loop, a tilt of the tool about the wrist centre carries the
+    face's centre sideways by L per radian (L: the lever from the wrist
+    centre to the face, at the start pose), where the wall's push turns it
+    further: N L, a column's buckling load, which the wrist's stiffness k_i
+    (joint 6's, the wrist's softest about an axis across the disc's) and the
+    wall (WristTiltStiffness) resist. On a soft wall the disc then drifts
+    toward its rim along the first stroke and rolls over at the next turn
+    of the path (a joint_velocity trip). The rule, k_i + WALL_TILT_SHARE x
+    the wall's >= TILT_MARGIN x N L, is measured, not derived: on Paper's
+    path (c = 0.2) on a wall of 1e5 Pa (24 N.m/rad) at 80 N, k_i = 10, 11,
+    13, 14 N.m/rad end in the trip and 15, 16 complete within the bounds;
+    at 120 N, 20 ends in it and 24, 25, 40, 80 complete; at 80 N on 3e5 Pa
+    and on the paper's 1e6 Pa, k_i = 10 completes (benchmarks/robustness.md).
     """
     model = ArmModel(scenario)
     plant, handles = model.plant, model.handles
@@ -88,15 +87,14 @@ def CheckWristHoldsTheForce(scenario: Scenario) -> None:
     lever = float(np.linalg.norm(
         plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
         - plant.CalcRelativeTransform(context, world, handles.wrist_frame).translation()))
-    tilting, holding = WristTiltStiffness(scenario, lever)
-    if tilting > HEADROOM * holding:
-        k_i = math.ceil(tilting / HEADROOM - (holding - scenario.gains.k_i_Nm_per_rad))
+    k_i, k_wall = scenario.gains.k_i_Nm_per_rad, WristTiltStiffness(scenario)
+    needed = TILT_MARGIN * scenario.task.force_N * lever - WALL_TILT_SHARE * k_wall
+    if k_i < needed:
         raise ScenarioError(
-            f"scenario field 'gains.k_i_Nm_per_rad': {scenario.task.force_N:g} N at the "
-            f"{lever:.2f} m lever tilts the disc with {tilting:.0f} N.m/rad, above {HEADROOM:g} x "
-            f"the {holding:.0f} N.m/rad the wrist ({scenario.gains.k_i_Nm_per_rad:g}) and the "
-            f"wall hold: the disc would roll toward its rim; a wrist stiffness of at least "
-            f"{k_i} N.m/rad (or a stiffer wall, a smaller force) holds it")
+            f"scenario field 'gains.k_i_Nm_per_rad': {k_i:g} N.m/rad lets the disc roll toward "
+            f"its rim under {scenario.task.force_N:g} N at the {lever:.2f} m lever on this "
+            f"wall ({k_wall:.0f} N.m/rad against a tilt); a wrist stiffness of at least "
+            f"{math.ceil(needed)} N.m/rad (or a stiffer wall, a smaller force) holds it")
 
 
 def CheckPathReachable(scenario: Scenario) -> None:
