@@ -147,7 +147,8 @@ def _Wait(process: subprocess.Popen, timeout_s: float) -> int:
     except subprocess.TimeoutExpired:
         process.send_signal(signal.SIGABRT)
         _, err = process.communicate(timeout=30)
-        raise AssertionError(f"still running after {timeout_s} s; its threads:\n{err[-6000:]}")
+        raise AssertionError(
+            f"still running after {timeout_s} s; its threads:\n{err[-6000:]}") from None
 
 
 def _ReadUntil(stream, pattern: str, timeout_s: float = 120) -> re.Match:
