@@ -741,7 +741,7 @@ def RawForceNoiseBand(s: Scenario) -> float:
     The safety supervisor's force checks act on the median of the last 3 raw
     ticks; with the band at 4 sigma the median crosses it by noise alone with
     a probability of 3 p^2 (p = 3.2e-5, one sample beyond 4 sigma), 3e-9 a
-    tick: once in about 20 hours at 500 Hz. The spindle's vibration rotates
+    tick: once in about 180 hours at 500 Hz. The spindle's vibration rotates
     in the disc's plane, across the wall normal, and is left out.
     """
     return RAW_FORCE_NOISE_SIGMAS * s.ft_sensor.force_noise_std_N

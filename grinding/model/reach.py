@@ -7,7 +7,7 @@ that loads does not end in one of those trips on its nominal path. The
 torques are the ones the controller adds: the arm's own gravity is the KUKA
 controller's (``ArmModel``'s gravity is the part it leaves to us).
 ``CheckWristHoldsTheForce`` checks that the compliant wrist, pushed along
-its tool by the target force, does not buckle on the wall's compliance.
+its tool by the target force, does not let the disc roll over on a soft wall.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def _Samples(a: np.ndarray, b: np.ndarray, step: float) -> list[np.ndarray]:
     return [a + (b - a) * k / n for k in range(1, n + 1)]
 
 
-def WristTiltStiffness(scenario: Scenario) -> float:
+def WallTiltStiffness(scenario: Scenario) -> float:
     """The wall's stiffness against a tilt of the disc pressed on it [N.m/rad].
 
     The pressure field's moment on a tilted face: pi R^4 / 4 per unit of the
@@ -70,7 +70,7 @@ def CheckWristHoldsTheForce(scenario: Scenario) -> None:
     centre to the face, at the start pose), where the wall's push turns it
     further: N L, a column's buckling load, which the wrist's stiffness k_i
     (joint 6's, the wrist's softest about an axis across the disc's) and the
-    wall (WristTiltStiffness) resist. On a soft wall the disc then drifts
+    wall (WallTiltStiffness) resist. On a soft wall the disc then drifts
     toward its rim along the first stroke and rolls over at the next turn
     of the path (a joint_velocity trip). The rule, k_i + WALL_TILT_SHARE x
     the wall's >= TILT_MARGIN x N L, is measured, not derived: on Paper's
@@ -87,7 +87,7 @@ def CheckWristHoldsTheForce(scenario: Scenario) -> None:
     lever = float(np.linalg.norm(
         plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
         - plant.CalcRelativeTransform(context, world, handles.wrist_frame).translation()))
-    k_i, k_wall = scenario.gains.k_i_Nm_per_rad, WristTiltStiffness(scenario)
+    k_i, k_wall = scenario.gains.k_i_Nm_per_rad, WallTiltStiffness(scenario)
     needed = TILT_MARGIN * scenario.task.force_N * lever - WALL_TILT_SHARE * k_wall
     if k_i < needed:
         raise ScenarioError(
