@@ -29,7 +29,12 @@ the normal force centered on the tool"): the wrist motors cancel the moment
 of the measured lateral force about the wrist centre (F L for a lever L from
 the wrist to the face), so the normal force need not, through an offset of
 its centre of pressure. It is selectable (``gains.wrist_moment_compensation``;
-off is the paper's law); benchmarks/ablation.md says what it buys.
+off, the default, is the paper's law); benchmarks/ablation.md says what it
+buys, benchmarks/robustness_compensation.md what it costs: acting on the
+moving average's lateral force 0.1 s late it rings at 3.5-4 Hz on a tilted
+wall, and on a faster estimate (``gains.wrist_moment_filter_samples``) it
+feeds on the tool's own inertia, which the F/T sensor feels with the
+contact's force.
 """
 
 from __future__ import annotations
