@@ -62,6 +62,8 @@ def test_spec_points_are_the_grids_product():
     ("scenario_name: Short\ngrid: {a: []}\n", "grid"),
     ("scenario_name: Short\npoints: [a=1]\n", "points"),
     ("[1, 2]\n", "mapping"),
+    ("scenario_name: Short\npoints: [['a=1']]\ncauses: {'a=2': 'x'}\n", "causes"),
+    ("scenario_name: Short\ngrid: {a: [1]}\ncauses: {'a=1': 'x'}\n", "causes"),
 ])
 def test_bad_specs_are_refused_naming_the_field(tmp_path, text, field):
     path = tmp_path / "spec.yaml"
@@ -176,3 +178,25 @@ def test_report_only_writes_the_report_again_from_the_csv(tmp_path):
     assert "the second words" in text and "--report-only" not in text
     assert "misses: force_error_max_N = 7.5 > 5" in text
     assert not (out / "point-000").exists()  # nothing ran
+
+
+def test_a_miss_carries_its_stated_cause_and_the_report_counts_those_without():
+    from grinding.evaluation.sweep import ReportMarkdown
+
+    spec = SweepSpec(scenario_name="Short", points=[["a=1"], ["a=2"], ["a=3", "b=1"], ["a=4"]],
+                     bounds={"force_error_max_N": {"max": 5.0}},
+                     causes={"a=2": "the noise; a longer filter fixes it",
+                             "a=3; b=1": "none any more", "a=4": "never shown"})
+    rows = [{"point": f"point-00{i}", "set": "; ".join(p), "exit_code": 0,
+             "force_error_max_N": e} for i, (p, e) in enumerate(zip(
+                 spec.points, (7.0, 9.0, 1.0, 8.0), strict=True))]
+    rows[3].update(exit_code=2, error="refused")
+    text = ReportMarkdown(spec, rows, "x")
+    lines = [line for line in text.splitlines() if line.startswith("| point-")]
+    assert "Cause:" not in lines[0]  # a miss without a stated cause
+    assert lines[1].endswith("force_error_max_N = 9 > 5. Cause: the noise; a longer filter "
+                             "fixes it |")
+    assert "meets the bounds (its stated cause is stale)" in lines[2]
+    assert "Cause:" not in lines[3]  # refused at load: the refusal is the reason
+    assert ("Of the 2 that miss, 1 have their cause and its fix in the verdict, 1 not; 1 with "
+            "a stated cause meet the bounds (the cause is stale).") in text

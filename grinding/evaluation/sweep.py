@@ -90,6 +90,10 @@ class SweepSpec:
     # The report's title and a paragraph above its table.
     title: str = ""
     description: str = ""
+    # For a ``points`` spec: a point's ``set`` text ("a=1; b=2", its overrides
+    # joined by "; ") -> why it misses a bound and what fixes it, shown in its
+    # verdict when it misses (the report counts the misses without one).
+    causes: dict = field(default_factory=dict)
 
 
 def _FormatValue(value) -> str:
@@ -134,6 +138,17 @@ def LoadSweepSpec(path: Path) -> SweepSpec:
         if not isinstance(bound, dict) or not bound or not set(bound) <= {"max", "min", "equals"}:
             raise ScenarioError(f"sweep spec field 'bounds.{key}': must be a mapping of max, "
                                 "min or equals")
+    if not isinstance(spec.causes, dict) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in spec.causes.items()):
+        raise ScenarioError("sweep spec field 'causes': must map a point's set text to a cause")
+    if spec.causes:
+        if spec.grid:
+            raise ScenarioError("sweep spec field 'causes': only for a 'points' spec")
+        known_points = {"; ".join(p) for p in spec.points}
+        for key in spec.causes:
+            if key not in known_points:
+                raise ScenarioError(f"sweep spec field 'causes': '{key}' is none of the "
+                                    "points (their overrides joined by '; ')")
     if spec.scenario is not None:
         scenario = Path(spec.scenario)
         if not scenario.is_absolute():
@@ -396,6 +411,11 @@ def Violations(row: dict, bounds: dict) -> list[str]:
     return out
 
 
+def _Missed(row: dict, spec: SweepSpec) -> bool:
+    """Whether a point that was not refused at load missed a bound or failed to run."""
+    return row.get("exit_code") != 2 and (FailedToRun(row) or bool(Violations(row, spec.bounds)))
+
+
 def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
                    columns: Sequence[str] = ()) -> str:
     """The study's report: every point with its values, bounded metrics and verdict.
@@ -416,8 +436,20 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
     met = sum(1 for r in rows if r.get("exit_code") in (0, 1) and not r.get("error")
               and not Violations(r, spec.bounds))
     refused = sum(1 for r in rows if r.get("exit_code") == 2)
-    out += ["", f"{len(rows)} points: {met} meet every bound, {refused} refused at load "
-            f"(physics: reach, torque), {len(rows) - met - refused} miss a bound or failed.", "",
+    missed = len(rows) - met - refused
+    summary = (f"{len(rows)} points: {met} meet every bound, {refused} refused at load "
+               f"(physics: reach, torque, the wrist on a soft wall), {missed} miss a bound or "
+               "failed.")
+    if spec.causes:
+        causes = [r for r in rows if r.get("exit_code") != 2 and _Missed(r, spec)
+                  and r.get("set") in spec.causes]
+        stale = [r for r in rows if r.get("exit_code") != 2 and not _Missed(r, spec)
+                 and r.get("set") in spec.causes]
+        summary += (f" Of the {missed} that miss, {len(causes)} have their cause and its fix "
+                    f"in the verdict, {missed - len(causes)} not")
+        summary += (f"; {len(stale)} with a stated cause meet the bounds (the cause is stale)."
+                    if stale else ".")
+    out += ["", summary, "",
             "| point | " + " | ".join(keys + bounded + extra) + " | verdict |",
             "|---|" + "---|" * (len(keys) + len(bounded) + len(extra) + 1)]
     for r in sorted(rows, key=lambda r: str(r.get("point"))):
@@ -435,5 +467,10 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
         else:
             missed = Violations(r, spec.bounds)
             verdict = "meets the bounds" if not missed else "misses: " + "; ".join(missed)
+        cause = spec.causes.get(r.get("set"))
+        if cause and _Missed(r, spec):
+            verdict += f". Cause: {cause}"
+        elif cause and code != 2:
+            verdict += " (its stated cause is stale)"
         out.append(f"| {r.get('point')} | " + " | ".join(cells) + f" | {verdict} |")
     return "\n".join(out) + "\n"
