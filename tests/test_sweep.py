@@ -95,6 +95,9 @@ def test_the_report_lists_each_points_verdict_against_the_bounds():
          "error": "grinding-sim: error: scenario field 'task.force_N': too much"},
     ]
     assert Violations(rows[0], spec.bounds) == []
+    # A value that rounds to its bound is shown with the digits that tell them apart.
+    assert Violations({"force_error_max_N": 5.004, "completed": True}, spec.bounds) == [
+        "force_error_max_N = 5.004 > 5"]
     assert Violations(rows[1], spec.bounds) == ["force_error_max_N = 7.5 > 5",
                                                 "completed = False (needs True)"]
     text = ReportMarkdown(spec, rows, "grinding-sweep spec.yaml")
@@ -198,5 +201,5 @@ def test_a_miss_carries_its_stated_cause_and_the_report_counts_those_without():
                              "fixes it |")
     assert "meets the bounds (its stated cause is stale)" in lines[2]
     assert "Cause:" not in lines[3]  # refused at load: the refusal is the reason
-    assert ("Of the 2 that miss, 1 have their cause and its fix in the verdict, 1 not; 1 with "
-            "a stated cause meet the bounds (the cause is stale).") in text
+    assert ("Of the 2 that miss, 1 have their cause (and the fix, where one was found) in the "
+            "verdict, 1 not; 1 with a stated cause meet the bounds (the cause is stale).") in text

@@ -405,10 +405,19 @@ def Violations(row: dict, bounds: dict) -> list[str]:
         if math.isnan(x):
             out.append(f"{key} missing")
         elif "max" in bound and x > bound["max"]:
-            out.append(f"{key} = {x:.3g} > {bound['max']:g}")
+            out.append(f"{key} = {_Beyond(x, bound['max'])} > {bound['max']:g}")
         elif "min" in bound and x < bound["min"]:
-            out.append(f"{key} = {x:.3g} < {bound['min']:g}")
+            out.append(f"{key} = {_Beyond(x, bound['min'])} < {bound['min']:g}")
     return out
+
+
+def _Beyond(x: float, bound: float) -> str:
+    """x to 3 significant digits, or as many more as tell it from the bound (2.004, not 2)."""
+    for digits in range(3, 10):
+        text = f"{x:.{digits}g}"
+        if float(text) != float(f"{bound:g}"):
+            return text
+    return repr(x)
 
 
 def _Missed(row: dict, spec: SweepSpec) -> bool:
@@ -445,8 +454,8 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
                   and r.get("set") in spec.causes]
         stale = [r for r in rows if r.get("exit_code") != 2 and not _Missed(r, spec)
                  and r.get("set") in spec.causes]
-        summary += (f" Of the {missed} that miss, {len(causes)} have their cause and its fix "
-                    f"in the verdict, {missed - len(causes)} not")
+        summary += (f" Of the {missed} that miss, {len(causes)} have their cause (and the "
+                    f"fix, where one was found) in the verdict, {missed - len(causes)} not")
         summary += (f"; {len(stale)} with a stated cause meet the bounds (the cause is stale)."
                     if stale else ".")
     out += ["", summary, "",
