@@ -18,7 +18,8 @@ An addition is its scenario fields set to the default scenario's values
 ``on`` values for one the default leaves off. The runs go
 through ``grinding.evaluation.sweep`` (Dask). ``AblationMarkdown`` writes
 the table and, per addition, what it changes alone and what removing it from
-the default costs, from the numbers.
+the default (or adding it, for one the default leaves off) costs, from the
+numbers.
 """
 
 from __future__ import annotations
