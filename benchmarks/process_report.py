@@ -261,13 +261,21 @@ def Findings(rows: list[dict], model: float, spec, scenario) -> list[str]:
                 f"{num(r, 'removal_depth_mean_um'):.0f} um) lies {where}, "
                 f"{num(r, 'removal_max_x_mm'):.0f} mm along and "
                 f"{num(r, 'removal_max_y_mm'):.0f} mm across the patch from its corner.")
-        if inner < whole:
-            text += (" The ends (the touch-down's dwell, the turnarounds, the step-over moves "
-                     "along the patch's edges) make the difference: run the passes a disc "
-                     "radius beyond the patch, and touch down outside it, to leave only the "
-                     "step-over's unevenness on it.")
+        text += " " + EndsVerdict(whole, inner)
         out.append(text)
     return out
+
+
+def EndsVerdict(whole: float, inner: float) -> str:
+    """What the passes' ends do to the map: only a uniformity at least 20 % lower away
+    from them says they make the difference."""
+    if inner < 0.8 * whole:
+        return ("The ends (the touch-down's dwell, the turnarounds, the step-over moves "
+                "along the patch's edges) make the difference: run the passes a disc "
+                "radius beyond the patch, and touch down outside it, to leave only the "
+                "step-over's unevenness on it.")
+    return ("Away from the ends the map is " + ("as" if inner <= 1.05 * whole else "more")
+            + " uneven: the ends do not make the difference here.")
 
 
 if __name__ == "__main__":

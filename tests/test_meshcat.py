@@ -135,9 +135,15 @@ def _Start(*extra: str, out: Path) -> subprocess.Popen:
     argv = [sys.executable, "-m", "grinding", "--scenario-name", "Short", "--quiet",
             "--no-replay", "--duration", "0.05", "--out", str(out), *extra]
     # faulthandler: a process that does not exit is sent SIGABRT (_Wait) and
-    # prints where each of its threads is.
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONFAULTHANDLER": "1"})
+    # prints where each of its threads is. A SIGINT ignored here (pytest run
+    # in the background of a script) would be inherited: the child gets the
+    # default disposition, as from a terminal.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env={**os.environ, "PYTHONFAULTHANDLER": "1"})
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _Wait(process: subprocess.Popen, timeout_s: float) -> int:
@@ -175,6 +181,17 @@ def test_meshcat_serves_after_the_run_until_ctrl_c(tmp_path):
         assert process.poll() is None  # still serving
         process.send_signal(signal.SIGINT)
         assert _Wait(process, 60) == 1  # the run's own code: 0.05 s is not the path
+    finally:
+        if process.poll() is None:
+            process.kill()
+
+
+def test_meshcat_serving_ends_on_sigterm_too(tmp_path):
+    process = _Start("--meshcat", out=tmp_path)
+    try:
+        _ReadUntil(process.stderr, r"Meshcat: serving the run at http://\S+ until Ctrl-C")
+        process.send_signal(signal.SIGTERM)
+        assert _Wait(process, 60) == 1  # ended as by Ctrl-C: the run's own code
     finally:
         if process.poll() is None:
             process.kill()

@@ -63,3 +63,10 @@ def test_an_even_map_with_a_deep_middle_says_so(report, tmp_path):
     assert m["removal_max_x_mm"] == pytest.approx(1000 * (mid_x - x0), abs=5.0)
     assert m["removal_max_y_mm"] == pytest.approx(1000 * (mid_y - y0), abs=5.0)
     assert m["removal_uniformity_interior"] > 0.0
+
+
+def test_the_ends_are_credited_only_when_the_interior_is_clearly_more_even(report):
+    assert "make the difference:" in report.EndsVerdict(0.24, 0.14)
+    assert "do not make the difference" in report.EndsVerdict(0.203, 0.199)  # 2 % is noise
+    assert "as uneven" in report.EndsVerdict(0.26, 0.26)
+    assert "more uneven" in report.EndsVerdict(0.26, 0.33)

@@ -2,6 +2,7 @@
 
 import argparse
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -219,18 +220,31 @@ def main(argv=None) -> int:
     return 0 if metrics["completed"] else 1
 
 
+def _Interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def _Serve(meshcat, wait_s: float | None, replayed: bool) -> None:
-    """Keeps the Meshcat server (and this process) up for ``wait_s`` seconds, or until Ctrl-C."""
+    """Keeps the Meshcat server (and this process) up for ``wait_s`` seconds, or until Ctrl-C.
+
+    SIGTERM ends it the same way (a process started in the background of a
+    script inherits SIGINT ignored, and Ctrl-C cannot reach it).
+    """
     how = "until Ctrl-C" if wait_s is None else f"for {wait_s:g} s (or until Ctrl-C)"
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        how += " (this process ignores Ctrl-C, as its parent asked: stop it with SIGTERM)"
     replay = "; its Animations panel replays it" if replayed else ""
     print(f"Meshcat: serving the run at {meshcat.web_url()} {how}{replay}", file=sys.stderr,
           flush=True)
     deadline = math.inf if wait_s is None else time.monotonic() + wait_s
+    previous = signal.signal(signal.SIGTERM, _Interrupt)
     try:
         while (left := deadline - time.monotonic()) > 0:
             time.sleep(min(left, 0.5))
     except KeyboardInterrupt:
         pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
