@@ -221,3 +221,18 @@ def test_bad_arguments_exit_2(capsys):
     assert main(["--jobs", "0"]) == 2
     assert "--jobs" in capsys.readouterr().err
     assert main(["--speeds", "-5"]) == 2
+
+
+def test_a_share_of_a_reduction_within_the_noise_is_not_given():
+    from grinding.evaluation.contact_quality import MIN_REDUCTION_N, Attribution
+
+    def rows(hard, fair, default):
+        return [{"variant": v, "approach_speed_mm_s": 15.0, "touchdown_peak_N": p}
+                for v, p in (("hard-switch", hard), ("smooth, D_f from contact", fair),
+                             ("smooth", default), ("smooth, no D_f", 80.0))]
+
+    small = Attribution(rows(79.2, 79.3, 79.1))[0]  # 0.1 N: the runs' noise
+    assert small["reduction_N"] < MIN_REDUCTION_N and math.isnan(small["transition_share"])
+    real = Attribution(rows(90.0, 84.0, 80.0))[0]
+    assert real["transition_share"] == pytest.approx(0.6)
+    assert real["by_approach_braking_N"] == pytest.approx(4.0)

@@ -144,7 +144,9 @@ class WallForceFilter(Diagram):
     moment compensation), by MatrixGains: no Python callback. The mean of
     the projections is the projection of the mean, so this equals filtering
     F_normal and F_lateral_W each (tested). The sample of a tick is in that
-    tick's mean (no period added).
+    tick's mean (no period added). With ``n_lateral`` (and not n) the lateral
+    force has a moving average of its own, of that many samples
+    (``gains.wrist_moment_filter_samples``, for the wrist-moment compensation).
 
     .. pydrake_system::
 

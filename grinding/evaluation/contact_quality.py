@@ -133,9 +133,16 @@ def RunContactQuality(out_dir: Path, speeds_mm_s=SPEEDS_MM_S, variants=VARIANTS,
                      summarize=_Summary, workers=workers, echo=echo)
 
 
+# A share of the touch-down reduction is given only when the reduction is at
+# least this much [N]: a share of a reduction within the runs' noise (tenths of
+# a newton) says nothing.
+MIN_REDUCTION_N = 1.0
+
+
 def Attribution(rows: list[dict]) -> list[dict]:
     """Per speed: the touch-down peak of the hard switch, the fair smooth and the default,
-    and the shares of the reduction earned by the transition and by the approach braking."""
+    and the shares of the reduction earned by the transition and by the approach braking
+    (the transition's share NaN unless the reduction is at least MIN_REDUCTION_N)."""
     def peak(variant, speed):
         row = next((r for r in rows if r["variant"] == variant
                     and r["approach_speed_mm_s"] == speed), None)
@@ -149,7 +156,8 @@ def Attribution(rows: list[dict]) -> list[dict]:
                  "smooth_default_N": default, "smooth_no_damping_N": peak("smooth, no D_f", speed),
                  "reduction_N": total, "by_transition_N": hard - fair,
                  "by_approach_braking_N": fair - default}
-        entry["transition_share"] = (hard - fair) / total if total > 0 else math.nan
+        entry["transition_share"] = ((hard - fair) / total if total >= MIN_REDUCTION_N
+                                     else math.nan)
         out.append(entry)
     return out
 
