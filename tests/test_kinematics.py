@@ -17,9 +17,9 @@ from pydrake.multibody.plant import CoulombFriction
 
 from conftest import ElbowMarginBetweenEnds
 from grinding.config import LoadScenario, ScenarioError
-from grinding.model.cell_model import MakeArmModel, WallFacePose
+from grinding.model.cell_model import ContactTiltStiffness, MakeArmModel, WallFacePose
 from grinding.model.kinematics import StartPose, StartPoseProblem
-from grinding.model.reach import CheckPathReachable, CheckWristHoldsTheForce, WallTiltStiffness
+from grinding.model.reach import CheckPathReachable, CheckWristHoldsTheForce
 
 
 def _Disc(scenario, q):
@@ -153,14 +153,14 @@ def _ContactMomentPerTilt(scenario, tilt_rad: float, depth_m: float) -> float:
     ["wall.hydroelastic_modulus_Pa=1e5"], [],
     ["tool.disc_hydroelastic=compliant", "wall.hydroelastic=rigid"]])
 def test_the_wall_tilt_stiffness_is_the_pressure_fields(overrides):
-    """WallTiltStiffness against Drake's hydroelastic pressure on a tilted disc.
+    """ContactTiltStiffness against Drake's hydroelastic pressure on a tilted disc.
 
     Shallow (0.3 mm, a 0.1 deg tilt), where the face alone carries the
     pressure; deeper into a compliant wall, the rim's side adds to it (the
     term is the face's).
     """
     s = LoadScenario(overrides=overrides)
-    k_wall = WallTiltStiffness(s)
+    k_wall = ContactTiltStiffness(s)
     shallow = _ContactMomentPerTilt(s, math.radians(0.1), 0.0003)
     assert shallow == pytest.approx(k_wall, rel=0.03)
     if s.wall.hydroelastic == "compliant":

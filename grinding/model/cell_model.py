@@ -301,6 +301,20 @@ def ContactCompliance(scenario) -> float:
     return compliance
 
 
+def ContactTiltStiffness(scenario) -> float:
+    """The contact's stiffness against a tilt of the disc pressed flat on the wall [N.m/rad].
+
+    The pressure field of :func:`ContactCompliance` (p = d / (c A), c the
+    compliance, A the face's area) on a face tilted by theta about a
+    diameter: depth d + theta y, a moment theta integral(y^2 dA) / (c A) =
+    theta R^2 / (4 c). The face alone: the rim's side, pressed deep into a
+    soft wall, holds a little more (tested against Drake's field).
+    """
+    r = scenario.tool.disc_diameter_m / 2
+    compliance = ContactCompliance(scenario)
+    return math.inf if compliance == 0.0 else r * r / (4.0 * compliance)
+
+
 def AddWall(plant: MultibodyPlant, scenario: Scenario, with_marker: bool = True):
     """Adds the wall (welded to the world) and its ArUco marker; returns X_WP.
 

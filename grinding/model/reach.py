@@ -19,7 +19,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from grinding.config import PathWaypoints, Scenario, ScenarioError
 from grinding.model.arm_model import ArmModel
-from grinding.model.cell_model import WallFacePose
+from grinding.model.cell_model import ContactTiltStiffness, WallFacePose, WristToDiscFace
 from grinding.model.kinematics import CheckStartPose, PathField, SolveToolOnWall, StartPose
 
 # Beyond the supervisor's own margins, what the check keeps free for the
@@ -27,7 +27,7 @@ from grinding.model.kinematics import CheckStartPose, PathField, SolveToolOnWall
 # of the velocity and torque limits.
 EXTRA_JOINT_MARGIN_DEG = 2.0
 HEADROOM = 0.9
-# CheckWristHoldsTheForce's rule, measured: k_i + WALL_TILT_SHARE x the wall's
+# CheckWristHoldsTheForce's rule, measured: k_i + WALL_TILT_SHARE x the contact's
 # tilt stiffness >= TILT_MARGIN x N L.
 TILT_MARGIN = 0.78
 WALL_TILT_SHARE = 0.15
@@ -41,53 +41,28 @@ def _Samples(a: np.ndarray, b: np.ndarray, step: float) -> list[np.ndarray]:
     return [a + (b - a) * k / n for k in range(1, n + 1)]
 
 
-def WallTiltStiffness(scenario: Scenario) -> float:
-    """The wall's stiffness against a tilt of the disc pressed on it [N.m/rad].
-
-    The pressure field's moment on a tilted face: pi R^4 / 4 per unit of the
-    field's pressure per depth, E / h (E the hydroelastic modulus, h the
-    field's depth scale: half the wall's thickness, as
-    ``grinding.model.cell_model.AddWall`` builds it, or, for a compliant disc
-    on a rigid wall, the disc's own modulus over half its thickness). The
-    face alone: the rim's side, pressed deep into a soft wall, holds a
-    little more (tested against Drake's field).
-    """
-    w, tool = scenario.wall, scenario.tool
-    R = tool.disc_diameter_m / 2
-    if w.hydroelastic == "compliant":
-        per_depth = w.hydroelastic_modulus_Pa / (w.size_m[2] / 2)  # [Pa/m]
-    else:
-        per_depth = tool.disc_hydroelastic_modulus_Pa / (tool.disc_thickness_m / 2)
-    return per_depth * math.pi * R ** 4 / 4
-
-
 def CheckWristHoldsTheForce(scenario: Scenario) -> None:
     """Raises ScenarioError naming ``gains.k_i_Nm_per_rad`` where the wrist would give way.
 
     The disc pressed on the wall with the force N, the wrist centre held by
     the position loop, a tilt of the tool about the wrist centre carries the
     face's centre sideways by L per radian (L: the lever from the wrist
-    centre to the face, at the start pose), where the wall's push turns it
+    centre to the face, ``WristToDiscFace``), where the wall's push turns it
     further: N L, a column's buckling load, which the wrist's stiffness k_i
     (joint 6's, the wrist's softest about an axis across the disc's) and the
-    wall (WallTiltStiffness) resist. On a soft wall the disc then drifts
+    wall (``ContactTiltStiffness``) resist. On a soft wall the disc then drifts
     toward its rim along the first stroke and rolls over at the next turn
     of the path (a joint_velocity trip). The rule, k_i + WALL_TILT_SHARE x
     the wall's >= TILT_MARGIN x N L, is measured, not derived: on Paper's
     path (c = 0.2) on a wall of 1e5 Pa (24 N.m/rad) at 80 N, k_i = 10, 11,
     13, 14 N.m/rad end in the trip and 15, 16 complete within the bounds;
     at 120 N, 20 ends in it and 24, 25, 40, 80 complete; at 80 N on 3e5 Pa
-    and on the paper's 1e6 Pa, k_i = 10 completes (benchmarks/robustness.md).
+    and on the paper's 1e6 Pa, k_i = 10 completes (runs by hand;
+    benchmarks/robustness.md holds the refusals, 15 at 80 N, 24 at 120 N, 3e5
+    and 1e6 Pa).
     """
-    model = ArmModel(scenario)
-    plant, handles = model.plant, model.handles
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, StartPose(scenario))
-    world = plant.world_frame()
-    lever = float(np.linalg.norm(
-        plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
-        - plant.CalcRelativeTransform(context, world, handles.wrist_frame).translation()))
-    k_i, k_wall = scenario.gains.k_i_Nm_per_rad, WallTiltStiffness(scenario)
+    lever = WristToDiscFace(scenario)
+    k_i, k_wall = scenario.gains.k_i_Nm_per_rad, ContactTiltStiffness(scenario)
     needed = TILT_MARGIN * scenario.task.force_N * lever - WALL_TILT_SHARE * k_wall
     if k_i < needed:
         raise ScenarioError(
