@@ -62,7 +62,6 @@ from grinding.control.force_loop import ForceLoop
 from grinding.control.force_sensing import (
     GeometricWallDistance,
     NormalForceEstimate,
-    WallForceFilter,
 )
 from grinding.control.opspace import (
     POSITIONING_JOINTS,
@@ -71,10 +70,12 @@ from grinding.control.opspace import (
     PositionLoopSystem,
 )
 from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGenerator
-from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensation
+from grinding.control.wrist_impedance import WristImpedance
 from grinding.diagrams.controller_parts import (
     AddMeasurementInputs,
     AddSafetySupervisor,
+    AddWallForceFilter,
+    AddWristMoment,
     GuardMeasurements,
     PositionResponse,
 )
@@ -107,10 +108,7 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory,
     builder.Connect(raw[2], f.force.GetInputPort("wrench_S"))
     builder.Connect(f.kin.GetOutputPort("R_WS"), f.force.GetInputPort("R_WS"))
     builder.Connect(f.kin.GetOutputPort("v_disc_W"), f.force.GetInputPort("v_disc_W"))
-    f.filt = builder.AddNamedSystem("force_filter", WallForceFilter(
-        scenario, scenario.gains.filter_samples, scenario.ft_sensor.rate_hz,
-        scenario.gains.wrist_moment_filter_samples or None))
-    builder.Connect(f.force.GetOutputPort("F_wall_W"), f.filt.GetInputPort("F_wall_W"))
+    f.filt = AddWallForceFilter(builder, scenario, f.force.GetOutputPort("F_wall_W"))
 
     # The contact signal and threshold of the smooth transition's latch.
     f.switch = builder.AddNamedSystem("contact_switch", ContactSwitch(
@@ -120,14 +118,9 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory,
     f.wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario, model))
     builder.Connect(f.q, f.wrist.GetInputPort("q"))
     builder.Connect(f.kin.GetOutputPort("R_WB"), f.wrist.GetInputPort("R_WB"))
-    f.wrist_tau = None
-    if scenario.gains.wrist_moment_compensation:  # the wrist's additive torques, as smooth's
-        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation(
-            scenario.gains.wrist_moment_compensation_fraction))
-        builder.Connect(f.filt.GetOutputPort("F_lateral_W"), moment.GetInputPort("F_lateral_W"))
-        for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
-            builder.Connect(f.kin.GetOutputPort(name), moment.GetInputPort(name))
-        f.wrist_tau = moment.GetOutputPort("tau")
+    # The wrist's additive torques, as smooth's.
+    f.wrist_tau = (AddWristMoment(builder, scenario, f.filt, f.kin)
+                   if scenario.gains.wrist_moment_compensation else None)
     f.model = model
     return f
 

@@ -1,4 +1,5 @@
-"""The plumbing every controller diagram shares: measurements, guard, supervisor, Eq. 8's point.
+"""The plumbing every controller diagram shares: measurements, guard, supervisor, Eq. 8's
+point, the force filter and the wrist-moment torques.
 
 The paper's controller (``grinding.diagrams.smooth_controller``) and the
 baselines (``grinding.diagrams.baselines``) take their measurements through
@@ -12,7 +13,9 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Adder, ConstantVectorSource, PassThrough
 
 from grinding.config import Scenario
+from grinding.control.force_sensing import WallForceFilter
 from grinding.control.safety import COMMAND_PORTS, FiniteGuard, SafetySupervisor
+from grinding.control.wrist_impedance import WristMomentCompensation
 from grinding.framework.selectors import AddSelectors
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import WallFacePose, WristToDiscFace
@@ -111,3 +114,25 @@ def PositionResponse(builder: DiagramBuilder, scenario: Scenario, kin):
     builder.Connect(kin.GetOutputPort("p_disc_W"), shifted.get_input_port(0))
     builder.Connect(lever.get_output_port(), shifted.get_input_port(1))
     return shifted.get_output_port(), kin.GetOutputPort("v_disc_W")
+
+
+def AddWallForceFilter(builder: DiagramBuilder, scenario: Scenario, F_wall_W: OutputPort):
+    """The moving average of the wall's force (``gains.filter_samples`` at the F/T's rate;
+    the lateral force's own window ``gains.wrist_moment_filter_samples``, 0: the same)."""
+    g = scenario.gains
+    filt = builder.AddNamedSystem("force_filter", WallForceFilter(
+        scenario, g.filter_samples, scenario.ft_sensor.rate_hz,
+        g.wrist_moment_filter_samples or None))
+    builder.Connect(F_wall_W, filt.GetInputPort("F_wall_W"))
+    return filt
+
+
+def AddWristMoment(builder: DiagramBuilder, scenario: Scenario, filt, kin) -> OutputPort:
+    """The wrist-moment compensation's additive torques (7) from the filtered lateral force
+    and the kinematics (``gains.wrist_moment_compensation``; the caller adds them)."""
+    moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation(
+        scenario.gains.wrist_moment_compensation_fraction))
+    builder.Connect(filt.GetOutputPort("F_lateral_W"), moment.GetInputPort("F_lateral_W"))
+    for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
+        builder.Connect(kin.GetOutputPort(name), moment.GetInputPort(name))
+    return moment.GetOutputPort("tau")

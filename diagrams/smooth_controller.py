@@ -60,15 +60,16 @@ from grinding.control.force_loop import ForceLoop
 from grinding.control.force_sensing import (
     GeometricWallDistance,
     NormalForceEstimate,
-    WallForceFilter,
 )
 from grinding.control.opspace import ArmKinematics, OperationalSpaceCombiner, PositionLoopSystem
 from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGenerator
 from grinding.control.transition import TransitionSelector
-from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensation
+from grinding.control.wrist_impedance import WristImpedance
 from grinding.diagrams.controller_parts import (
     AddMeasurementInputs,
     AddSafetySupervisor,
+    AddWallForceFilter,
+    AddWristMoment,
     GuardMeasurements,
     PositionResponse,
 )
@@ -186,10 +187,7 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(kin.GetOutputPort("R_WS"), force.GetInputPort("R_WS"))
     builder.Connect(kin.GetOutputPort("v_disc_W"), force.GetInputPort("v_disc_W"))
 
-    filt = builder.AddNamedSystem("force_filter", WallForceFilter(
-        scenario, g.filter_samples, scenario.ft_sensor.rate_hz,
-        scenario.gains.wrist_moment_filter_samples or None))
-    builder.Connect(force.GetOutputPort("F_wall_W"), filt.GetInputPort("F_wall_W"))
+    filt = AddWallForceFilter(builder, scenario, force.GetOutputPort("F_wall_W"))
     builder.Connect(filt.GetOutputPort("F_filtered"), selector.GetInputPort("F_normal"))
     law = (MakeForceLoop(scenario, target_input=runtime_inputs) if force_law is None
            else force_law(scenario))
@@ -215,14 +213,9 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
 
     tau = combiner.GetOutputPort("tau")
     if g.wrist_moment_compensation:
-        moment = builder.AddNamedSystem("wrist_moment", WristMomentCompensation(
-            scenario.gains.wrist_moment_compensation_fraction))
-        builder.Connect(filt.GetOutputPort("F_lateral_W"), moment.GetInputPort("F_lateral_W"))
-        for name in ("p_wrist_W", "p_disc_W", "J_w_wrist"):
-            builder.Connect(kin.GetOutputPort(name), moment.GetInputPort(name))
         total = builder.AddNamedSystem("tau_total", Adder(2, 7))
         builder.Connect(tau, total.get_input_port(0))
-        builder.Connect(moment.GetOutputPort("tau"), total.get_input_port(1))
+        builder.Connect(AddWristMoment(builder, scenario, filt, kin), total.get_input_port(1))
         tau = total.get_output_port()
 
     # The commands are sent once per control period and held in between, by
