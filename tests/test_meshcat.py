@@ -131,14 +131,14 @@ def test_the_camera_looks_at_the_first_waypoint_from_the_side():
         assert np.linalg.norm(offset - (offset @ n_W) * n_W) > 0.6
 
 
-def _Start(*extra: str, out: Path) -> subprocess.Popen:
+def _Start(*extra: str, out: Path, sigint=signal.default_int_handler) -> subprocess.Popen:
     argv = [sys.executable, "-m", "grinding", "--scenario-name", "Short", "--quiet",
             "--no-replay", "--duration", "0.05", "--out", str(out), *extra]
     # faulthandler: a process that does not exit is sent SIGABRT (_Wait) and
     # prints where each of its threads is. A SIGINT ignored here (pytest run
     # in the background of a script) would be inherited: the child gets the
     # default disposition, as from a terminal.
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    previous = signal.signal(signal.SIGINT, sigint)
     try:
         return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env={**os.environ, "PYTHONFAULTHANDLER": "1"})
@@ -186,10 +186,12 @@ def test_meshcat_serves_after_the_run_until_ctrl_c(tmp_path):
             process.kill()
 
 
-def test_meshcat_serving_ends_on_sigterm_too(tmp_path):
-    process = _Start("--meshcat", out=tmp_path)
+def test_meshcat_serving_ends_on_sigterm_and_says_when_ctrl_c_is_ignored(tmp_path):
+    # Started with SIGINT ignored (as from a script's background), Ctrl-C cannot stop it.
+    process = _Start("--meshcat", out=tmp_path, sigint=signal.SIG_IGN)
     try:
-        _ReadUntil(process.stderr, r"Meshcat: serving the run at http://\S+ until Ctrl-C")
+        _ReadUntil(process.stderr, r"Meshcat: serving the run at http://\S+ until Ctrl-C "
+                   r"\(this process ignores Ctrl-C, as its parent asked: stop it with SIGTERM\)")
         process.send_signal(signal.SIGTERM)
         assert _Wait(process, 60) == 1  # ended as by Ctrl-C: the run's own code
     finally:

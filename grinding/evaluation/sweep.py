@@ -450,8 +450,7 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
                f"(physics: reach, torque, the wrist on a soft wall), {missed} miss a bound or "
                "failed.")
     if spec.causes:
-        causes = [r for r in rows if r.get("exit_code") != 2 and _Missed(r, spec)
-                  and r.get("set") in spec.causes]
+        causes = [r for r in rows if _Missed(r, spec) and r.get("set") in spec.causes]
         stale = [r for r in rows if r.get("exit_code") != 2 and not _Missed(r, spec)
                  and r.get("set") in spec.causes]
         summary += (f" Of the {missed} that miss, {len(causes)} have their cause (and the "
