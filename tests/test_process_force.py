@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from grinding.cell.ft_sensor import SpindleVibration, VibrationWrench
-from grinding.cell.process_force import GrindingForce, SlidingVelocities, _FanTriangles
+from grinding.cell.process_force import (
+    GrindingForce,
+    SlidingVelocities,
+    TriangleElements,
+    _FanTriangles,
+)
 from grinding.config import LoadScenario
 
 R = 0.0625  # disc radius [m]
@@ -80,6 +85,36 @@ def test_sliding_velocity_adds_the_body_motion():
     v = SlidingVelocities(x, p_WT, W * Z, V_WB=np.array([0, 0, 0, 0.015, 0, 0]),
                           p_WB=np.zeros(3))
     np.testing.assert_allclose(v[0], [0.015, W * 0.01, 0.0])
+
+
+def test_drag_and_sliding_match_the_element_by_element_sums():
+    # Against numpy's cross products element by element (the module sums them
+    # as matrix products): random points, spin, body motion, off-origin centre.
+    rng = np.random.default_rng(11)
+    x = rng.uniform(-0.05, 0.05, size=(40, 3)) + [0.4, -0.2, 0.6]
+    p_WT, p_WB = np.array([0.41, -0.19, 0.6]), np.array([0.3, -0.1, 0.7])
+    spin, V_WB = W * np.array([0.0, 0.6, 0.8]), rng.normal(size=6)
+    v = SlidingVelocities(x, p_WT, spin, V_WB, p_WB)
+    expected = (np.cross(spin, x - p_WT) + V_WB[3:] + np.cross(V_WB[:3], x - p_WB))
+    np.testing.assert_allclose(v, expected, rtol=1e-12, atol=1e-9)
+    n = np.array([0.0, 0.6, 0.8])
+    N_e = rng.uniform(0.0, 2.0, size=40)
+    F, tau, _ = GrindingForce(N_e, x, v, n, p_WT, C)
+    v_plane = v - np.outer(v @ n, n)
+    f = -C * N_e[:, None] * v_plane / np.linalg.norm(v_plane, axis=1)[:, None]
+    np.testing.assert_allclose(F, f.sum(axis=0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(tau, np.cross(x - p_WT, f).sum(axis=0), rtol=1e-9, atol=1e-12)
+
+
+def test_triangle_elements_match_numpy():
+    rng = np.random.default_rng(5)
+    tri, p = rng.normal(size=(30, 3, 3)), rng.uniform(0.0, 1e5, size=(30, 3))
+    area, centroid, mean = TriangleElements(tri, p)
+    np.testing.assert_allclose(
+        area, 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
+                                   axis=1), rtol=1e-12)
+    np.testing.assert_allclose(centroid, tri.mean(axis=1), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(mean, p.mean(axis=1), rtol=1e-12)
 
 
 def test_fan_triangles_split_polygons():

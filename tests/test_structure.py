@@ -17,6 +17,7 @@ from pydrake.systems.analysis import Simulator
 
 from conftest import contact_pose, quiet_scenario
 from grinding.cell.kuka_driver import EmulatedKukaDriver
+from grinding.config import RemovalUpdatePeriod
 from grinding.control.baselines import (
     CartesianImpedance,
     ContactSwitch,
@@ -68,8 +69,9 @@ CALLBACKS = {
     "admittance": {**COMMON, "ContactLatch": 1, "NormalAdmittanceLaw": 1,
                    "ResolvedRateStep": 1},
 }
-# The station's: the KRC's law and its external torques in one, the F/T's weld reaction.
-STATION = {"KukaJointImpedance": 1, "WeldWrench": 1}
+# The station's: the KRC's law and its external torques in one, the F/T's weld reaction,
+# the process force (one per plant step: the plant steps at the control period).
+STATION = {"KukaJointImpedance": 1, "WeldWrench": 1, "GrindingProcess": 1}
 
 
 @pytest.mark.parametrize("compensation", [False, True])
@@ -92,6 +94,9 @@ def test_one_python_callback_per_block_and_tick(controller, compensation):
                   for key in counts.calls}
     per_period = {key: n for key, n in per_period.items() if n}
     own = {**CALLBACKS[controller], **({"WristMomentCompensation": 1} if compensation else {})}
+    # The removal map updates at its own, slower period.
+    removal_updates = per_period.pop("MaterialRemoval", 0.0) * periods
+    assert removal_updates == pytest.approx(periods * PERIOD / RemovalUpdatePeriod(s), abs=1)
     assert per_period == {**own, **STATION}
     # The controller diagram's count per period, from its structure.
     assert sum(own.values()) == 11 + compensation

@@ -46,6 +46,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from grinding.cell.faults import DisplacedWallForce
 from grinding.control.vec3 import Cross
+from grinding.framework.timing import Timed
 from grinding.model.cell_model import DiscWallDistance
 
 RPM_TO_RAD_PER_S = 2.0 * math.pi / 60.0
@@ -53,9 +54,44 @@ RPM_TO_RAD_PER_S = 2.0 * math.pi / 60.0
 
 def _CrossRows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (k, 3) arrays (np.cross's overhead is larger)."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    out = np.empty(a.shape)
+    out[:, 0] = a1 * b2 - a2 * b1
+    out[:, 1] = a2 * b0 - a0 * b2
+    out[:, 2] = a0 * b1 - a1 * b0
+    return out
+
+
+def _SkewT(w) -> np.ndarray:
+    """[w]x transposed, so that the rows of x @ _SkewT(w) are w x x's rows."""
+    w0, w1, w2 = float(w[0]), float(w[1]), float(w[2])
+    return np.array([[0.0, w2, -w1], [-w2, 0.0, w0], [w1, -w0, 0.0]])
+
+
+def _SumOfCrosses(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """sum_i a_i x b_i of (k, 3) arrays, from the antisymmetric part of a^T b."""
+    m = a.T @ b
+    return np.array([m[1, 2] - m[2, 1], m[2, 0] - m[0, 2], m[0, 1] - m[1, 0]])
+
+
+def SlidingMotion(p_WT: np.ndarray, spin_W: np.ndarray, V_WB: np.ndarray | None = None,
+                  p_WB: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(A (3, 3), b (3,)): the disc's sliding velocity as a map of points, v(x) = x A + b.
+
+    The spindle's rotation (``spin_W``, the angular velocity [rad/s] about
+    the tool axis, about p_WT) plus the tool body's own motion (``V_WB`` =
+    [w_WB, v_WBo], at the body origin ``p_WB``), if given, are both rigid
+    motions, so v = Omega x x + b with Omega = w + w_WB and b = v_WBo -
+    w x p_WT - w_WB x p_WB: for rows x, v = x A + b with A = [Omega]x^T.
+    """
+    omega = np.asarray(spin_W, float)
+    b = -Cross(omega, p_WT)
+    if V_WB is not None:
+        w = np.asarray(V_WB[:3], float)
+        b = b + np.asarray(V_WB[3:], float) - Cross(w, p_WB)
+        omega = omega + w
+    return _SkewT(omega), b
 
 
 def SlidingVelocities(x_W: np.ndarray, p_WT: np.ndarray, spin_W: np.ndarray,
@@ -65,14 +101,11 @@ def SlidingVelocities(x_W: np.ndarray, p_WT: np.ndarray, spin_W: np.ndarray,
 
     v = w x (x - p_WT) + v_B(x): the spindle's rotation (``spin_W``, the
     angular velocity [rad/s] about the tool axis) plus the tool body's own
-    motion (``V_WB`` = [w_WB, v_WBo], at the body origin ``p_WB``), if given.
+    motion (``V_WB`` = [w_WB, v_WBo], at the body origin ``p_WB``), if given
+    (:func:`SlidingMotion`).
     """
-    x_W = np.atleast_2d(np.asarray(x_W, float))
-    v = _CrossRows(np.broadcast_to(spin_W, x_W.shape), x_W - p_WT)
-    if V_WB is not None:
-        w, v_o = np.asarray(V_WB[:3], float), np.asarray(V_WB[3:], float)
-        v = v + v_o + _CrossRows(np.broadcast_to(w, x_W.shape), x_W - p_WB)
-    return v
+    A, b = SlidingMotion(p_WT, spin_W, V_WB, p_WB)
+    return np.atleast_2d(np.asarray(x_W, float)) @ A + b
 
 
 def InPlane(v_W: np.ndarray, n_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,10 +138,11 @@ def GrindingForce(normal_N: np.ndarray, x_W: np.ndarray, v_W: np.ndarray, n_W: n
         return np.zeros(3), np.zeros(3), 0.0
     v, speed = InPlane(v_W, n_W) if in_plane is None else in_plane  # the wall plane's part
     moving = speed > 1e-12
-    f = np.zeros_like(v)
-    f[moving] = -(coefficient * N[moving] / speed[moving])[:, None] * v[moving]
-    tau = _CrossRows(np.asarray(x_W, float) - p_WT, f).sum(axis=0)
-    return f.sum(axis=0), tau, float(coefficient * N @ speed)
+    # -c N_e v_e / |v_e| where the disc slides, 0 where it does not.
+    gain = np.where(moving, (-coefficient) * N / np.where(moving, speed, 1.0), 0.0)
+    f = v * gain[:, None]
+    tau = _SumOfCrosses(np.asarray(x_W, float) - p_WT, f)
+    return f.sum(axis=0), tau, float(coefficient * (N @ speed))
 
 
 @functools.lru_cache(maxsize=64)
@@ -137,8 +171,8 @@ def SurfaceTriangles(surface) -> tuple[np.ndarray, np.ndarray]:
         mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
         tri = _FanTriangles(tuple(mesh.face_data()))
     n = mesh.num_vertices()
-    V = np.array([mesh.vertex(i) for i in range(n)]).reshape(-1, 3)
-    P = np.array([field.EvaluateAtVertex(i) for i in range(n)])
+    V = np.array(list(map(mesh.vertex, range(n)))).reshape(-1, 3)
+    P = np.fromiter(map(field.EvaluateAtVertex, range(n)), float, n)
     return V[tri], P[tri]
 
 
@@ -149,10 +183,17 @@ def TriangleElements(vertices: np.ndarray, pressures: np.ndarray
     Each triangle's pressure is the mean of the field's values at its
     vertices, whose product with the area is the linear field's integral over it.
     """
-    a, b, c = vertices[:, 0], vertices[:, 1], vertices[:, 2]
-    cross = _CrossRows(b - a, c - a)
+    a = vertices[:, 0]
+    cross = _CrossRows(vertices[:, 1] - a, vertices[:, 2] - a)
     area = 0.5 * np.sqrt(np.einsum("ij,ij->i", cross, cross))
-    return area, (a + b + c) / 3.0, pressures.mean(axis=1)
+    # Means over the three vertices as products (numpy's reductions over a
+    # middle axis cost several times more on these small arrays).
+    return (area, vertices.reshape(-1, 9) @ _MEAN_OF_3_POINTS,
+            pressures @ _MEAN_OF_3_VALUES)
+
+
+_MEAN_OF_3_POINTS = np.vstack([np.eye(3)] * 3) / 3.0
+_MEAN_OF_3_VALUES = np.full(3, 1.0 / 3.0)
 
 
 @dataclass(frozen=True)
@@ -288,6 +329,7 @@ class GrindingProcess(LeafSystem):
         self._tool_index = tool_body.index()
         self._X_BT = tool_frame.GetFixedPoseInBodyFrame()
         self._n_W = X_WP.rotation().matrix()[:, 2].copy()
+        self._in_plane = np.eye(3) - np.outer(self._n_W, self._n_W)  # the wall plane's projector
         self._p_WP = X_WP.translation().copy()
         self._c = scenario_tool.tangential_force_coefficient
         self._w = scenario_tool.spindle_rpm * RPM_TO_RAD_PER_S
@@ -304,7 +346,7 @@ class GrindingProcess(LeafSystem):
         self._cache = self.DeclareCacheEntry(
             "process",
             ValueProducer(allocate=Value[object]((np.zeros(_TRUTH + 6), NoContactElements(
-                self._n_W))).Clone, calc=self._calc_process),
+                self._n_W))).Clone, calc=Timed(self, self._calc_process)),
             prerequisites_of_calc={self.all_input_ports_ticket()})
         self.DeclareAbstractOutputPort(
             "applied_spatial_force", lambda: Value([ExternallyAppliedSpatialForce()]),
@@ -363,12 +405,14 @@ class GrindingProcess(LeafSystem):
         X_WT = X_WB @ self._X_BT
         p_WT, R_WT = X_WT.translation(), X_WT.rotation().matrix()
         F_contact, M_contact, elements = self._disc_contact(results, p_WT)
-        A_e = np.concatenate([e[0] for e in elements]) if elements else np.zeros(0)
-        N_e = np.concatenate([e[1] for e in elements]) if elements else np.zeros(0)
-        x_e = np.concatenate([e[2] for e in elements]) if elements else np.zeros((0, 3))
-        triangles = (np.concatenate([e[3] for e in elements]) if elements
-                     else np.zeros((0, 3, 3)))
-        pressures = np.concatenate([e[4] for e in elements]) if elements else np.zeros((0, 3))
+        if len(elements) == 1:  # one surface (or point): nothing to join
+            A_e, N_e, x_e, triangles, pressures = elements[0]
+        elif elements:
+            A_e, N_e, x_e, triangles, pressures = (
+                np.concatenate([e[i] for e in elements]) for i in range(5))
+        else:
+            A_e, N_e, x_e = np.zeros(0), np.zeros(0), np.zeros((0, 3))
+            triangles, pressures = np.zeros((0, 3, 3)), np.zeros((0, 3))
         N = float(N_e.sum())
         centroid = (N_e @ x_e) / N if N > 0.0 else p_WT
         scale = 1.0
@@ -397,8 +441,10 @@ class GrindingProcess(LeafSystem):
                 M_contact = M_contact + Cross(point - p_WT, extra)
                 centroid = point
         spin = self._w * R_WT[:, 2]
-        v_e = SlidingVelocities(x_e, p_WT, spin, V_WB, X_WB.translation())
-        in_plane = InPlane(v_e, self._n_W)
+        # The sliding velocity's part in the wall plane, v(x) (I - n n^T), at once.
+        A, b = SlidingMotion(p_WT, spin, V_WB, X_WB.translation())
+        v_e = x_e @ (A @ self._in_plane) + b @ self._in_plane
+        in_plane = (v_e, np.sqrt(np.einsum("ij,ij->i", v_e, v_e)))
         f, tau, power = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c, in_plane)
         contact = ContactElements(
             triangles, pressures, x_e, A_e, N_e, in_plane[1],

@@ -69,6 +69,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from grinding.cell.process_force import ContactElements, NoContactElements
 from grinding.config import PathWaypoints, RemovalUpdatePeriod, Scenario
+from grinding.framework.timing import Timed
 from grinding.model.cell_model import RealWallPose, WallFacePose
 
 J_PER_MM3 = 1e9  # J/m^3 per J/mm^3
@@ -347,7 +348,7 @@ class MaterialRemoval(LeafSystem):
         self._depth = self.DeclareDiscreteState(BasicVector(np.zeros(grid.size)))
         self._lost = self.DeclareDiscreteState(1)
         offset = self._period / 2 if offset_s is None else float(offset_s)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, offset, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, offset, Timed(self, self._update))
         self.DeclareStateOutputPort("depth_m", self._depth)
 
     def grid(self) -> RemovalGrid:
