@@ -58,7 +58,7 @@ PERIOD = 0.002
 # the wrist-moment compensation (off by default) adds one.
 COMMON = {"LastFinite": 1, "DirectKinematics": 1, "TrajectoryGenerator": 1,
           "GeometricWallDistance": 1, "WallForceEstimate": 2, "WristImpedance": 1,
-          "SafetySupervisor": 1}
+          "SafetyCheck": 1}
 CALLBACKS = {
     "smooth": {**COMMON, "TransitionLatch": 1, "ForceLoopLaw": 1,
                "OperationalSpaceCombiner": 1},
@@ -130,7 +130,7 @@ def test_the_camera_controller_adds_its_frames_and_distances():
         2 + 2 * s.camera.rate_hz * PERIOD, abs=0.03)
     assert per_period("TransitionLatch") == pytest.approx(1 + s.camera.rate_hz * PERIOD,
                                                           abs=0.03)
-    assert per_period("SafetySupervisor") == 1.0
+    assert per_period("SafetyCheck") == 1.0
     assert "controller:GeometricWallDistance" not in counts.calls
 
 

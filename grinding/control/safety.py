@@ -75,7 +75,7 @@ from pydrake.systems.primitives import ZeroOrderHold
 
 from grinding.config import ContactThreshold, RawForceNoiseBand, Scenario
 from grinding.control.opspace import POSITIONING_JOINTS
-from grinding.framework.selectors import AddSelectors
+from grinding.framework.selectors import AddJoin, AddSelectors
 from grinding.framework.timing import Timed
 from grinding.model.arm_model import ArmModel, DeclarePlantContext
 from grinding.model.cell_model import WallFacePose
@@ -637,22 +637,30 @@ class FiniteGuard(Diagram):
 COMMAND_PORTS = ("joint_position_command", "joint_torque_command", "joint_stiffness",
                  "joint_damping")
 _RAW = ("position_command", "torque_command", "stiffness", "damping")
+_SIGNALS = ("F_normal", "F_filtered", "F_cmd", "F_d", "D_wall", "t_impact", "t_contact")
+# The supervisor's inputs (all but the camera's optional approach_stop), in the
+# order of the one vector its tick reads: joined in C++ by SafetySupervisor.
+SUPERVISOR_INPUTS = (
+    (("joint_position_measured", 7), ("joint_velocity_estimated", 7), ("ft_wrench_S", 6))
+    + tuple((name, 1) for name in _SIGNALS) + tuple((name, 7) for name in _RAW))
 
 
-class SafetySupervisor(LeafSystem):
+class SafetySupervisor(Diagram):
     """The safety supervisor (module docstring): raw commands in, safe commands out.
 
     Runs at ``control.rate_hz`` (periodic discrete update at offset 0, plus one
-    at initialization), one Python callback per tick: :func:`SupervisorStep`
-    on the state vector (STATE_LAYOUT, Python floats), the retract setpoint
-    on a trip into ``retract`` (:func:`RetractSetpoint`, J at the last valid
-    q), then :func:`SafeCommands` into the command state. Every output is a
-    state output port (no callback of its own).
+    at initialization), one Python callback per tick (:class:`SafetyCheck`):
+    :func:`SupervisorStep` on the state vector (STATE_LAYOUT, Python floats),
+    the retract setpoint on a trip into ``retract`` (:func:`RetractSetpoint`,
+    J at the last valid q), then :func:`SafeCommands` into the command
+    state. Its inputs reach that callback joined into one vector by a C++
+    Selector (SUPERVISOR_INPUTS: one read per tick, not fourteen). Every
+    output is a state output port (no callback of its own).
 
     The arm's model (J for the retract, the mass matrix's diagonal for the
     LCM interface's torque hold) is the controller's one
     (:class:`grinding.model.arm_model.ArmModel`); its plant context is a
-    cache entry of this block's Context, used only on those ticks.
+    cache entry of the check's Context, used only on those ticks.
 
     Inputs: the raw measurements (joint_position_measured,
     joint_velocity_estimated, ft_wrench_S), the controller's F_normal (raw),
@@ -667,8 +675,8 @@ class SafetySupervisor(LeafSystem):
     controller adds it to this port in C++ so that it reaches the trajectory
     on that very tick) and ``reset_transition``.
 
-    Discrete state: the state vector (STATE_LAYOUT), one group per command,
-    and the status, hold and reset groups the outputs show.
+    Discrete state (the check's): the state vector (STATE_LAYOUT), one group
+    per command, and the status, hold and reset groups the outputs show.
 
     .. pydrake_system::
 
@@ -714,6 +722,63 @@ class SafetySupervisor(LeafSystem):
                 interface); default from ``hardware.interface``.
         """
         super().__init__()
+        builder = DiagramBuilder()
+        check = builder.AddNamedSystem("check", SafetyCheck(
+            scenario, model, reapproach, hold_impedance))
+        join, joined = AddJoin(builder, SUPERVISOR_INPUTS, "inputs")
+        builder.Connect(joined, check.GetInputPort("u"))
+        for name, _ in SUPERVISOR_INPUTS[:10]:
+            builder.ExportInput(join.GetInputPort(name), name)
+        builder.ExportInput(check.GetInputPort("approach_stop"), "approach_stop")
+        for name, _ in SUPERVISOR_INPUTS[10:]:
+            builder.ExportInput(join.GetInputPort(name), name)
+        for name in (*COMMAND_PORTS, "safety_status", "hold_path", "reset_transition"):
+            builder.ExportOutput(check.GetOutputPort(name), name)
+        builder.BuildInto(self)
+        self._check = check
+
+    def limits(self) -> SafetyLimits:
+        """The limits checked."""
+        return self._check.limits()
+
+
+class SafetyCheck(LeafSystem):
+    """SafetySupervisor's tick: its state, the check and the safe commands (one callback).
+
+    Input ``u``: SUPERVISOR_INPUTS as one vector; ``approach_stop``
+    (optional). Outputs and state: SafetySupervisor's.
+
+    .. pydrake_system::
+
+        name: SafetyCheck
+        input_ports:
+        - u
+        - approach_stop (optional)
+        output_ports:
+        - joint_position_command
+        - joint_torque_command
+        - joint_stiffness
+        - joint_damping
+        - safety_status
+        - hold_path
+        - reset_transition
+    """
+
+    def __init__(self, scenario: Scenario, model: ArmModel | None = None,
+                 reapproach: bool = True, hold_impedance: bool | None = None):
+        """
+        Args:
+            scenario: The safety limits, the wall normal, the hold impedance,
+                the initial pose (the last valid one before any measurement).
+            model: The controller's arm model (default: one built here).
+            reapproach: Contact loss re-approaches (the controller's path
+                and transition take hold_path and reset_transition); false
+                holds instead.
+            hold_impedance: Hold with the hold impedance (simulation) or with
+                additive torques at the commanded impedance (the LCM
+                interface); default from ``hardware.interface``.
+        """
+        super().__init__()
         model = ArmModel(scenario) if model is None else model
         self._limits = SafetyLimits.FromScenario(scenario, reapproach, model)
         h = scenario.hardware
@@ -728,12 +793,8 @@ class SafetySupervisor(LeafSystem):
         self._plant_context = DeclarePlantContext(self, model.plant)
         x0 = InitialState(model.q0)
 
-        self._meas = [self.DeclareVectorInputPort(n, s) for n, s in (
-            ("joint_position_measured", 7), ("joint_velocity_estimated", 7), ("ft_wrench_S", 6))]
-        self._signals = [self.DeclareVectorInputPort(n, 1) for n in (
-            "F_normal", "F_filtered", "F_cmd", "F_d", "D_wall", "t_impact", "t_contact")]
+        self._u = self.DeclareVectorInputPort("u", sum(n for _, n in SUPERVISOR_INPUTS))
         self._approach_stop = self.DeclareVectorInputPort("approach_stop", 1)
-        self._raw = [self.DeclareVectorInputPort(n, 7) for n in _RAW]
 
         self._state = self.DeclareDiscreteState(x0)
         # The commands before the first update: the hold at the initial pose.
@@ -762,13 +823,15 @@ class SafetySupervisor(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         x_old = context.get_discrete_state(self._state).get_value().tolist()
-        q, v, wrench = (p.Eval(context).tolist() for p in self._meas)
-        F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact, t_contact = (
-            p.Eval(context)[0] for p in self._signals)
+        joined = self._u.Eval(context)
+        values = joined.tolist()
+        q, v, wrench = values[0:7], values[7:14], values[14:20]
+        F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact, t_contact = values[20:27]
         stop = (bool(self._approach_stop.Eval(context)[0] > 0.5)
                 if self._approach_stop.HasValue(context) else None)
-        raw = [p.Eval(context) for p in self._raw]  # numpy, written as they are if sent
-        q_cmd, tau_cmd, k_cmd, d_cmd = (r.tolist() for r in raw)
+        # The raw commands: numpy (written as they are if sent) and lists (checked).
+        raw = [joined[27 + 7 * i:34 + 7 * i] for i in range(4)]
+        q_cmd, tau_cmd, k_cmd, d_cmd = (values[27 + 7 * i:34 + 7 * i] for i in range(4))
         u = SupervisorInputs(
             context.get_time(), q, v, wrench, F_normal, F_filtered, F_cmd, F_d, D_wall,
             math.inf if t_impact != t_impact else t_impact,  # NaN: no latch
