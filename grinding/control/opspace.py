@@ -169,7 +169,14 @@ class ArmKinematicsCalculator:
         self._world = plant.world_frame()
         self._kV = JacobianWrtVariable.kV
         self._idx = list(POSITIONING_JOINTS)
-        self._ix = np.ix_(self._idx, self._idx)
+        # [p_L7E (homogeneous), X_L7T]: E and T in L7, as the columns of one 4x5 matrix.
+        self._ET_L7 = np.hstack([self._h_L7E.reshape(4, 1), self._X_L7T])
+        # Flat (row-major) indices: a 4x4's rotation, J_w over joints 5-7 and
+        # J_v over the positioning joints of the 6x7 J6, H of the 7x7 M.
+        self._R_of_4x4 = np.array([4 * i + j for i in range(3) for j in range(3)])
+        self._J_w_wrist = np.array([7 * i + j for i in range(3) for j in WRIST_JOINTS])
+        self._J_v_positioning = np.array([7 * (3 + i) + j for i in range(3) for j in self._idx])
+        self._H_positioning = np.array([7 * i + j for i in self._idx for j in self._idx])
         self._coriolis = model.coriolis_left
         self._gravity = model.gravity_left
         self._no_gravity = np.zeros(7)
@@ -186,27 +193,30 @@ class ArmKinematicsCalculator:
         """
         plant, world, kV = self._plant, self._world, self._kV
         X_WL7 = plant.EvalBodyPoseInWorld(pc, self._L7).GetAsMatrix4()
-        p_E = (X_WL7 @ self._h_L7E)[:3]
-        X_WT = X_WL7 @ self._X_L7T
+        # E and T from one product: the columns of X_WL7 [p_L7E, X_L7T].
+        ET = X_WL7 @ self._ET_L7
+        p_E, X_WT = ET[:3, 0], ET[:, 1:]
         p_T = X_WT[:3, 3]
-        R_WB = (plant.EvalBodyPoseInWorld(pc, self._L4).GetAsMatrix4() @ self._X_L4B)[:3, :3]
+        R_WB = plant.EvalBodyPoseInWorld(pc, self._L4).GetAsMatrix4() @ self._X_L4B
         J6 = plant.CalcJacobianSpatialVelocity(pc, kV, self._L7_frame, self._p_L7E, world, world)
         V_E = J6 @ v  # [w; v_E]
         v_E = V_E[3:]
         Jdot_v = plant.CalcBiasTranslationalAcceleration(
-            pc, kV, self._L7_frame, self._p_L7E, world, world)[:, 0]
+            pc, kV, self._L7_frame, self._p_L7E, world, world)
         if self._coriolis == "none":
             c = self._no_gravity[:3]
         else:
             c = plant.CalcBiasTerm(pc)
             if arm_only is not None:
                 c = c - plant.CalcBiasTerm(arm_only)
-            c = c[self._idx]
+            c = c.take(self._idx)
         g = self._model.UncompensatedGravity(pc) if self._gravity else self._no_gravity
+        # The matrices' elements as flat, row-major picks (take), one call each.
         return np.concatenate((
             p_E, v_E, p_T, v_E + Cross(V_E[:3], p_T - p_E), X_WT[:3, 2],
-            (X_WL7[:3, :3] @ self._R_L7S).ravel(), R_WB.ravel(), J6[:3, 4:7].ravel(),
-            J6[3:, self._idx].ravel(), plant.CalcMassMatrix(pc)[self._ix].ravel(), c, Jdot_v, g))
+            (X_WL7[:3, :3] @ self._R_L7S).ravel(), R_WB.take(self._R_of_4x4),
+            J6.take(self._J_w_wrist), J6.take(self._J_v_positioning),
+            plant.CalcMassMatrix(pc).take(self._H_positioning), c, Jdot_v.ravel(), g))
 
 
 class DirectKinematics(LeafSystem):
