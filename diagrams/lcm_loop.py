@@ -138,7 +138,10 @@ class LcmControllerLoop:
         self._own: deque[int] = deque(maxlen=256)  # our commands' utimes, not heard back yet
         self.spool = (SignalSpool(self.loop.logger, Path(spool_dir) / "controller_signals.f8")
                       if spool_dir is not None else None)
+        # Each status's tick [s]: wall time, and this thread's CPU time (the
+        # controller's own work, without the time other processes held the core).
         self.tick = LatencyHistogram()
+        self.tick_cpu = LatencyHistogram()
         self.statuses = 0
         self.commands = 0
         self.foreign_commands = 0
@@ -199,7 +202,7 @@ class LcmControllerLoop:
         self._Stop()
 
     def _Tick(self, utime: int) -> None:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         if self._utime0 is None:
             self._utime0 = utime
             status = self.simulator.Initialize()
@@ -216,6 +219,7 @@ class LcmControllerLoop:
             self._own.append(int(t * 1e6))  # the utime IiwaCommandSender stamps
             self.commands += 1
         self.tick.Add(time.perf_counter() - start)
+        self.tick_cpu.Add(time.thread_time() - start_cpu)
         self.statuses += 1
         if self.spool is not None:  # after the command went out
             self.spool.MaybeDrain(self.simulator.get_context())

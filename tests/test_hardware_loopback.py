@@ -42,6 +42,9 @@ def test_the_chain_ran_clean(runs):
     _, _, m, _, _ = runs
     assert m["controller_tick_max_s"] >= m["controller_tick_p99_s"] >= \
         m["controller_tick_p50_s"] > 0
+    # The tick's CPU time: positive, and never above its wall time (1 % bins).
+    assert 0 < m["controller_tick_cpu_p50_s"] <= 1.02 * m["controller_tick_p50_s"]
+    assert m["controller_tick_cpu_max_s"] <= 1.02 * m["controller_tick_max_s"]
     assert m["bridge_holds"] == 0 and m["bridge_final_state"] == "ARMED"
     assert m["krc_misses"] == 0 and m["bridge_lost_packets"] == 0
     assert m["bridge_replies"] == m["krc_cycles"] > 4000

@@ -696,7 +696,9 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
     cost["hardware_1khz"] = hw
     echo(f"  tick p50 {1e6 * hw['controller_tick_s'][0]:.0f} us, p99 "
          f"{1e6 * hw['controller_tick_s'][1]:.0f} us, max "
-         f"{1e6 * hw['controller_tick_max_s']:.0f} us; {hw['misses']} misses")
+         f"{1e6 * hw['controller_tick_max_s']:.0f} us (CPU time p50 "
+         f"{1e6 * hw['controller_tick_cpu_s'][0]:.0f} us, p99 "
+         f"{1e6 * hw['controller_tick_cpu_s'][1]:.0f} us); {hw['misses']} misses")
     results["cost"] = cost
 
     echo("where the time goes: cProfile")
@@ -770,6 +772,8 @@ def HardwareTicks(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
         "realtime_factor": m["realtime_factor"],
         "controller_tick_s": (m["controller_tick_p50_s"], m["controller_tick_p99_s"]),
         "controller_tick_max_s": m["controller_tick_max_s"],
+        "controller_tick_cpu_s": (m["controller_tick_cpu_p50_s"], m["controller_tick_cpu_p99_s"]),
+        "controller_tick_cpu_max_s": m["controller_tick_cpu_max_s"],
         "bridge_reply_s": (m["bridge_reply_latency_p50_s"], m["bridge_reply_latency_p99_s"]),
         "krc_round_trip_s": (m["krc_round_trip_p50_s"], m["krc_round_trip_p99_s"]),
     }
@@ -900,6 +904,10 @@ def Markdown(results: dict) -> str:
             "| | p50 [us] | p99 [us] | max [us] |", "|---|---|---|---|",
             f"| controller tick | {1e6 * hw['controller_tick_s'][0]:.0f} | "
             f"{1e6 * hw['controller_tick_s'][1]:.0f} | {1e6 * hw['controller_tick_max_s']:.0f} |",
+            f"| controller tick, its thread's CPU time (without preemption) | "
+            f"{1e6 * hw['controller_tick_cpu_s'][0]:.0f} | "
+            f"{1e6 * hw['controller_tick_cpu_s'][1]:.0f} | "
+            f"{1e6 * hw['controller_tick_cpu_max_s']:.0f} |",
             f"| bridge reply (tick included) | {1e6 * hw['bridge_reply_s'][0]:.0f} | "
             f"{1e6 * hw['bridge_reply_s'][1]:.0f} | — |", "",
             f"{hw['cycles']} cycles, {hw['misses']} misses, "

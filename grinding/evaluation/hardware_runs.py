@@ -205,9 +205,12 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
         return metrics, {}
     log = MakeMeasuredLog(raw, t, scenario)
     metrics = MeasuredMetrics(log, scenario, runner.loop.path, runner.time_s, wall, failure)
-    tick = runner.tick.Summary()
+    tick, cpu = runner.tick.Summary(), runner.tick_cpu.Summary()
     metrics.update({"controller_tick_p50_s": tick["p50_s"], "controller_tick_p99_s": tick["p99_s"],
                     "controller_tick_max_s": tick["max_s"],
+                    "controller_tick_cpu_p50_s": cpu["p50_s"],
+                    "controller_tick_cpu_p99_s": cpu["p99_s"],
+                    "controller_tick_cpu_max_s": cpu["max_s"],
                     "foreign_commands": runner.foreign_commands,
                     "scenario_name": scenario_name, "controller": controller})
     if out_dir is not None:
@@ -397,7 +400,9 @@ def ChainMetrics(chain: HardwareLoopback) -> dict:
         "controller_foreign_commands": runner.foreign_commands,
     }
     for key, histogram in (("bridge_reply_latency", stats.latency),
-                           ("controller_tick", runner.tick), ("krc_round_trip", krc.round_trip)):
+                           ("controller_tick", runner.tick),
+                           ("controller_tick_cpu", runner.tick_cpu),
+                           ("krc_round_trip", krc.round_trip)):
         summary = histogram.Summary()
         for q in ("p50", "p99", "max"):
             out[f"{key}_{q}_s"] = summary[f"{q}_s"]
