@@ -246,6 +246,10 @@ def BuildClosedLoop(scenario: Scenario, *, meshcat: Meshcat | None = None,
 
 
 
+_LATCHED = float(Mode.RETRACT)  # the modes the safety stop ends a run after
+_NOTHING = EventStatus.DidNothing()  # a monitor's usual answer (immutable, made once)
+
+
 class RunMonitor:
     """A Simulator monitor that ends a run and reports its progress, from one place.
 
@@ -301,14 +305,15 @@ class RunMonitor:
             self._next = t + self._every
             self._Print(t)
         if self._act:
-            mode, _, trip_time = self._status.Eval(self._context)[:3]
-            if mode >= Mode.RETRACT and t >= trip_time + self._stop_after - 1e-9:
+            # As Python floats: a numpy float against an IntEnum costs microseconds.
+            mode, _, trip_time = self._status.Eval(self._context).tolist()[:3]
+            if mode >= _LATCHED and t >= trip_time + self._stop_after - 1e-9:
                 self.stopped_by_safety = True
                 if self._progress:
                     self._Print(t)
                 return EventStatus.ReachedTermination(
                     None, f"safety stop {self._stop_after:g} s after the trip at {trip_time:g} s")
-        return EventStatus.DidNothing()
+        return _NOTHING
 
     def Finish(self) -> None:
         """Shows the bar at the run's end and ends its line (call after the run)."""
