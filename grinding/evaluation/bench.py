@@ -44,7 +44,8 @@ that its table is well formed.
      steps; p50 and p99 over all periods and over the periods in contact. The
      same for the station's Python blocks. The controller alone (inputs
      fixed, changed at the plant's step and the F/T at its rate, no plant
-     between ticks: hot caches) gives the isolated figures;
+     between ticks) gives the isolated figures; ``ColdCacheCost`` times the
+     arm kinematics alone with hot caches and after a sweep of memory;
    - the hardware path at a 1 ms FRI cycle: the lockstep loopback's
      controller tick (p50, p99, max), Python's GC frozen after the setup;
    - how the realtime factor scales with the path length (the Short stroke,
@@ -535,6 +536,43 @@ def CallbackFloor(blocks: int = 10, duration_s: float = 2.0, period_s: float = 0
     return 1e6 * wall / (round(duration_s / period_s) * 2 * blocks)
 
 
+def ColdCacheCost(scenario: Scenario, repeats: int = 2000, sweep_MB: float = 32.0) -> dict:
+    """DirectKinematics's calculation alone [us]: back to back, and after a sweep of memory.
+
+    The controller's arm kinematics (:class:`grinding.control.opspace.ArmKinematicsCalculator`,
+    the pydrake calls and their numpy assembly, as its block runs them) at a
+    fixed state, ``repeats`` times: back to back (every cache of the core hot)
+    and each after reading ``sweep_MB`` of memory (larger than the core's
+    L2, as a plant step's contact solver and the other blocks' work are in
+    the loop). The ratio is what a block pays in the loop for running once
+    per tick among everything else, whatever it computes.
+    """
+    from grinding.control.opspace import ArmKinematicsCalculator
+    from grinding.model.arm_model import ArmModel
+
+    model = ArmModel(scenario)
+    calculator, plant = ArmKinematicsCalculator(model), model.plant
+    context = plant.CreateDefaultContext()
+    q, v = model.q0 + 0.01, np.full(7, 0.1)
+    sweep = np.ones(int(sweep_MB * 2**20 / 8))
+
+    def once() -> float:
+        start = time.perf_counter()
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        calculator.Calc(context, v)
+        return time.perf_counter() - start
+
+    once()
+    hot = np.median([once() for _ in range(repeats)])
+    cold = []
+    for _ in range(repeats):
+        sweep.sum()
+        cold.append(once())
+    return {"hot_us": 1e6 * float(hot), "after_sweep_us": 1e6 * float(np.median(cold)),
+            "sweep_MB": sweep_MB}
+
+
 # ---------------------------------------------------------------------------
 # Where the time goes.
 
@@ -639,6 +677,7 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
     ticks = TickTimes(paper, "smooth", d_window)
     ticks["wrapper_overhead_us_per_callback"] = WrapperOverhead()
     ticks["pydrake_floor_us_per_callback"] = CallbackFloor()
+    ticks["cold_cache"] = ColdCacheCost(paper)
     cost["ticks"] = ticks
     echo(f"  tick p50 {ticks['controller']['p50_us']:.0f} us, p99 "
          f"{ticks['controller']['p99_us']:.0f} us (isolated p50 "
@@ -851,7 +890,7 @@ def Markdown(results: dict) -> str:
             "Controller tick (the controller's Python callbacks per 2 ms control period) and "
             "the station's Python blocks per period, inside the running loop "
             f"(the default run's first {results['profile']['duration_s']:g} s), and the "
-            "controller alone (hot caches):", "",
+            "controller alone (its inputs fixed, no plant between its ticks):", "",
             "| | p50 [us] | p99 [us] | max [us] | periods |", "|---|---|---|---|---|"]
     for label, entry in (("controller tick, in the loop", ticks["controller"]),
                          ("controller tick, in the loop, in contact", ticks["controller_contact"]),
@@ -878,7 +917,16 @@ def Markdown(results: dict) -> str:
         "running Simulator (`CallbackFloor`: one input read and one vector written), so "
         f"the controller's {ticks['callbacks_per_period']:.0f} callbacks per period cost at "
         f"least {ticks['callbacks_per_period'] * ticks['pydrake_floor_us_per_callback']:.0f} "
-        "us whatever they compute.", "",
+        "us whatever they compute.", ""]
+    cold = ticks.get("cold_cache")
+    if cold:
+        out += [f"Caches: DirectKinematics's calculation alone takes {cold['hot_us']:.0f} us "
+                f"back to back and {cold['after_sweep_us']:.0f} us after a "
+                f"{cold['sweep_MB']:g} MB sweep of memory (`ColdCacheCost`), as each block "
+                "runs in the loop: once per tick, after the plant's step and the other "
+                "blocks have taken the core's caches. A block's cost in the loop is mostly "
+                "that of running cold, which a block's arithmetic hardly moves.", ""]
+    out += [
         "Scaling with the path length (smooth controller, camera off; physics alone as above):",
         "", "| path | length [m] | sim [s] | realtime factor | in contact | overhead ratio |",
         "|---|---|---|---|---|---|"]
