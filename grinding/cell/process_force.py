@@ -441,13 +441,17 @@ class GrindingProcess(LeafSystem):
                 M_contact = M_contact + Cross(point - p_WT, extra)
                 centroid = point
         spin = self._w * R_WT[:, 2]
-        # The sliding velocity's part in the wall plane, v(x) (I - n n^T), at once.
-        A, b = SlidingMotion(p_WT, spin, V_WB, X_WB.translation())
-        v_e = x_e @ (A @ self._in_plane) + b @ self._in_plane
-        in_plane = (v_e, np.sqrt(np.einsum("ij,ij->i", v_e, v_e)))
-        f, tau, power = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c, in_plane)
+        if N_e.size:
+            # The sliding velocity's part in the wall plane, v(x) (I - n n^T), at once.
+            A, b = SlidingMotion(p_WT, spin, V_WB, X_WB.translation())
+            v_e = x_e @ (A @ self._in_plane) + b @ self._in_plane
+            speeds = np.sqrt(np.einsum("ij,ij->i", v_e, v_e))
+            f, tau, power = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c,
+                                          (v_e, speeds))
+        else:  # no contact: no drag
+            speeds, f, tau, power = np.zeros(0), np.zeros(3), np.zeros(3), 0.0
         contact = ContactElements(
-            triangles, pressures, x_e, A_e, N_e, in_plane[1],
+            triangles, pressures, x_e, A_e, N_e, speeds,
             scale * self._c, spin, p_WT.copy(), np.asarray(V_WB, float).copy(),
             X_WB.translation().copy(), self._n_W)
         value.set_value((np.concatenate([

@@ -75,6 +75,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.framework import EventStatus
 
 from grinding.config import LoadScenario, ModelsDir, Scenario
 from grinding.control.baselines import CONTROLLER_NAMES
@@ -134,6 +135,10 @@ def _PhaseTiming(chunks: list[tuple[float, float, bool, float]]) -> dict:
     return out
 
 
+# A monitor's usual answer, made once (the monitors run at every step of the timed runs).
+_NOTHING = EventStatus.DidNothing()
+
+
 class _ChunkTimer:
     """A Simulator monitor that times the run per ``chunk_s`` of simulated time.
 
@@ -151,8 +156,6 @@ class _ChunkTimer:
         self._last = None
 
     def __call__(self, context):
-        from pydrake.systems.framework import EventStatus
-
         if self._sampler is not None:
             self._sampler(context)
         t = context.get_time()
@@ -166,7 +169,7 @@ class _ChunkTimer:
             t0, wall0, cpu0 = self._last
             self.chunks.append((t - t0, now - wall0, touching, cpu - cpu0))
             self._last = (t, now, cpu)
-        return EventStatus.DidNothing()
+        return _NOTHING
 
 
 def TimedLoop(scenario: Scenario, controller: str = "smooth", duration_s: float | None = None,
@@ -339,14 +342,12 @@ class TickSampler:
         self.period_cpu: list[float] = []  # process CPU time per period: < wall when preempted
 
     def __call__(self, context):
-        from pydrake.systems.framework import EventStatus
-
         if self._before_step is not None:
             self._before_step(context)
         t = context.get_time()
         k = int(round(t / self._period))
         if abs(t - k * self._period) > 1e-9:
-            return EventStatus.DidNothing()
+            return _NOTHING
         now, cpu = time.perf_counter(), time.process_time()
         totals = {group: self._times.GroupTotal(group) for group in ("controller", "station")}
         blocks = dict(self._times.totals)
@@ -360,7 +361,7 @@ class TickSampler:
             self.period_cpu.append(cpu - self._last[3])
         if self._last is None or k > self._last[0]:
             self._last = (k, totals, now, cpu, blocks)
-        return EventStatus.DidNothing()
+        return _NOTHING
 
 
 def _Percentiles(samples_s, mask=None) -> dict:
