@@ -485,6 +485,8 @@ def test_supervisor_holds_within_the_tick_a_nan_appears(scenario):
     status = _out(dut, context, "safety_status")
     assert Mode(int(status[0])) == Mode.HOLD and Reason(int(status[1])) == Reason.NON_FINITE
     assert status[2] == pytest.approx(0.012)
+    fields = StateFields(dut.state(context))  # the whole state, as the status says
+    assert fields["mode"] == Mode.HOLD and fields["q_valid"] == pytest.approx(list(u.q))
     np.testing.assert_array_equal(_out(dut, context, "joint_position_command"), q_valid)
     np.testing.assert_array_equal(_out(dut, context, "joint_torque_command"), np.zeros(7))
     h = scenario.hardware

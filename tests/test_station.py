@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from pydrake.geometry import Role
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.analysis import Simulator
@@ -13,7 +14,7 @@ from grinding.diagrams.station import InitializeContext, MakeGrindingStation
 from grinding.evaluation.metrics import CentreOfPressure
 from grinding.model.aruco_marker import DetectMarkerIds
 from grinding.model.cell_model import ARM_JOINTS, MakeArmModel, WallFacePose
-from grinding.model.kinematics import StartPose
+from grinding.model.kinematics import SolveToolOnWall, StartPose
 
 G = np.array([0.0, 0.0, -9.81])
 INPUTS = ["joint_position_command", "joint_torque_command", "joint_stiffness",
@@ -330,6 +331,42 @@ def test_camera_sees_the_marker():
     # The detector is not fooled by a wall without the marker.
     blank = np.full_like(rgb, 200)
     assert DetectMarkerIds(blank, s.wall.marker.dictionary) == []
+
+
+def test_the_camera_never_sees_the_arm_it_does_not_draw(monkeypatch):
+    # The station takes the arm's links from the camera's renderer
+    # (HideFromCamera); with them drawn, every frame of the approach is the same.
+    import grinding.diagrams.station as station_module
+
+    s = quiet_scenario("camera.enabled=true", "camera.image_noise_std=0")
+    x, y = s.task.waypoints_m[0]
+    poses = [StartPose(s), contact_pose(s), SolveToolOnWall(s, [x, y, 0.05]),
+             SolveToolOnWall(s, [x + 0.1, y - 0.05, 0.02])]
+
+    def frames():
+        station = MakeGrindingStation(s)
+        plant = station.GetSubsystemByName("plant")
+        inspector = station.GetSubsystemByName("scene_graph").model_inspector()
+        arm = [g for i in plant.GetBodyIndices(plant.GetModelInstanceByName("arm::lwr4plus"))
+               for g in plant.GetVisualGeometriesForBody(plant.get_body(i))]
+        roles = [sum(inspector.GetProperties(g, role) is not None for g in arm)
+                 for role in (Role.kPerception, Role.kIllustration)]
+        context = station.CreateDefaultContext()
+        InitializeContext(station, context, s)
+        out = []
+        for q in poses:
+            plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
+            out.append(np.asarray(station.GetOutputPort("camera_rgb").Eval(context).data).copy())
+        return out, roles, len(arm)
+
+    hidden, roles_hidden, n = frames()
+    monkeypatch.setattr(station_module, "HideFromCamera", lambda *args: None)
+    drawn, roles_drawn, _ = frames()
+    assert n > 0 and roles_hidden == [0, n] and roles_drawn == [n, n]  # Meshcat still draws them
+    for a, b in zip(hidden, drawn, strict=True):
+        np.testing.assert_array_equal(a, b)
+    # Not vacuous: the frames differ from pose to pose.
+    assert not np.array_equal(hidden[0], hidden[1])
 
 
 def test_only_drakes_deformable_half_space_notice_is_dropped():

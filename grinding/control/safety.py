@@ -643,6 +643,9 @@ _SIGNALS = ("F_normal", "F_filtered", "F_cmd", "F_d", "D_wall", "t_impact", "t_c
 SUPERVISOR_INPUTS = (
     (("joint_position_measured", 7), ("joint_velocity_estimated", 7), ("ft_wrench_S", 6))
     + tuple((name, 1) for name in _SIGNALS) + tuple((name, 7) for name in _RAW))
+_RAW_START = sum(size for _, size in SUPERVISOR_INPUTS[:-len(_RAW)])  # where the commands start
+_RAW_STARTS = tuple(_RAW_START + 7 * i for i in range(len(_RAW)))
+assert _RAW_START == 27  # q, v, the wrench (20), the 7 signals
 
 
 class SafetySupervisor(Diagram):
@@ -741,6 +744,11 @@ class SafetySupervisor(Diagram):
         """The limits checked."""
         return self._check.limits()
 
+    def state(self, context) -> list[float]:
+        """The state vector in this diagram's ``context`` (STATE_LAYOUT; ``StateFields``
+        names it)."""
+        return self._check.state(self.GetSubsystemContext(self._check, context))
+
 
 class SafetyCheck(LeafSystem):
     """SafetySupervisor's tick: its state, the check and the safe commands (one callback).
@@ -766,18 +774,7 @@ class SafetyCheck(LeafSystem):
 
     def __init__(self, scenario: Scenario, model: ArmModel | None = None,
                  reapproach: bool = True, hold_impedance: bool | None = None):
-        """
-        Args:
-            scenario: The safety limits, the wall normal, the hold impedance,
-                the initial pose (the last valid one before any measurement).
-            model: The controller's arm model (default: one built here).
-            reapproach: Contact loss re-approaches (the controller's path
-                and transition take hold_path and reset_transition); false
-                holds instead.
-            hold_impedance: Hold with the hold impedance (simulation) or with
-                additive torques at the commanded impedance (the LCM
-                interface); default from ``hardware.interface``.
-        """
+        """Args: as :class:`SafetySupervisor`'s."""
         super().__init__()
         model = ArmModel(scenario) if model is None else model
         self._limits = SafetyLimits.FromScenario(scenario, reapproach, model)
@@ -826,12 +823,12 @@ class SafetyCheck(LeafSystem):
         joined = self._u.Eval(context)
         values = joined.tolist()
         q, v, wrench = values[0:7], values[7:14], values[14:20]
-        F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact, t_contact = values[20:27]
+        F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact, t_contact = values[20:_RAW_START]
         stop = (bool(self._approach_stop.Eval(context)[0] > 0.5)
                 if self._approach_stop.HasValue(context) else None)
         # The raw commands: numpy (written as they are if sent) and lists (checked).
-        raw = [joined[27 + 7 * i:34 + 7 * i] for i in range(4)]
-        q_cmd, tau_cmd, k_cmd, d_cmd = (values[27 + 7 * i:34 + 7 * i] for i in range(4))
+        raw = [joined[i:i + 7] for i in _RAW_STARTS]
+        q_cmd, tau_cmd, k_cmd, d_cmd = (values[i:i + 7] for i in _RAW_STARTS)
         u = SupervisorInputs(
             context.get_time(), q, v, wrench, F_normal, F_filtered, F_cmd, F_d, D_wall,
             math.inf if t_impact != t_impact else t_impact,  # NaN: no latch
