@@ -226,7 +226,7 @@ def HideFromCamera(plant: MultibodyPlant, scene_graph, instance) -> None:
     The tool camera looks along the tool axis at the wall, the arm behind it,
     so its links never appear in its images (tested pixel for pixel along
     the approach); a geometry the renderer holds costs its pose update at
-    every plant step, rendered or not (8 % of the contact physics with the
+    every plant step, rendered or not (5-8 % of the contact physics with the
     arm's 11 shapes). Meshcat (illustration) still draws them.
     """
     for index in plant.GetBodyIndices(instance):
