@@ -159,9 +159,7 @@ class ArmKinematicsCalculator:
         context = plant.CreateDefaultContext()
         X_L7E = plant.CalcRelativeTransform(context, self._L7_frame, h.wrist_frame)
         self._p_L7E = X_L7E.translation().copy()
-        self._h_L7E = np.r_[self._p_L7E, 1.0]  # homogeneous
-        self._X_L7T = plant.CalcRelativeTransform(
-            context, self._L7_frame, h.tool_frame).GetAsMatrix4()
+        X_L7T = plant.CalcRelativeTransform(context, self._L7_frame, h.tool_frame).GetAsMatrix4()
         self._R_L7S = plant.CalcRelativeTransform(
             context, self._L7_frame, h.sensor_frame).rotation().matrix().copy()
         self._X_L4B = B.GetFixedPoseInBodyFrame().GetAsMatrix4()
@@ -170,7 +168,7 @@ class ArmKinematicsCalculator:
         self._kV = JacobianWrtVariable.kV
         self._idx = list(POSITIONING_JOINTS)
         # [p_L7E (homogeneous), X_L7T]: E and T in L7, as the columns of one 4x5 matrix.
-        self._ET_L7 = np.hstack([self._h_L7E.reshape(4, 1), self._X_L7T])
+        self._ET_L7 = np.hstack([np.r_[self._p_L7E, 1.0].reshape(4, 1), X_L7T])
         # Flat (row-major) indices: a 4x4's rotation, J_w over joints 5-7 and
         # J_v over the positioning joints of the 6x7 J6, H of the 7x7 M.
         self._R_of_4x4 = np.array([4 * i + j for i in range(3) for j in range(3)])
@@ -180,7 +178,6 @@ class ArmKinematicsCalculator:
         self._coriolis = model.coriolis_left
         self._gravity = model.gravity_left
         self._no_gravity = np.zeros(7)
-        assert WRIST_JOINTS == (4, 5, 6)  # a slice of J below
 
     def Calc(self, pc, v: np.ndarray, arm_only=None) -> np.ndarray:
         """The vector (KINEMATICS_LAYOUT) for the state in ``pc``.
