@@ -8,6 +8,9 @@ import pytest
 from grinding.cell.ft_sensor import SpindleVibration, VibrationWrench
 from grinding.cell.process_force import (
     GrindingForce,
+    InPlaneSliding,
+    PlaneProjector,
+    SlidingMotion,
     SlidingVelocities,
     TriangleElements,
     _FanTriangles,
@@ -98,6 +101,10 @@ def test_drag_and_sliding_match_the_element_by_element_sums():
     expected = (np.cross(spin, x - p_WT) + V_WB[3:] + np.cross(V_WB[:3], x - p_WB))
     np.testing.assert_allclose(v, expected, rtol=1e-12, atol=1e-9)
     n = np.array([0.0, 0.6, 0.8])
+    # The block's in-plane form, at once, against projecting numpy's.
+    v_plane, speed = InPlaneSliding(x, SlidingMotion(p_WT, spin, V_WB, p_WB), PlaneProjector(n))
+    np.testing.assert_allclose(v_plane, expected - np.outer(expected @ n, n), atol=1e-9)
+    np.testing.assert_allclose(speed, np.linalg.norm(v_plane, axis=1), rtol=1e-12)
     N_e = rng.uniform(0.0, 2.0, size=40)
     F, tau, _ = GrindingForce(N_e, x, v, n, p_WT, C)
     v_plane = v - np.outer(v @ n, n)

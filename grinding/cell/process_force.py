@@ -108,6 +108,25 @@ def SlidingVelocities(x_W: np.ndarray, p_WT: np.ndarray, spin_W: np.ndarray,
     return np.atleast_2d(np.asarray(x_W, float)) @ A + b
 
 
+def InPlaneSliding(x_W: np.ndarray, motion: tuple[np.ndarray, np.ndarray],
+                   projector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(v (k, 3), |v| (k,)): the sliding velocity's part in the wall plane at the points x_W.
+
+    ``motion`` is :func:`SlidingMotion`'s (A, b) and ``projector`` the plane's
+    I - n n^T: v = (x A + b)(I - n n^T), one product for all the points
+    (``InPlane(SlidingVelocities(...), n)``, at once).
+    """
+    A, b = motion
+    v = np.atleast_2d(np.asarray(x_W, float)) @ (A @ projector) + b @ projector
+    return v, np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def PlaneProjector(n_W: np.ndarray) -> np.ndarray:
+    """I - n n^T: a W vector's part in the plane of unit normal n_W."""
+    n = np.asarray(n_W, float)
+    return np.eye(3) - np.outer(n, n)
+
+
 def InPlane(v_W: np.ndarray, n_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(v (k, 3), |v| (k,)): velocities v_W's part in the plane of normal n_W, and its norm."""
     v = np.asarray(v_W, float)
@@ -238,8 +257,8 @@ class ContactElements:
 
     def SlidingSpeeds(self, x_W: np.ndarray) -> np.ndarray:
         """The disc's sliding speed in the wall plane at the points x_W (k, 3) [m/s]."""
-        return InPlane(SlidingVelocities(x_W, self.p_WT, self.spin_W, self.V_WB, self.p_WB),
-                       self.n_W)[1]
+        return InPlaneSliding(x_W, SlidingMotion(self.p_WT, self.spin_W, self.V_WB, self.p_WB),
+                              PlaneProjector(self.n_W))[1]
 
     def Power(self) -> float:
         """The drag's power c sum N_e |v_e| [W] (GrindingForce's third value)."""
@@ -329,7 +348,7 @@ class GrindingProcess(LeafSystem):
         self._tool_index = tool_body.index()
         self._X_BT = tool_frame.GetFixedPoseInBodyFrame()
         self._n_W = X_WP.rotation().matrix()[:, 2].copy()
-        self._in_plane = np.eye(3) - np.outer(self._n_W, self._n_W)  # the wall plane's projector
+        self._in_plane = PlaneProjector(self._n_W)
         self._p_WP = X_WP.translation().copy()
         self._c = scenario_tool.tangential_force_coefficient
         self._w = scenario_tool.spindle_rpm * RPM_TO_RAD_PER_S
@@ -442,10 +461,8 @@ class GrindingProcess(LeafSystem):
                 centroid = point
         spin = self._w * R_WT[:, 2]
         if N_e.size:
-            # The sliding velocity's part in the wall plane, v(x) (I - n n^T), at once.
-            A, b = SlidingMotion(p_WT, spin, V_WB, X_WB.translation())
-            v_e = x_e @ (A @ self._in_plane) + b @ self._in_plane
-            speeds = np.sqrt(np.einsum("ij,ij->i", v_e, v_e))
+            v_e, speeds = InPlaneSliding(
+                x_e, SlidingMotion(p_WT, spin, V_WB, X_WB.translation()), self._in_plane)
             f, tau, power = GrindingForce(N_e, x_e, v_e, self._n_W, p_WT, scale * self._c,
                                           (v_e, speeds))
         else:  # no contact: no drag
