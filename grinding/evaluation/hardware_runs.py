@@ -205,13 +205,9 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
         return metrics, {}
     log = MakeMeasuredLog(raw, t, scenario)
     metrics = MeasuredMetrics(log, scenario, runner.loop.path, runner.time_s, wall, failure)
-    tick, cpu = runner.tick.Summary(), runner.tick_cpu.Summary()
-    metrics.update({"controller_tick_p50_s": tick["p50_s"], "controller_tick_p99_s": tick["p99_s"],
-                    "controller_tick_max_s": tick["max_s"],
-                    "controller_tick_cpu_p50_s": cpu["p50_s"],
-                    "controller_tick_cpu_p99_s": cpu["p99_s"],
-                    "controller_tick_cpu_max_s": cpu["max_s"],
-                    "foreign_commands": runner.foreign_commands,
+    metrics.update(LatencyMetrics((("controller_tick", runner.tick),
+                                   ("controller_tick_cpu", runner.tick_cpu))))
+    metrics.update({"foreign_commands": runner.foreign_commands,
                     "scenario_name": scenario_name, "controller": controller})
     if out_dir is not None:
         WriteRunOutputs(out_dir, metrics, log, figures)
@@ -376,6 +372,16 @@ def RunHardwareLoopback(
     return metrics, log
 
 
+def LatencyMetrics(histograms) -> dict:
+    """``{key}_p50_s``, ``{key}_p99_s`` and ``{key}_max_s`` of each (key, LatencyHistogram)."""
+    out = {}
+    for key, histogram in histograms:
+        summary = histogram.Summary()
+        for q in ("p50", "p99", "max"):
+            out[f"{key}_{q}_s"] = summary[f"{q}_s"]
+    return out
+
+
 def ChainMetrics(chain: HardwareLoopback) -> dict:
     """The hardware chain's own figures, for metrics.json.
 
@@ -399,13 +405,10 @@ def ChainMetrics(chain: HardwareLoopback) -> dict:
         "controller_commands": runner.commands, "controller_statuses": runner.statuses,
         "controller_foreign_commands": runner.foreign_commands,
     }
-    for key, histogram in (("bridge_reply_latency", stats.latency),
-                           ("controller_tick", runner.tick),
-                           ("controller_tick_cpu", runner.tick_cpu),
-                           ("krc_round_trip", krc.round_trip)):
-        summary = histogram.Summary()
-        for q in ("p50", "p99", "max"):
-            out[f"{key}_{q}_s"] = summary[f"{q}_s"]
+    out.update(LatencyMetrics((("bridge_reply_latency", stats.latency),
+                               ("controller_tick", runner.tick),
+                               ("controller_tick_cpu", runner.tick_cpu),
+                               ("krc_round_trip", krc.round_trip))))
     h = chain.scenario.hardware
     out["lcm_messages_published"] = {**stats.published, h.command_channel: runner.commands}
     out["bridge_statistics"] = stats.Summary()
