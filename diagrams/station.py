@@ -24,7 +24,8 @@ Outputs (what the arm, its sensors and its controller report):
 Simulation-only ground truth, for metrics and figures, never wired to the
 controller (the hardware interface has none of them):
     true_contact_force_W, true_contact_centroid_W, true_process_force_W,
-    true_process_power_W, true_disc_position_W, true_tool_axis_W, plant_state,
+    true_process_power_W, true_disc_position_W, true_disc_velocity_W,
+    true_tool_axis_W, plant_state,
     and (if ``removal.enabled``) true_removal_depth_m, the depth ground off the
     wall, cell by cell (the subsystem "material_removal",
     grinding.cell.removal.MaterialRemoval, has its grid and DepthMap)

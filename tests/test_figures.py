@@ -151,3 +151,29 @@ def test_wrong_shape_raises(tmp_path):
     log["p"] = log["p"][:, :2]
     with pytest.raises(ValueError, match="'p'"):
         MakeFigures(log, METRICS, tmp_path)
+
+
+def test_fig11_counts_the_metrics_window_as_the_metric_does():
+    """Fig. 11 plots the grinding window's samples and states the metric's share: free-space
+    F/T noise far off the disc (before the touch-down) neither counts nor zooms the axes out."""
+    from matplotlib.figure import Figure
+
+    from grinding.evaluation.figures import _Fig11Zmp, _Validate
+    from grinding.evaluation.metrics import InsideShare
+
+    log = _SyntheticLog()
+    t = log["t"]
+    ft = log["zmp_T"].copy()
+    ft[t < 5.0] = [1.9, -1.2]  # a free-space F/T "ZMP", metres off
+    ft[(t > 10.0) & (t < 12.0)] = [0.07, 0.0]  # at the rim, outside, while grinding
+    log["zmp_ft_T"] = ft
+    window = (6.0, 19.0)
+    fig = Figure()
+    _Fig11Zmp(fig, _Validate(log), window)
+    ax = fig.axes[0]
+    in_window = (t >= window[0]) & (t <= window[1])
+    share = InsideShare(ft[in_window], 0.0625)
+    assert 0.8 < share < 0.95  # the rim's two seconds, and the disc's other 3x samples
+    assert f"ZMP from the F/T wrench: {100 * share:.1f} % inside" in ax.get_title()
+    assert f"{100 * InsideShare(ft, 0.0625):.1f} %" not in ax.get_title()  # the whole run's
+    assert ax.get_xlim()[1] == pytest.approx(1.15 * 62.5)  # the disc, not the free space

@@ -78,7 +78,7 @@ def _Log(n=3001, dt=0.01):
     zmp = np.where((t >= 2.0)[:, None], np.array([0.004, -0.003]), np.nan)
     return {
         "t": t, "F_d": F_d, "F_contact": F_contact, "F_filtered": F_filtered,
-        "r_d": np.zeros((n, 3)), "p": np.zeros((n, 3)), "R_WP": np.eye(3),
+        "r_d": np.zeros((n, 3)), "p": np.zeros((n, 3)), "v": np.zeros((n, 3)), "R_WP": np.eye(3),
         "zmp_T": zmp, "zmp_ft_T": zmp.copy(), "disc_radius": np.array(RADIUS),
         "tau_wrist_external": np.zeros((n, 2)), "t_impact": np.full(n, 2.2),
         "D_wall": np.full(n, 0.01), "D_wall_true": np.full(n, np.nan),
@@ -149,3 +149,90 @@ def test_a_run_without_contact_has_no_force_metrics():
     m = _Metrics(log)
     assert math.isnan(m["first_contact_time_s"]) and math.isnan(m["touchdown_peak_N"])
     assert math.isnan(m["force_error_true_rms_N"]) and m["contact_lost_in_grinding"]
+
+
+# The impact metrics (ImpactMetrics): a soft and a hard touch-down at 2 ms, each
+# metric read on both, and the old peak that cannot tell them apart.
+
+def _Touchdown(speed_mm_s: float, spike_N: float, bounces: int = 0, ramp_start_s: float = 1.0,
+               F_0: float = 0.0):
+    """A 500 Hz approach along -z onto a wall at z = 0: contact at t = 1 s, F_d's ramp
+    (w = 1 s to 80 N) from ``ramp_start_s``, the force F_d + a decaying spike, ``bounces``
+    brief contact losses in the first 0.1 s."""
+    dt = 0.002
+    t = np.arange(0.0, 3.0, dt)
+    v = np.zeros((t.size, 3))
+    v[t < 1.0, 2] = -speed_mm_s / 1000.0
+    F_d = np.where(t > ramp_start_s, F_0 + (80.0 - F_0) * np.clip(t - ramp_start_s, 0, 1), 0.0)
+    F_d[(t > 0.5) & (t <= ramp_start_s)] = F_0  # held at F_0 until the ramp
+    after = np.clip(t - 1.0, 0.0, None)
+    F = np.where(t >= 1.0, F_d + spike_N * np.exp(-after / 0.01), 0.0)
+    for k in range(bounces):
+        F[(t >= 1.02 + 0.02 * k) & (t < 1.025 + 0.02 * k)] = 0.0
+    return {"t": t, "F_contact": F, "F_d": F_d, "v_true": v, "n_real_W": np.array([0, 0, 1.0]),
+            "v": np.zeros_like(v), "R_WP": np.eye(3)}
+
+
+def test_the_impact_metrics_tell_a_hard_touch_down_from_a_soft_one():
+    from grinding.evaluation.metrics import IMPACT_WINDOW_S, ImpactMetrics
+
+    soft = ImpactMetrics(_Touchdown(2.0, 1.0), ramp_time_s=1.0)
+    hard = ImpactMetrics(_Touchdown(50.0, 25.0, bounces=2, ramp_start_s=0.8), ramp_time_s=1.0)
+    assert soft["contact_speed_mm_s"] == pytest.approx(2.0)
+    assert hard["contact_speed_mm_s"] == pytest.approx(50.0)
+    assert soft["impact_excess_N"] == pytest.approx(1.0)
+    assert hard["impact_excess_N"] == pytest.approx(25.0, abs=0.1)
+    # The excess's integral: 25 N decaying with 10 ms, the bounces' gaps left out.
+    assert hard["impact_impulse_Ns"] == pytest.approx(25.0 * 0.01, rel=0.25)
+    assert soft["impact_impulse_Ns"] == pytest.approx(1.0 * 0.01, rel=0.2)
+    assert soft["touchdown_contact_losses"] == 0 and hard["touchdown_contact_losses"] == 2
+    # The ramp began 0.2 s before the touch (in free space), or just at it.
+    assert hard["ramp_lead_s"] == pytest.approx(0.2, abs=0.003)
+    assert soft["ramp_lead_s"] == pytest.approx(0.0, abs=0.003)
+    # A bound of 3 mm/s, 2 N, no loss: the hard touch-down fails each of them.
+    assert hard["contact_speed_mm_s"] > 3 and hard["impact_excess_N"] > 2
+    assert soft["contact_speed_mm_s"] <= 3 and soft["impact_excess_N"] <= 2
+    # A spike after the window is not the impact's.
+    late = _Touchdown(2.0, 1.0)
+    late["F_contact"][np.argmax(late["t"] >= 1.0 + IMPACT_WINDOW_S + 0.01)] += 30.0
+    assert ImpactMetrics(late, ramp_time_s=1.0)["impact_excess_N"] == pytest.approx(1.0)
+
+
+def test_the_old_peak_cannot_see_the_impact_the_excess_sees():
+    from grinding.evaluation.metrics import ImpactMetrics
+
+    logs = [_Touchdown(2.0, 1.0), _Touchdown(50.0, 25.0)]
+    for log in logs:
+        log.update({"F_filtered": log["F_d"], "r_d": np.zeros((log["t"].size, 3)),
+                    "p": np.zeros((log["t"].size, 3)), "zmp_T": np.zeros((log["t"].size, 2)),
+                    "zmp_ft_T": np.zeros((log["t"].size, 2)), "disc_radius": np.array(RADIUS),
+                    "tau_wrist_external": np.zeros((log["t"].size, 2)),
+                    "t_impact": np.full(log["t"].size, 1.0), "D_wall": np.zeros(log["t"].size)})
+    soft, hard = (ComputeMetrics(log, 1.0, 2.5, 3.0, 0.05) for log in logs)
+    # Both peaks are the ramp's end, F_final: the peak says nothing of the impact.
+    assert soft["touchdown_peak_N"] == pytest.approx(hard["touchdown_peak_N"], abs=0.01)
+    assert hard["impact_excess_N"] - soft["impact_excess_N"] > 20.0
+    assert soft["impact_excess_N"] == ImpactMetrics(logs[0], 1.0)["impact_excess_N"]
+
+
+def test_the_ramp_lead_counts_from_F_0_held_before_the_ramp():
+    from grinding.evaluation.metrics import ImpactMetrics
+
+    # F_d holds F_0 = 6 N from 0.5 s (in free space) and ramps only at 1.05 s,
+    # after the touch at 1 s: the ramp began after the contact.
+    held = ImpactMetrics(_Touchdown(2.0, 1.0, ramp_start_s=1.05, F_0=6.0), 1.0,
+                         initial_force_N=6.0)
+    assert held["ramp_lead_s"] == pytest.approx(-0.05, abs=0.003)
+    # Read with F_0 = 0, the same log's "ramp" begins at 0.5 s, in free space.
+    assert ImpactMetrics(_Touchdown(2.0, 1.0, ramp_start_s=1.05, F_0=6.0), 1.0)[
+        "ramp_lead_s"] == pytest.approx(0.5, abs=0.003)
+
+
+def test_no_contact_no_impact():
+    from grinding.evaluation.metrics import ImpactMetrics
+
+    log = _Touchdown(2.0, 1.0)
+    log["F_contact"][:] = 0.0
+    m = ImpactMetrics(log, 1.0)
+    assert math.isnan(m["contact_speed_mm_s"]) and math.isnan(m["impact_excess_N"])
+    assert m["touchdown_contact_losses"] == 0

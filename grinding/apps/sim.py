@@ -29,14 +29,17 @@ from grinding.control.baselines import CONTROLLER_NAMES
 # The console's summary, window by window (grinding.evaluation.metrics):
 # approach, touch-down, grinding (true and filtered force), the removal map.
 SUMMARY = (
-    ("first_contact_time_s", "first contact", "s"), ("impact_time_s", "impact latched", "s"),
     ("free_space_error_max_mm", "free-space error max", "mm"),
     ("wall_distance_error_rms_mm", "D_wall error rms (approach)", "mm"),
     ("wall_distance_error_max_mm", "D_wall error max (approach)", "mm"),
     ("marker_lost_frames", "marker lost frames", ""),
+    ("contact_speed_mm_s", "contact speed (at the touch)", "mm/s"),
+    ("impact_excess_N", "impact: force over F_d, 0.1 s", "N"),
+    ("impact_impulse_Ns", "impact: its impulse", "N.s"),
+    ("touchdown_contact_losses", "contact losses (touch-down)", ""),
+    ("ramp_lead_s", "ramp lead (+: began in free space)", "s"),
     ("touchdown_peak_N", "touch-down peak", "N"),
     ("force_error_ramp_max_N", "ramp error max (touch-down)", "N"),
-    ("impact_overshoot_N", "impact overshoot", "N"),
     ("contact_force_max_N", "max contact force", "N"),
     ("contact_force_min_grinding_N", "min contact force (grinding)", "N"),
     ("force_error_true_rms_N", "true force error rms", "N"),
@@ -211,9 +214,13 @@ def main(argv=None) -> int:
         print(f"  failure: {metrics['failure']}")
     if metrics.get("figures_failure"):
         print(f"  figures not written: {metrics['figures_failure']}")
+    from grinding.evaluation.metrics import EventsInOrder
+
+    for _, label, value in EventsInOrder(metrics):  # what happened when, in time order
+        print(f"  {label:46s} {value:8.3f} s")
     for key, label, unit in SUMMARY:
         value = metrics.get(key, math.nan)
-        print(f"  {label:28s} {math.nan if value is None else value:10.3f} {unit}")
+        print(f"  {label:34s} {math.nan if value is None else value:10.3f} {unit}")
     print(f"wrote {out}/: {DescribeFiles(WrittenSince(out, before))}")
     if meshcat is not None:
         _Serve(meshcat, args.meshcat_wait, replayed=not args.no_replay)

@@ -278,7 +278,7 @@ def NoContactElements(n_W: np.ndarray | None = None) -> ContactElements:
 CONTACT_TRUTH_LAYOUT = (
     ("contact_force_W", 3), ("contact_moment_W", 3), ("contact_centroid_W", 3),
     ("process_force_W", 3), ("process_torque_W", 3), ("disc_position_W", 3),
-    ("tool_axis_W", 3), ("tool_x_W", 3), ("process_power_W", 1))
+    ("disc_velocity_W", 3), ("tool_axis_W", 3), ("tool_x_W", 3), ("process_power_W", 1))
 _TRUTH = sum(size for _, size in CONTACT_TRUTH_LAYOUT)
 _APPLIED = slice(_TRUTH, _TRUTH + 6)  # [torque, force] applied at To, in W
 
@@ -310,12 +310,12 @@ class GrindingProcess(LeafSystem):
     grinding.evaluation.metrics.CentreOfPressure), ``contact_centroid_W``, the
     normal-force-weighted centroid of the contact surfaces (To without
     contact), ``process_force_W`` and ``process_torque_W`` (the drag's
-    wrench at To, module doc), ``disc_position_W`` (To), ``tool_axis_W``
-    (Tz), ``tool_x_W`` (Tx) and ``process_power_W`` (1: the drag's power,
-    GrindingForce's third value). All are simulation ground truth for
-    metrics, never controller inputs. ``contact_elements`` (abstract,
-    :class:`ContactElements`) holds the elements the process force was
-    summed over, for the material removal.
+    wrench at To, module doc), ``disc_position_W`` (To), ``disc_velocity_W``
+    (To's velocity), ``tool_axis_W`` (Tz), ``tool_x_W`` (Tx) and
+    ``process_power_W`` (1: the drag's power, GrindingForce's third value).
+    All are simulation ground truth for metrics, never controller inputs.
+    ``contact_elements`` (abstract, :class:`ContactElements`) holds the
+    elements the process force was summed over, for the material removal.
 
     Optional ``fault`` input (2; declared with ``wall_stiffness_N_per_m``,
     fed by grinding.cell.faults.FaultSchedule): [the wall face's displacement
@@ -472,7 +472,8 @@ class GrindingProcess(LeafSystem):
             scale * self._c, spin, p_WT.copy(), np.asarray(V_WB, float).copy(),
             X_WB.translation().copy(), self._n_W)
         value.set_value((np.concatenate([
-            F_contact, M_contact, centroid, f, tau, p_WT, R_WT[:, 2], R_WT[:, 0], [power],
+            F_contact, M_contact, centroid, f, tau, p_WT,
+            V_WB[3:] + Cross(V_WB[:3], p_WT - X_WB.translation()), R_WT[:, 2], R_WT[:, 0], [power],
             tau + Cross(centroid - p_WT, extra), f + extra]), contact))
 
     def _calc_applied(self, context, output) -> None:

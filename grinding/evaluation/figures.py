@@ -74,6 +74,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from grinding.evaluation.metrics import EVENTS, EventsInOrder, InsideShare
+
 __all__ = [
     "EVENT_KEYS",
     "FIGURE_FILES",
@@ -133,13 +135,13 @@ REMOVAL_LOG_KEYS: tuple[str, ...] = ("removal_depth_m", "removal_region", "remov
                                      "removal_estimated")
 """Names of a removal map's log entries (grinding.evaluation.removal_map.RemovalLog)."""
 
-EVENT_KEYS: tuple[tuple[str, str, str], ...] = (
-    ("first_contact_time_s", "first contact", "tab:purple"),
-    ("impact_time_s", "impact", "tab:red"),
-    ("grinding_start_s", "grinding start", "tab:green"),
-    ("grinding_end_s", "grinding end", "tab:olive"),
-)
-"""(metric key, legend label, colour) of the events marked on time plots."""
+_EVENT_COLORS = {"impact_time_s": "tab:red", "first_contact_time_s": "tab:purple",
+                 "felt_contact_time_s": "tab:pink", "ramp_start_time_s": "tab:brown",
+                 "grinding_start_s": "tab:green", "grinding_end_s": "tab:olive"}
+EVENT_KEYS: tuple[tuple[str, str, str], ...] = tuple(
+    (key, label, _EVENT_COLORS[key]) for key, label in EVENTS)
+"""(metric key, legend label, colour) of the events marked on time plots (the metrics'
+EVENTS; drawn, and listed, in time order)."""
 
 FORCE_ERROR_BOUND_N = 10.0
 """The paper's bound on the normal-force error during grinding [N] (Fig. 8)."""
@@ -201,6 +203,8 @@ def MakeFigures(
         fig = _NewFigure()
         if maker is _Fig08ForceError:
             maker(fig, data, events, windows)
+        elif maker is _Fig11Zmp:
+            maker(fig, data, windows[1])
         else:
             maker(fig, data, events)
         path = out_dir / name
@@ -324,16 +328,8 @@ def _Validate(log: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def _Events(metrics: Mapping[str, float]) -> list[tuple[str, float, str]]:
-    """The finite event times as (label, time, colour)."""
-    events = []
-    for key, label, color in EVENT_KEYS:
-        try:
-            value = float(metrics.get(key, math.nan))
-        except (TypeError, ValueError):
-            continue
-        if math.isfinite(value):
-            events.append((label, value, color))
-    return events
+    """The finite event times as (label, time, colour), in time order."""
+    return [(label, value, _EVENT_COLORS[key]) for key, label, value in EventsInOrder(metrics)]
 
 
 def _Windows(metrics: Mapping[str, float]) -> list[tuple[float, float]]:
@@ -525,10 +521,25 @@ def _Fig10WristTorques(fig: Figure, d: dict, events) -> None:
     ax.set_title("Fig. 10: The reaction torques on 5th and 6th joints")
 
 
-def _Fig11Zmp(fig: Figure, d: dict, events) -> None:
-    del events  # Not a time plot.
+def _Fig11Zmp(fig: Figure, d: dict, window: tuple[float, float]) -> None:
+    """The zero-moment point over the grinding window, the samples the metric counts.
+
+    The share inside is computed as ``zmp_inside_fraction`` and
+    ``zmp_ft_inside_fraction`` are (grinding.evaluation.metrics): over the
+    samples of [t_impact + w, the path's end], a sample without contact
+    (NaN) counting as outside; without a finite window, every sample. The
+    axes show the disc; points beyond them are counted in the legend.
+    """
     radius_mm = 1e3 * float(d["disc_radius"])
     has_radius = math.isfinite(radius_mm) and radius_mm > 0.0
+    t = d["t"]
+    start, end = window
+    if math.isfinite(start) and math.isfinite(end) and end > start:
+        in_window = (t >= start) & (t <= end)
+        span = f"{start:.2f}-{end:.2f} s"
+    else:
+        in_window, span = np.ones(t.size, bool), "whole run"
+    extent = 1.15 * (radius_mm if has_radius else 100.0)
     ax = fig.subplots()
     if has_radius:
         phi = np.linspace(0.0, 2.0 * math.pi, 361)
@@ -536,34 +547,30 @@ def _Fig11Zmp(fig: Figure, d: dict, events) -> None:
                 linewidth=1.5, label=f"disc outline (r = {radius_mm:.1f} mm)")
     ax.plot([0.0], [0.0], marker="+", color="black", markersize=10, linestyle="none",
             label="disc centre")
-    shares, extent = [], radius_mm if has_radius else 1.0
+    shares = []
     for key, name, color in (("zmp_T", "centre of pressure (contact wrench)", "tab:blue"),
                              ("zmp_ft_T", "ZMP from the F/T wrench", "tab:orange")):
         if key not in d:
             continue
-        zmp_mm = 1e3 * d[key]
-        pts = zmp_mm[np.all(np.isfinite(zmp_mm), axis=1)]
+        zmp_mm = 1e3 * d[key][in_window]
+        r = np.hypot(zmp_mm[:, 0], zmp_mm[:, 1])
+        share = InsideShare(d[key][in_window], radius_mm / 1e3 if has_radius else math.inf)
+        shares.append(f"{name}: {100.0 * share:.1f} % inside" if r.size
+                      else f"{name}: no samples")
+        pts = zmp_mm[np.isfinite(r)]
         if pts.shape[0] == 0:
-            shares.append(f"{name}: none")
             continue
-        r = np.hypot(pts[:, 0], pts[:, 1])
-        inside = r <= radius_mm if has_radius else np.ones(r.size, bool)
-        shares.append(f"{name}: {100.0 * np.mean(inside):.1f} % inside, "
-                      f"max {np.max(r):.1f} mm off centre")
         stride = max(1, pts.shape[0] // _MAX_SCATTER_POINTS)
-        ax.scatter(pts[inside][::stride, 0], pts[inside][::stride, 1], s=3, color=color,
-                   label=name)
-        outs = pts[~inside][::stride]
-        if outs.size:
-            ax.scatter(outs[:, 0], outs[:, 1], s=8, color="tab:red", marker="x",
-                       label=f"{name}, outside the disc")
-        extent = max(extent, float(np.max(np.abs(pts))))
+        shown = np.all(np.abs(pts) <= extent, axis=1)
+        ax.scatter(pts[shown][::stride, 0], pts[shown][::stride, 1], s=3, color=color,
+                   label=name + (f" ({int(np.sum(~shown))} beyond the axes)"
+                                 if not shown.all() else ""))
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlim(-1.15 * extent, 1.15 * extent)
-    ax.set_ylim(-1.15 * extent, 1.15 * extent)
+    ax.set_xlim(-extent, extent)
+    ax.set_ylim(-extent, extent)
     ax.set_xlabel("x (tool frame T) [mm]")
     ax.set_ylabel("y (tool frame T) [mm]")
     ax.grid(True, alpha=0.4)
     ax.legend(loc="upper right", fontsize="x-small", framealpha=0.7)
-    ax.set_title("Fig. 11: Zero-moment point in the tool frame\n"
-                 + ("; ".join(shares) if shares else "no contact"), fontsize="small")
+    ax.set_title(f"Fig. 11: Zero-moment point in the tool frame, grinding ({span})\n"
+                 + ("\n".join(shares) if shares else "no contact"), fontsize="small")

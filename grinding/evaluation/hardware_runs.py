@@ -79,6 +79,7 @@ def MakeMeasuredLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenari
     nan3 = np.full((t.size, 3), np.nan)
     full = dict(raw)
     full["true_disc_position_W"] = raw["p_disc_W"]
+    full["true_disc_velocity_W"] = raw["v_disc_W"]
     full["true_contact_force_W"] = np.outer(raw["F_normal"], n_W)
     for key in ("true_contact_moment_W", "true_contact_centroid_W", "true_process_force_W",
                 "true_process_torque_W", "true_tool_axis_W", "true_tool_x_W"):

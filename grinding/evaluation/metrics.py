@@ -10,6 +10,36 @@ from pathlib import Path
 import numpy as np
 
 CONTACT_THRESHOLD_N = 0.5  # raw contact force that counts as touching
+# The impact's window after the first true contact [s] (ImpactMetrics): long
+# enough to hold the first rebound of the arm on the wall (the contact's
+# natural period is tens of milliseconds), short enough that a force ramp of
+# Eq. 13 (w = 1 s) has not yet carried the force far from F_0.
+IMPACT_WINDOW_S = 0.1
+
+
+# The run's events (metrics.json keys [s] and what each is), as the console and
+# the time plots name them; they list them in time order.
+EVENTS = (
+    ("impact_time_s", "t_impact: S_f reached 1 (or the contact felt)"),
+    ("first_contact_time_s", "first true contact"),
+    ("felt_contact_time_s", "contact felt (filtered F/T)"),
+    ("ramp_start_time_s", "F_d's ramp starts"),
+    ("grinding_start_s", "grinding start"),
+    ("grinding_end_s", "grinding end"),
+)
+
+
+def EventsInOrder(metrics: Mapping) -> list[tuple[str, str, float]]:
+    """The finite events of ``metrics`` as (key, label, time), in time order."""
+    out = []
+    for key, label in EVENTS:
+        try:
+            value = float(metrics.get(key, math.nan))
+        except (TypeError, ValueError):
+            continue
+        if math.isfinite(value):
+            out.append((key, label, value))
+    return sorted(out, key=lambda e: e[2])
 
 
 def StrictJson(value):
@@ -39,6 +69,15 @@ def _nan_max(x) -> float:
 def _rms(x) -> float:
     x = np.asarray(x, float)
     return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+
+def InsideShare(points_T: np.ndarray, radius_m: float) -> float:
+    """The share of (N, 2) points within ``radius_m`` of the disc's centre; NaN rows count
+    as outside (no contact). NaN for no rows."""
+    points = np.asarray(points_T, float).reshape(-1, 2)
+    if points.shape[0] == 0:
+        return math.nan
+    return float(np.mean(np.hypot(points[:, 0], points[:, 1]) <= radius_m))
 
 
 def CentreOfPressure(F_W: np.ndarray, M_W: np.ndarray, n_W: np.ndarray,
@@ -141,19 +180,89 @@ def WallDistanceMetrics(log: Mapping[str, np.ndarray], transition_start_m: float
     }
 
 
+def ImpactMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
+                  initial_force_N: float = 0.0) -> dict:
+    """The touch-down's impact, from the true contact force and the disc's true motion.
+
+    With t_c the first true contact (the contact force above
+    CONTACT_THRESHOLD_N) and W = IMPACT_WINDOW_S:
+
+    - ``contact_speed_mm_s``: the disc's speed along the true wall normal
+      (toward the wall, positive) at the last sample before t_c: how fast it
+      arrived;
+    - ``impact_excess_N``: the largest true force less F_d over [t_c, t_c + W]
+      (what the wall took beyond what was asked for; negative if the force
+      stayed below F_d throughout);
+    - ``impact_impulse_Ns``: the integral of max(0, F - F_d) over the same
+      window (trapezoidal): the excess's momentum;
+    - ``touchdown_contact_losses``: how often the true force fell back to or
+      below the threshold after t_c, up to t_c + ``ramp_time_s`` (bounces);
+    - ``ramp_lead_s``: t_c less ``ramp_start_time_s``, the time F_d first
+      rose above F_0 (``initial_force_N``, Eq. 13): positive when the force
+      ramp began in free space, negative when it began after the disc touched.
+
+    Unlike ``touchdown_peak_N`` (whose window always holds the ramp's end,
+    where every force-controlled strategy reads about F_final), each of these
+    sees the impact itself. All NaN (losses 0) without contact.
+
+    Args:
+        log: With ``t``, ``F_contact`` (the true normal force [N]), ``F_d``,
+            ``v_true`` (N, 3) and ``n_real_W`` (the real wall's outward
+            normal); without the last two, ``v`` and ``R_WP``'s normal.
+        ramp_time_s: w of Eq. 13 [s].
+        initial_force_N: F_0 of Eq. 13 [N].
+    """
+    t = np.asarray(log["t"], float)
+    F = np.asarray(log["F_contact"], float)
+    F_d = np.asarray(log["F_d"], float)
+    touching = F > CONTACT_THRESHOLD_N
+    out = {"contact_speed_mm_s": math.nan, "impact_excess_N": math.nan,
+           "impact_impulse_Ns": math.nan, "touchdown_contact_losses": 0,
+           "ramp_start_time_s": math.nan, "ramp_lead_s": math.nan}
+    rising = np.flatnonzero(F_d > initial_force_N + 1e-9 * max(1.0, abs(initial_force_N)))
+    if rising.size:
+        out["ramp_start_time_s"] = float(t[rising[0]])
+    if not touching.any():
+        return out
+    i = int(np.argmax(touching))
+    t_c = float(t[i])
+    v = np.asarray(log["v_true"] if "v_true" in log else log["v"], float)
+    n = np.asarray(log["n_real_W"] if "n_real_W" in log else np.asarray(log["R_WP"])[:, 2],
+                   float)
+    out["contact_speed_mm_s"] = -1000.0 * float(v[max(i - 1, 0)] @ n)
+    window = (t >= t_c) & (t <= t_c + IMPACT_WINDOW_S)
+    excess = F[window] - F_d[window]
+    out["impact_excess_N"] = _nan_max(excess)
+    positive = np.maximum(np.nan_to_num(excess, nan=0.0), 0.0)
+    out["impact_impulse_Ns"] = (float(np.sum(0.5 * (positive[1:] + positive[:-1])
+                                             * np.diff(t[window])))
+                                if positive.size > 1 else 0.0)
+    after = (t >= t_c) & (t <= t_c + ramp_time_s)
+    seen = touching[after]
+    out["touchdown_contact_losses"] = int(np.count_nonzero(seen[:-1] & ~seen[1:]))
+    out["ramp_lead_s"] = t_c - out["ramp_start_time_s"]
+    return out
+
+
 def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
                    grinding_start_s: float, grinding_end_s: float,
-                   transition_start_m: float) -> dict:
+                   transition_start_m: float, initial_force_N: float = 0.0) -> dict:
     """The metrics of ``metrics.json`` (keys documented in the README).
 
     Windows, with t_c the first contact (true force above 0.5 N), t_i
-    t_impact (the latch) and w the ramp time of Eq. 13:
+    t_impact (the latch: S_f reaching 1, or the felt contact) and w the ramp
+    time of Eq. 13; ``felt_contact_time_s`` is the first felt contact (the
+    log's ``t_contact``, the filtered F/T force above the threshold):
 
+    - the impact, [t_c, t_c + IMPACT_WINDOW_S] (:func:`ImpactMetrics`):
+      ``contact_speed_mm_s``, ``impact_excess_N``, ``impact_impulse_Ns``,
+      ``touchdown_contact_losses`` (up to t_c + w) and ``ramp_lead_s``;
     - touch-down, [t_c, t_i + w]: ``touchdown_peak_N`` (the largest true
-      contact force), ``force_error_ramp_max_N`` (the largest |true force -
-      F_d|); ``impact_overshoot_N`` is the largest true force less F_d within
-      0.5 s of t_c (F_d may already be ramping then: the peak is the plainer
-      figure);
+      contact force: it always holds the ramp's end, so it reads about
+      F_final for every force-controlled strategy and cannot show an
+      impact), ``force_error_ramp_max_N`` (the largest |true force - F_d|,
+      shortfall and overshoot alike); ``impact_overshoot_N`` is the largest
+      true force less F_d within 0.5 s of t_c;
     - grinding, [t_i + w, end of the path]: ``force_error_true_rms_N`` /
       ``_max_N`` (true force - F_d), ``contact_force_min_grinding_N`` (the
       undershoot: the lowest true force), the centre of pressure
@@ -175,6 +284,7 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
         grinding_start_s, grinding_end_s: when the path on the wall starts and
             ends.
         transition_start_m: D_initial; free space is where D_wall exceeds it.
+        initial_force_N: F_0 of Eq. 13 (:func:`ImpactMetrics`' ramp start).
     """
     t = log["t"]
     F_contact = np.asarray(log["F_contact"], float)
@@ -187,7 +297,10 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
     error = log["r_d"] - log["p"]
     in_plane = error - np.outer(error @ n_W, n_W)
 
+    t_contact = np.asarray(log.get("t_contact", [math.inf]), float)
+    felt = t_contact[np.isfinite(t_contact)]
     m: dict = {"first_contact_time_s": first_contact, "impact_time_s": t_impact,
+               "felt_contact_time_s": float(felt[0]) if felt.size else math.nan,
                "ramp_end_time_s": ramp_end,
                "grinding_start_s": grinding_start_s, "grinding_end_s": grinding_end_s}
     # Free space: before first contact. Inside the transition range only the
@@ -206,6 +319,7 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
     else:
         m["impact_overshoot_N"] = m["touchdown_peak_N"] = math.nan
         m["force_error_ramp_max_N"] = math.nan
+    m.update(ImpactMetrics(log, ramp_time_s, initial_force_N))
     m["free_space_error_max_mm"] = 1000 * _nan_max(free_error[before])
     m["contact_force_max_N"] = _nan_max(F_contact)
     m.update(WallDistanceMetrics(log, transition_start_m, first_contact))
@@ -235,10 +349,12 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
             "cop_max_offset_mm": 1000 * _nan_max(cop),
             "cop_median_offset_mm": (1000 * float(np.nanmedian(cop)) if np.isfinite(cop).any()
                                      else math.nan),
-            # NaN (no contact) compares False: it counts as outside.
-            "zmp_inside_fraction": float(np.mean(cop <= radius)),
-            "zmp_ft_inside_fraction": (float(np.mean(ft <= radius))
-                                       if np.isfinite(ft).any() else math.nan),
+            # NaN (no contact) counts as outside.
+            "zmp_inside_fraction": InsideShare(np.asarray(log["zmp_T"], float)[grinding],
+                                               radius),
+            "zmp_ft_inside_fraction": (InsideShare(np.asarray(log["zmp_ft_T"], float)[grinding],
+                                                   radius) if np.isfinite(ft).any()
+                                       else math.nan),
             "contact_force_min_grinding_N": float(np.min(F_contact[grinding])),
         })
         m["contact_lost_in_grinding"] = bool(m["contact_force_min_grinding_N"]
