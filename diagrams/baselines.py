@@ -58,7 +58,6 @@ from grinding.control.baselines import (
     ResolvedRateIK,
     WallClampedReference,
 )
-from grinding.control.force_loop import ForceLoop
 from grinding.control.force_sensing import (
     GeometricWallDistance,
     NormalForceEstimate,
@@ -69,7 +68,12 @@ from grinding.control.opspace import (
     OperationalSpaceCombiner,
     PositionLoopSystem,
 )
-from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGenerator
+from grinding.control.trajectory import (
+    ApproachDepth,
+    MakePath,
+    PathTrajectory,
+    TrajectoryGenerator,
+)
 from grinding.control.wrist_impedance import WristImpedance
 from grinding.diagrams.controller_parts import (
     AddMeasurementInputs,
@@ -79,6 +83,7 @@ from grinding.diagrams.controller_parts import (
     GuardMeasurements,
     PositionResponse,
 )
+from grinding.diagrams.smooth_controller import MakeForceLoop
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import ContactCompliance, WallFacePose, WristToDiscFace
 
@@ -118,6 +123,8 @@ def _FrontEnd(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory,
     f.wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario, model))
     builder.Connect(f.q, f.wrist.GetInputPort("q"))
     builder.Connect(f.kin.GetOutputPort("R_WB"), f.wrist.GetInputPort("R_WB"))
+    if f.wrist.HasInputPort("w_WB_W"):
+        builder.Connect(f.kin.GetOutputPort("w_WB_W"), f.wrist.GetInputPort("w_WB_W"))
     # The wrist's additive torques, as smooth's.
     f.wrist_tau = (AddWristMoment(builder, scenario, f.filt, f.kin)
                    if scenario.gains.wrist_moment_compensation else None)
@@ -154,6 +161,7 @@ def _Finish(builder: DiagramBuilder, scenario: Scenario, f, tau, position, stiff
             ("D_wall", f.dist.GetOutputPort("D_wall")), ("S_f", f.switch.GetOutputPort("S_f")),
             ("S_v", f.switch.GetOutputPort("S_v")),
             ("t_impact", f.switch.GetOutputPort("t_impact")),
+            ("t_contact", f.switch.GetOutputPort("t_contact")),
             ("F_normal", f.force.GetOutputPort("F_normal")),
             ("F_filtered", f.filt.GetOutputPort("F_filtered")), ("F_d", F_d), ("F_cmd", F_cmd)):
         builder.ExportOutput(port, port_name)
@@ -168,7 +176,7 @@ def MakeHardSwitchController(scenario: Scenario, path: PathTrajectory | None = N
     builder = DiagramBuilder()
     model = ArmModel(scenario) if model is None else model
     path = MakePath(scenario, model) if path is None else path
-    g, task = scenario.gains, scenario.task
+    g = scenario.gains
     f = _FrontEnd(builder, scenario, path, model)
     pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
     for name in ("r_d", "r_d_dot", "r_d_ddot"):
@@ -176,11 +184,9 @@ def MakeHardSwitchController(scenario: Scenario, path: PathTrajectory | None = N
     P_res, V_res = PositionResponse(builder, scenario, f.kin)
     builder.Connect(P_res, pos.GetInputPort("P_res"))
     builder.Connect(V_res, pos.GetInputPort("V_res"))
-    loop = builder.AddNamedSystem("force_loop", ForceLoop(
-        task.force_N, task.ramp_time_s, task.initial_force_N, g.K_PF,
-        g.force_damping_Ns_per_m, scenario.control.rate_hz,
-        window_s=g.filter_samples / scenario.ft_sensor.rate_hz, feedback=g.force_feedback,
-        approach_damping=g.approach_damping))
+    # The smooth controller's force law (its F_0, ramp start and feedback); S_f is 0
+    # before the switch, so the approach's damping reference (v_ref) has no use here.
+    loop = builder.AddNamedSystem("force_loop", MakeForceLoop(scenario, reference_input=False))
     builder.Connect(f.switch.GetOutputPort("t_impact"), loop.GetInputPort("t_impact"))
     builder.Connect(f.switch.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
     builder.Connect(f.filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
@@ -208,7 +214,7 @@ def MakeImpedanceController(scenario: Scenario, path: PathTrajectory | None = No
     f = _FrontEnd(builder, scenario, path, model)
     ref = builder.AddNamedSystem("wall_clamped_setpoint", WallClampedReference(
         X_WP.translation(), n_W, WristToDiscFace(scenario), b.impedance_stiffness_N_per_m,
-        scenario.task.force_N, scenario.task.approach_overtravel_m, ContactCompliance(scenario)))
+        scenario.task.force_N, ApproachDepth(scenario.task), ContactCompliance(scenario)))
     builder.Connect(f.traj.GetOutputPort("r_d"), ref.GetInputPort("r_d"))
     builder.Connect(f.traj.GetOutputPort("r_d_dot"), ref.GetInputPort("r_d_dot"))
     imp = builder.AddNamedSystem("cartesian_impedance", CartesianImpedance(

@@ -11,8 +11,10 @@ safety supervisor, grinding.control.safety):
     first_trip_time] (grinding.control.safety.Mode, Reason)
 Outputs for logs and figures (controller-internal signals):
     r_d, r_d_dot (the wrist centre's desired path), segment, p_wrist_W,
-    p_disc_W, v_disc_W, D_wall, S_f, S_v, t_impact, F_normal (raw F_res),
-    F_filtered, F_d, F_cmd; with distance="camera" also D_cam, distance_valid,
+    p_disc_W, v_disc_W, D_wall (the transition's: measured, or with
+    ``transition.distance_filter_time_s`` the estimate), S_f, S_v, t_impact
+    (S_f reaching 1, or the felt contact), t_contact (the felt contact),
+    F_normal (raw F_res), F_filtered, F_d, F_cmd; with distance="camera" also D_cam, distance_valid,
     measurement_age_s, marker_lost_frames, stop_approach
 Optional inputs (only with ``runtime_inputs=True``; unconnected, the
 scenario's values): F_final (1) [N], the force target (ForceLoop's
@@ -53,17 +55,18 @@ from collections.abc import Callable
 
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder, System
-from pydrake.systems.primitives import Adder, RandomSource, Saturation
+from pydrake.systems.primitives import Adder, MatrixGain, RandomSource, Saturation
 
-from grinding.config import ContactThreshold, Scenario, ScenarioError
+from grinding.config import ContactThreshold, CreepSpeed, Scenario, ScenarioError, TouchForce
 from grinding.control.force_loop import ForceLoop
 from grinding.control.force_sensing import (
     GeometricWallDistance,
     NormalForceEstimate,
+    WallDistanceEstimate,
 )
 from grinding.control.opspace import ArmKinematics, OperationalSpaceCombiner, PositionLoopSystem
 from grinding.control.trajectory import MakePath, PathTrajectory, TrajectoryGenerator
-from grinding.control.transition import TransitionSelector
+from grinding.control.transition import ApproachSpeedLimit, TransitionSelector
 from grinding.control.wrist_impedance import WristImpedance
 from grinding.diagrams.controller_parts import (
     AddMeasurementInputs,
@@ -74,6 +77,7 @@ from grinding.diagrams.controller_parts import (
     PositionResponse,
 )
 from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import WallFacePose
 from grinding.perception.camera_calibration import CameraCalibrationFor
 from grinding.perception.camera_distance import CameraWallDistance
 
@@ -88,18 +92,25 @@ FORCE_LAW_INPUTS = ("t_impact", "t_contact", "F_filtered", "v_normal")
 FORCE_LAW_OUTPUTS = ("F_d", "F_cmd")
 
 
-def MakeForceLoop(scenario: Scenario, target_input: bool = False) -> ForceLoop:
+def MakeForceLoop(scenario: Scenario, target_input: bool = False,
+                  reference_input: bool | None = None) -> ForceLoop:
     """The paper's force loop (Eq. 7, 13) with the scenario's task and gains: the default law.
 
-    ``target_input`` declares its optional ``F_final`` input (ForceLoop).
+    F_0 is :func:`grinding.config.TouchForce` (``task.initial_force_N``, or the
+    approach schedule's touch force). ``target_input`` declares its optional
+    ``F_final`` input, ``reference_input`` its ``v_ref`` (ForceLoop; None:
+    with ``transition.approach_schedule``).
     """
     task, g = scenario.task, scenario.gains
+    if reference_input is None:
+        reference_input = scenario.transition.approach_schedule
     return ForceLoop(
-        task.force_N, task.ramp_time_s, task.initial_force_N, g.K_PF,
+        task.force_N, task.ramp_time_s, TouchForce(scenario), g.K_PF,
         g.force_damping_Ns_per_m, scenario.control.rate_hz,
         window_s=g.filter_samples / scenario.ft_sensor.rate_hz,
         feedback=g.force_feedback, approach_damping=g.approach_damping,
-        target_input=target_input)
+        target_input=target_input, ramp_start=g.force_ramp_start,
+        reference_input=reference_input)
 
 
 def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
@@ -150,8 +161,10 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(q, kin.GetInputPort("q"))
     builder.Connect(v, kin.GetInputPort("v"))
 
+    tr = scenario.transition
     traj = builder.AddNamedSystem("trajectory", TrajectoryGenerator(
-        path, rate, hold_input=True, speed_input=runtime_inputs))
+        path, rate, hold_input=True, speed_input=runtime_inputs,
+        limit_input=tr.approach_schedule))
     pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
     for name in ("r_d", "r_d_dot", "r_d_ddot"):
         builder.Connect(traj.GetOutputPort(name), pos.GetInputPort(name))
@@ -159,7 +172,6 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(P_res, pos.GetInputPort("P_res"))
     builder.Connect(V_res, pos.GetInputPort("V_res"))
 
-    tr = scenario.transition
     selector = builder.AddNamedSystem("transition", TransitionSelector(
         tr.S_f_final, tr.D_final_m, tr.D_initial_m, ContactThreshold(scenario), rate,
         reset_input=True, contact_latch=tr.contact_latch))
@@ -180,12 +192,28 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
         builder.Connect(kin.GetOutputPort("p_disc_W"), dist.GetInputPort("p_disc_W"))
         builder.Connect(kin.GetOutputPort("tool_axis_W"), dist.GetInputPort("tool_axis_W"))
         builder.Connect(noise.get_output_port(), dist.GetInputPort("noise"))
-    builder.Connect(dist.GetOutputPort("D_wall"), selector.GetInputPort("D_wall"))
 
     force = builder.AddNamedSystem("normal_force", NormalForceEstimate(scenario))
     builder.Connect(raw[2], force.GetInputPort("wrench_S"))
     builder.Connect(kin.GetOutputPort("R_WS"), force.GetInputPort("R_WS"))
     builder.Connect(kin.GetOutputPort("v_disc_W"), force.GetInputPort("v_disc_W"))
+
+    # The transition's D_wall: the measured one, or (ours) fused with the motion.
+    D_wall = dist.GetOutputPort("D_wall")
+    if tr.distance_filter_time_s > 0.0:
+        estimate = builder.AddNamedSystem("wall_distance_estimate", WallDistanceEstimate(
+            scenario, tr.distance_filter_time_s, rate))
+        builder.Connect(D_wall, estimate.GetInputPort("D_measured"))
+        builder.Connect(kin.GetOutputPort("p_disc_W"), estimate.GetInputPort("p_disc_W"))
+        builder.Connect(kin.GetOutputPort("tool_axis_W"), estimate.GetInputPort("tool_axis_W"))
+        D_wall = estimate.GetOutputPort("D_wall")
+    builder.Connect(D_wall, selector.GetInputPort("D_wall"))
+    if tr.approach_schedule:  # ours: the path slows to the creep speed near the wall
+        limit = builder.AddNamedSystem("approach_speed_limit", ApproachSpeedLimit(
+            CreepSpeed(scenario), tr.approach_deceleration_m_per_s2, tr.creep_distance_m))
+        builder.Connect(D_wall, limit.GetInputPort("D_wall"))
+        builder.Connect(selector.GetOutputPort("t_contact"), limit.GetInputPort("t_contact"))
+        builder.Connect(limit.GetOutputPort("speed_limit"), traj.GetInputPort("speed_limit"))
 
     filt = AddWallForceFilter(builder, scenario, force.GetOutputPort("F_wall_W"))
     builder.Connect(filt.GetOutputPort("F_filtered"), selector.GetInputPort("F_normal"))
@@ -200,6 +228,12 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(selector.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
     builder.Connect(filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
     builder.Connect(force.GetOutputPort("v_normal"), loop.GetInputPort("v_normal"))
+    if tr.approach_schedule and loop.HasInputPort("v_ref"):
+        # The path's speed toward the wall, which the approach's damping is relative to.
+        n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
+        toward = builder.AddNamedSystem("path_normal_speed", MatrixGain(-n_W.reshape(1, 3)))
+        builder.Connect(traj.GetOutputPort("r_d_dot"), toward.get_input_port())
+        builder.Connect(toward.get_output_port(), loop.GetInputPort("v_ref"))
 
     combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario, model))
     builder.Connect(kin.GetOutputPort("dynamics"), combiner.GetInputPort("dynamics"))
@@ -210,6 +244,8 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario, model))
     builder.Connect(q, wrist.GetInputPort("q"))
     builder.Connect(kin.GetOutputPort("R_WB"), wrist.GetInputPort("R_WB"))
+    if wrist.HasInputPort("w_WB_W"):
+        builder.Connect(kin.GetOutputPort("w_WB_W"), wrist.GetInputPort("w_WB_W"))
 
     tau = combiner.GetOutputPort("tau")
     if g.wrist_moment_compensation:
@@ -225,7 +261,7 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
         builder, scenario, model, raw,
         {"F_normal": force.GetOutputPort("F_normal"),
          "F_filtered": filt.GetOutputPort("F_filtered"), "F_cmd": loop.GetOutputPort("F_cmd"),
-         "F_d": loop.GetOutputPort("F_d"), "D_wall": dist.GetOutputPort("D_wall"),
+         "F_d": loop.GetOutputPort("F_d"), "D_wall": D_wall,
          "t_impact": selector.GetOutputPort("t_impact"),
          "t_contact": selector.GetOutputPort("t_contact")},
         {"position_command": wrist.GetOutputPort("position_command"), "torque_command": tau,
@@ -244,12 +280,16 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     builder.Connect(hold, traj.GetInputPort("hold"))
     builder.Connect(safety.GetOutputPort("reset_transition"), selector.GetInputPort("reset"))
 
-    for system, port in ((traj, "r_d"), (traj, "r_d_dot"), (traj, "segment"),
-                         (kin, "p_wrist_W"), (kin, "p_disc_W"), (kin, "v_disc_W"),
-                         (dist, "D_wall"), (selector, "S_f"), (selector, "S_v"),
-                         (selector, "t_impact"), (force, "F_normal"),
-                         (filt, "F_filtered"), (loop, "F_d"), (loop, "F_cmd")):
-        builder.ExportOutput(system.GetOutputPort(port), port)
+    for name, port in (
+            *((name, traj.GetOutputPort(name)) for name in ("r_d", "r_d_dot", "segment")),
+            *((name, kin.GetOutputPort(name)) for name in ("p_wrist_W", "p_disc_W", "v_disc_W")),
+            ("D_wall", D_wall),
+            *((name, selector.GetOutputPort(name))
+              for name in ("S_f", "S_v", "t_impact", "t_contact")),
+            ("F_normal", force.GetOutputPort("F_normal")),
+            ("F_filtered", filt.GetOutputPort("F_filtered")),
+            ("F_d", loop.GetOutputPort("F_d")), ("F_cmd", loop.GetOutputPort("F_cmd"))):
+        builder.ExportOutput(port, name)
     diagram = builder.Build()
     diagram.set_name("grinding_controller")
     return diagram

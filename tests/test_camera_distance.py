@@ -21,7 +21,7 @@ from grinding.cell.camera_sim import CameraRig, DegradeImage, LensDistortionMaps
 from grinding.config import ScenarioError
 from grinding.control.trajectory import HoldClock, PathTrajectory, TrajectoryGenerator
 from grinding.evaluation.run import RunScenario
-from grinding.model.cell_model import DiscWallDistance
+from grinding.model.cell_model import AverageOffset, DiscWallDistance
 from grinding.perception.camera_calibration import (
     CameraCalibration,
     CameraCalibrationFor,
@@ -32,7 +32,6 @@ from grinding.perception.camera_calibration import (
 )
 from grinding.perception.camera_distance import (
     ApproachMustStop,
-    AverageOffset,
     CameraDistance,
     CameraPose_TC,
     CameraWallDistance,

@@ -83,7 +83,10 @@ def test_eq7_as_printed_overshoots_at_impact():
 
 def test_pressing_comes_from_the_force_reference():
     """The same run with a 5 N target never presses hard: the test can fail."""
-    _, m, _ = _run("Short", "task.force_N=5.0", duration_s=8.5)
+    # (The approach schedule's touch force, D_f v_c, must stay below the target: a
+    # 1 mm/s creep touches with 3 N.)
+    _, m, _ = _run("Short", "task.force_N=5.0", "transition.contact_speed_m_per_s=0.001",
+                   duration_s=8.5)
     assert math.isfinite(m["first_contact_time_s"])
     assert m["contact_force_max_N"] < 8.0
 

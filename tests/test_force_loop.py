@@ -16,6 +16,7 @@ from grinding.control.force_loop import (
     MovingAverageFilter,
     MovingAverageStep,
     ReferenceIntegral,
+    TouchTime,
 )
 
 # Paper's values: 80 N final force, 500 Hz loop, 1000 Hz sensor, n = 200.
@@ -317,10 +318,12 @@ def _Tick(dut, context) -> np.ndarray:
                      dut.GetOutputPort("F_cmd").Eval(context)[0]])
 
 
-def _SetLast(dut, context, x) -> None:
-    """Sets what the loop remembers of its previous tick (its memory)."""
+def _SetLast(dut, context, x, dated=0.0, t_touch=0.0) -> None:
+    """Sets what the loop remembers of its previous tick (its memory): [F_d, F_cmd] and the
+    dated touch."""
     last = dut.GetSubsystemByName("last")
-    last.GetMyMutableContextFromRoot(context).SetDiscreteState(np.asarray(x, float))
+    last.GetMyMutableContextFromRoot(context).SetDiscreteState(
+        np.concatenate([np.asarray(x, float), [dated, t_touch]]))
 
 
 def _MakeLoop(feedback="eq7"):
@@ -481,6 +484,7 @@ def test_loop_holds_on_nan_input():
         (dict(rate_hz=0.0), "rate_hz"),
         (dict(window_s=-0.2), "window_s"),
         (dict(feedback="pid"), "feedback"),
+        (dict(ramp_start="impact"), "ramp_start"),
     ],
 )
 def test_loop_invalid(kwargs, name):
@@ -490,3 +494,122 @@ def test_loop_invalid(kwargs, name):
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
         ForceLoop(**args)
+
+
+# --- The ramp from the felt contact (gains.force_ramp_start: contact) --------
+
+
+def test_reference_holds_F_0_from_the_impact_until_the_ramp_starts():
+    t_impact, t_ramp = 1.0, 1.4
+    assert ForceReference(0.9, t_impact, F_FINAL_N, W_S, F_0_N, t_ramp) == 0.0
+    for t in (1.0 + 1e-9, 1.2, 1.4):  # held over (t_impact, t_ramp]
+        assert ForceReference(t, t_impact, F_FINAL_N, W_S, F_0_N, t_ramp) == F_0_N
+    # Then Eq. 13's ramp, shifted to t_ramp, and F_final after it.
+    assert ForceReference(1.9, t_impact, F_FINAL_N, W_S, F_0_N, t_ramp) == pytest.approx(
+        F_0_N + (F_FINAL_N - F_0_N) * 0.5)
+    assert ForceReference(2.5, t_impact, F_FINAL_N, W_S, F_0_N, t_ramp) == F_FINAL_N
+    # Not felt yet (+inf): F_0 for good; a ramp start before t_impact is t_impact's.
+    assert ForceReference(99.0, t_impact, F_FINAL_N, W_S, F_0_N, math.inf) == F_0_N
+    assert ForceReference(1.5, t_impact, F_FINAL_N, W_S, F_0_N, 0.2) == ForceReference(
+        1.5, t_impact, F_FINAL_N, W_S, F_0_N)
+    with pytest.raises(ValueError, match="t_ramp"):
+        ForceReference(1.5, t_impact, F_FINAL_N, W_S, F_0_N, math.nan)
+
+
+@pytest.mark.parametrize("t", [0.5, 1.2, 1.4, 1.7, 2.4, 2.41, 5.0])
+def test_reference_integral_with_a_held_F_0_against_quadrature(t):
+    t_impact, t_ramp = 1.0, 1.4
+    s = np.linspace(0.0, t, 200001)
+    F = np.array([ForceReference(x, t_impact, F_FINAL_N, W_S, F_0_N, t_ramp) for x in s])
+    expected = float(np.sum((F[1:] + F[:-1]) / 2 * np.diff(s)))
+    assert ReferenceIntegral(t, t_impact, F_FINAL_N, W_S, F_0_N, t_ramp) == pytest.approx(
+        expected, abs=3e-3)
+
+
+@pytest.mark.parametrize("t_touch", [1.03, 1.1, 1.18])
+def test_touch_time_dates_a_step_of_F_0_from_the_filtered_force(t_touch):
+    # Independently: the paper's moving average of a force that steps to F_0 at
+    # t_touch, read at the felt contact, dates the step back to t_touch.
+    dut = MovingAverageFilter(N_SAMPLES, SENSOR_HZ)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    port = dut.GetInputPort("F_measured")
+    port.FixValue(context, [0.0])
+    simulator.Initialize()
+    t_felt = 1.2
+    for k in range(int(round(t_felt * SENSOR_HZ)) + 1):
+        _Feed(simulator, port, context, k, [F_0_N if k / SENSOR_HZ >= t_touch else 0.0])
+    F_filtered = float(dut.GetOutputPort("F_filtered").Eval(context)[0])
+    assert TouchTime(t_felt, F_filtered, F_0_N, WINDOW_S, 1.0) == pytest.approx(
+        t_touch, abs=1.5 / SENSOR_HZ)
+    # Clamped: never before the impact (F_0 held only from there) nor a window
+    # back, never after the tick; no held force: the tick itself.
+    assert TouchTime(t_felt, F_filtered, F_0_N, WINDOW_S, 1.15) >= 1.15
+    assert TouchTime(t_felt, 10 * F_0_N, F_0_N, WINDOW_S, 0.0) == pytest.approx(
+        t_felt - WINDOW_S)
+    assert TouchTime(t_felt, -1.0, F_0_N, WINDOW_S, 0.0) == t_felt
+    assert TouchTime(t_felt, F_filtered, 0.0, WINDOW_S, 0.0) == t_felt
+
+
+def _MakeContactLoop(reference_input=False):
+    dut = ForceLoop(F_FINAL_N, W_S, F_0_N, K_PF, D_F, LOOP_HZ, WINDOW_S, "matched",
+                    ramp_start="contact", reference_input=reference_input)
+    return dut, dut.CreateDefaultContext()
+
+
+def test_loop_from_contact_holds_F_0_and_starts_the_feedback_without_a_jump():
+    dut, context = _MakeContactLoop()
+    t_impact, t_contact = 1.0, 1.3
+    # Latched (S_f reached 1), not felt: F_d holds F_0, no feedback, damping only.
+    _Fix(dut, context, t_impact, 0.3, 0.002)
+    context.SetTime(1.2)
+    assert _Tick(dut, context) == pytest.approx([F_0_N, F_0_N - D_F * 0.002])
+    # The first tick after the felt contact dates the touch from the filtered
+    # force (TouchTime) and counts the reference from it: the feedback starts at 0.
+    F_res = 4.0
+    _Fix(dut, context, t_impact, F_res, 0.0, t_contact)
+    t = t_contact + 1.0 / LOOP_HZ
+    context.SetTime(t)
+    F_d, F_cmd = _Tick(dut, context)
+    assert F_d == pytest.approx(ForceReference(t, t_impact, F_FINAL_N, W_S, F_0_N, t_contact))
+    t_touch = TouchTime(t, F_res, F_0_N, WINDOW_S, t_impact)
+    F_ref = FilteredReference(t, t_impact, t_touch, F_FINAL_N, W_S, F_0_N, WINDOW_S, t_contact)
+    assert F_ref == pytest.approx(F_res, abs=0.05)
+    assert F_cmd == pytest.approx(F_d + K_PF * (F_ref - F_res))
+    # Without the dating (the latch's ramp gates at the felt contact) the same
+    # tick's feedback is K_PF (a tick's worth of reference - F_res): a 4.7 N drop.
+    latch = ForceLoop(F_FINAL_N, W_S, F_0_N, K_PF, D_F, LOOP_HZ, WINDOW_S, "matched")
+    lctx = latch.CreateDefaultContext()
+    _Fix(latch, lctx, t_contact, F_res, 0.0, t_contact)
+    lctx.SetTime(t)
+    drop = _Tick(latch, lctx)[1] - ForceReference(t, t_contact, F_FINAL_N, W_S, F_0_N)
+    assert drop == pytest.approx(K_PF * (FilteredReference(
+        t, t_contact, t_contact, F_FINAL_N, W_S, F_0_N, WINDOW_S) - F_res))
+    assert drop < -4.0
+    # The dated touch is remembered: a later tick uses it, not a new date.
+    _SetLast(dut, context, [F_d, F_cmd], dated=1.0, t_touch=t_touch)
+    t2 = t + 0.1
+    context.SetTime(t2)
+    _Fix(dut, context, t_impact, 30.0, 0.0, t_contact)
+    F_ref2 = FilteredReference(t2, t_impact, t_touch, F_FINAL_N, W_S, F_0_N, WINDOW_S,
+                               t_contact)
+    F_d2 = ForceReference(t2, t_impact, F_FINAL_N, W_S, F_0_N, t_contact)
+    assert _Tick(dut, context)[1] == pytest.approx(F_d2 + K_PF * (F_ref2 - 30.0))
+
+
+def test_loop_damps_relative_to_the_path_speed_before_the_latch():
+    dut, context = _MakeContactLoop(reference_input=True)
+    v_n, v_ref = 0.006, 0.004
+    _Fix(dut, context, math.inf, 0.0, v_n)
+    dut.GetInputPort("v_ref").FixValue(context, [v_ref])
+    context.SetTime(0.5)
+    assert _Tick(dut, context)[1] == pytest.approx(-D_F * (v_n - v_ref))
+    # Latched: F_d holds F_0 and the damping acts on v_n itself (F_0 / D_f is the
+    # creep speed the two balance at).
+    _Fix(dut, context, 0.4, 0.0, v_n)
+    assert _Tick(dut, context)[1] == pytest.approx(F_0_N - D_F * v_n)
+    # Unconnected, v_ref = 0: the damping of the approach as before.
+    plain, pctx = _MakeContactLoop(reference_input=True)
+    _Fix(plain, pctx, math.inf, 0.0, v_n)
+    pctx.SetTime(0.5)
+    assert _Tick(plain, pctx)[1] == pytest.approx(-D_F * v_n)

@@ -71,6 +71,19 @@ def test_misspelled_key_is_an_error_naming_it(kwargs, field):
     ("seed=-1", "seed"),
     ("seed=4294967296", "seed"),
     ("seed=1.5", "seed"),
+    ("transition.distance_filter_time_s=-0.1", "transition.distance_filter_time_s"),
+    ("transition.contact_speed_m_per_s=0", "transition.contact_speed_m_per_s"),
+    ("transition.approach_deceleration_m_per_s2=-1", "transition.approach_deceleration_m_per_s2"),
+    ("transition.creep_distance_m=0.0001", "transition.creep_distance_m"),
+    # The touch force D_f v_c (3000 x 0.03 = 90 N) above the target force.
+    ("transition.contact_speed_m_per_s=0.03", "transition.contact_speed_m_per_s"),
+    # ... or below the contact threshold (0.3 N: never felt).
+    ("transition.contact_speed_m_per_s=0.0001", "transition.contact_speed_m_per_s"),
+    ("gains.force_ramp_start=impact", "gains.force_ramp_start"),
+    # The approach schedule's creep needs the ramp from the contact and the damping.
+    ("gains.force_ramp_start=latch", "gains.force_ramp_start"),
+    ("gains.approach_damping=false", "gains.approach_damping"),
+    ("gains.force_damping_Ns_per_m=0", "gains.force_damping_Ns_per_m"),
 ])
 def test_invalid_value_is_an_error_naming_the_field(override, field):
     with pytest.raises(ScenarioError, match=f"'{field.replace('[', '.').replace(']', '.')}"):
@@ -243,3 +256,17 @@ def test_the_seed_is_one_field_for_the_whole_run():
         LoadScenario(overrides=["ft_sensor.seed=3"])
     assert LoadScenario(overrides=["driver.dynamics=gravity_coriolis"]).driver.dynamics == \
         "gravity_coriolis"
+
+
+def test_the_touch_force_is_the_creep_speed_times_the_damping():
+    from grinding.config import CreepSpeed, TouchForce
+
+    s = LoadScenario()
+    assert TouchForce(s) == pytest.approx(3000.0 * 0.002)  # D_f v_c
+    assert CreepSpeed(s) == pytest.approx(0.002)
+    # A larger F_0 asked for wins, and the creep is then faster.
+    s = LoadScenario(overrides=["task.initial_force_N=9"])
+    assert TouchForce(s) == 9.0 and CreepSpeed(s) == pytest.approx(0.003)
+    # Without the schedule, F_0 as given (the paper's 0).
+    s = LoadScenario(name="PaperAsPrinted")
+    assert TouchForce(s) == 0.0

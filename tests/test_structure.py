@@ -60,8 +60,9 @@ COMMON = {"LastFinite": 1, "DirectKinematics": 1, "TrajectoryGenerator": 1,
           "GeometricWallDistance": 1, "WallForceEstimate": 2, "WristImpedance": 1,
           "SafetyCheck": 1}
 CALLBACKS = {
-    "smooth": {**COMMON, "TransitionLatch": 1, "ForceLoopLaw": 1,
-               "OperationalSpaceCombiner": 1},
+    # The smooth transition's D_wall estimate and approach schedule (ours) add two.
+    "smooth": {**COMMON, "WallDistanceLaw": 1, "TransitionLatch": 1,
+               "ApproachSpeedLimit": 1, "ForceLoopLaw": 1, "OperationalSpaceCombiner": 1},
     "hard-switch": {**COMMON, "ContactLatch": 1, "ForceLoopLaw": 1,
                     "OperationalSpaceCombiner": 1},
     "impedance": {**COMMON, "ContactLatch": 1, "WallClampedSetpointLaw": 1,
@@ -99,10 +100,10 @@ def test_one_python_callback_per_block_and_tick(controller, compensation):
     assert removal_updates == pytest.approx(periods * PERIOD / RemovalUpdatePeriod(s), abs=1)
     assert per_period == {**own, **STATION}
     # The controller diagram's count per period, from its structure.
-    assert sum(own.values()) == 11 + compensation
+    total = (13 if controller == "smooth" else 11) + compensation
+    assert sum(own.values()) == total
     assert counts.GroupCalls("controller") == pytest.approx(
-        sum(before.get(k, 0) for k in before if k.startswith("controller:"))
-        + (11 + compensation) * periods)
+        sum(before.get(k, 0) for k in before if k.startswith("controller:")) + total * periods)
 
 
 def test_the_camera_controller_adds_its_frames_and_distances():
@@ -125,9 +126,10 @@ def test_the_camera_controller_adds_its_frames_and_distances():
 
     # Per control tick: the distances and the stop (its own callback: it depends on the
     # latch, which depends on D_wall); per frame (30 Hz, between ticks), the frame's
-    # update, which reads the latch, whose calculation reads the distance once more.
+    # update, which reads the latch, whose estimate of D_wall answers from its tick's
+    # offset without reading the distance again.
     assert per_period("CameraDistanceEstimator") == pytest.approx(
-        2 + 2 * s.camera.rate_hz * PERIOD, abs=0.03)
+        2 + s.camera.rate_hz * PERIOD, abs=0.03)
     assert per_period("TransitionLatch") == pytest.approx(1 + s.camera.rate_hz * PERIOD,
                                                           abs=0.03)
     assert per_period("SafetyCheck") == 1.0

@@ -358,3 +358,70 @@ def test_generator_initializes_from_context_time():
     simulator.Initialize()
     _assert_sample(dut, context, path, t_start)
     assert np.linalg.norm(_outputs(dut, context)[1]) > 0
+
+
+# --- The speed limit (the approach schedule's) and the approach's depth ----------
+
+
+def test_rate_limit_and_the_capped_clock():
+    from grinding.control.trajectory import HoldClock, RateLimit
+
+    assert RateLimit(0.002, 0.015) == pytest.approx(0.002 / 0.015)
+    assert RateLimit(math.inf, 0.015) == math.inf and RateLimit(0.002, 0.0) == math.inf
+    assert RateLimit(0.0, 0.015) == 0.0 and RateLimit(math.nan, 0.015) == 0.0
+    # The cap acts at once (no ramp), and the clock advances by the capped rate.
+    tau, s, s_dot = HoldClock(1.0, 1.0, 0.01, False, 0.2, 1.0, 0.25)
+    assert s == 0.25 and tau == pytest.approx(1.0 + 0.5 * (1.0 + 0.25) * 0.01)
+    assert s_dot == pytest.approx(-75.0)
+    # Lifted, the rate ramps back to its target as after a hold.
+    tau, s, _ = HoldClock(tau, s, 0.01, False, 0.2, 1.0, math.inf)
+    assert s == pytest.approx(0.25 + 0.01 / 0.2)
+
+
+def test_generator_keeps_the_path_within_the_speed_limit():
+    path = PathTrajectory(np.array([[0.0, 0, 0], [0.1, 0, 0]]), 0.015, 0.1, 1.0)
+    dut = TrajectoryGenerator(path, 500.0, limit_input=True)
+    context = dut.CreateDefaultContext()
+    limit = 0.004
+    dut.GetInputPort("speed_limit").FixValue(context, [limit])
+    simulator = Simulator(dut, context)
+    speeds, positions = [], []
+    for k in range(1, 1500):
+        simulator.AdvanceTo(k * 0.002 + 1e-6)
+        speeds.append(np.linalg.norm(dut.GetOutputPort("r_d_dot").Eval(context)))
+        positions.append(dut.GetOutputPort("r_d").Eval(context)[0])
+    assert max(speeds) <= limit + 1e-12
+    # Capped over most of the move, it advances at the limit: 3 s at 4 mm/s.
+    assert positions[-1] == pytest.approx(limit * 1499 * 0.002, rel=0.05)
+    # r_d_dot is the rate of r_d (the clock is consistent).
+    np.testing.assert_allclose(np.gradient(positions, 0.002)[50:-50],
+                               np.array(speeds)[50:-50], rtol=1e-3, atol=1e-6)
+    # Unconnected, the path as planned.
+    free = TrajectoryGenerator(path, 500.0, limit_input=True)
+    fctx = free.CreateDefaultContext()
+    Simulator(free, fctx).AdvanceTo(2.0)
+    assert np.allclose(free.GetOutputPort("r_d").Eval(fctx), path.eval(2.0 - 0.002)[0])
+
+
+def test_the_approach_reaches_the_wall_at_its_speed():
+    from conftest import quiet_scenario
+    from grinding.control.trajectory import ApproachDepth, BrakingDistance, MakePath
+    from grinding.model.cell_model import WallFacePose, WristToDiscFace
+
+    for speed, deeper in ((0.015, False), (0.1, True)):
+        s = quiet_scenario(f"task.approach_speed_m_per_s={speed}", name="Short")
+        depth = ApproachDepth(s.task)
+        assert depth == pytest.approx(max(s.task.approach_overtravel_m,
+                                          BrakingDistance(speed, 0.1, 1.0) + 0.002))
+        assert (depth > s.task.approach_overtravel_m) == deeper
+        # Along the approach, the disc's distance to the wall face and the path's speed:
+        # at the face the path still moves at the approach speed.
+        path = MakePath(s)
+        X_WP = WallFacePose(s.wall)
+        n_W, L = X_WP.rotation().matrix()[:, 2], WristToDiscFace(s)
+        t = np.linspace(0.0, path.arrival_times[1], 20001)
+        samples = [path.eval(x) for x in t]
+        height = np.array([(r - L * n_W - X_WP.translation()) @ n_W for r, _, _ in samples])
+        at_face = int(np.argmax(height <= 0.0))
+        assert np.linalg.norm(samples[at_face][1]) == pytest.approx(speed, rel=1e-3)
+        assert height[-1] == pytest.approx(-depth, abs=1e-9)

@@ -317,3 +317,49 @@ def test_selector_invalid_arguments(kwargs, name):
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
         TransitionSelector(**args)
+
+
+# --- The approach schedule (ours): ApproachSpeed, ApproachSpeedLimit ---------
+
+V_C, A_B, D_C = 0.002, 0.5, 0.001  # creep speed [m/s], deceleration [m/s^2], creep from [m]
+
+
+def test_approach_speed_decelerates_evenly_to_the_creep_speed():
+    from grinding.control.transition import ApproachSpeed
+
+    # Inside the creep distance (and without a distance), the creep speed.
+    for D in (0.0, 0.0005, D_C, -0.001, math.nan, math.inf * 0):
+        assert ApproachSpeed(D, V_C, A_B, D_C) == V_C
+    # Beyond it, the speed from which the deceleration A_B reaches V_C at D_C:
+    # v^2 - V_C^2 = 2 A_B (D - D_C), i.e. d(v^2/2)/dD = A_B (an even deceleration).
+    D = np.linspace(D_C + 1e-4, 0.05, 200)
+    v = np.array([ApproachSpeed(x, V_C, A_B, D_C) for x in D])
+    np.testing.assert_allclose(np.gradient(v * v / 2, D), A_B, rtol=1e-6)
+    assert ApproachSpeed(D_C + 0.01, V_C, A_B, D_C) == pytest.approx(
+        math.sqrt(V_C ** 2 + 2 * A_B * 0.01))
+    # Followed in time from 100 mm/s, the disc covers the last 10 mm in about
+    # (v0 - V_C) / A_B plus the creep: integrate dD/dt = -min(v0, v(D)).
+    D, t, dt, v0 = 0.02, 0.0, 1e-5, 0.1
+    while D > 0.0:
+        D -= min(v0, ApproachSpeed(D, V_C, A_B, D_C)) * dt
+        t += dt
+    decel = (v0 - V_C) / A_B
+    expected = ((0.02 - D_C - (v0 ** 2 - V_C ** 2) / (2 * A_B)) / v0 + decel + D_C / V_C)
+    assert t == pytest.approx(expected, rel=0.01)
+
+
+def test_approach_speed_limit_lifts_at_the_felt_contact():
+    from grinding.control.transition import ApproachSpeed, ApproachSpeedLimit
+
+    dut = ApproachSpeedLimit(V_C, A_B, D_C)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("D_wall").FixValue(context, [0.004])
+    dut.GetInputPort("t_contact").FixValue(context, [math.inf])
+    assert dut.GetOutputPort("speed_limit").Eval(context)[0] == pytest.approx(
+        ApproachSpeed(0.004, V_C, A_B, D_C))
+    dut.GetInputPort("t_contact").FixValue(context, [1.2])  # felt: the path runs as planned
+    assert dut.GetOutputPort("speed_limit").Eval(context)[0] == math.inf
+    with pytest.raises(ValueError, match="creep_speed"):
+        ApproachSpeedLimit(0.0, A_B, D_C)
+    with pytest.raises(ValueError, match="creep_distance"):
+        ApproachSpeedLimit(V_C, A_B, -1.0)

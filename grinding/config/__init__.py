@@ -20,6 +20,7 @@ from grinding.config.scenario import (
     CameraSpec,
     ContactThreshold,
     ControlConfig,
+    CreepSpeed,
     DriverConfig,
     FilteredSensorNoise,
     ForceTorqueSensorConfig,
@@ -38,6 +39,7 @@ from grinding.config.scenario import (
     ScenarioError,
     TaskConfig,
     ToolConfig,
+    TouchForce,
     TransitionConfig,
     WallConfig,
     WallDeviationConfig,
@@ -46,6 +48,8 @@ from grinding.config.validation import Ipv4Problem, ValidateScenario
 
 __all__ = [
     "ContactThreshold",
+    "CreepSpeed",
+    "TouchForce",
     "FilteredSensorNoise",
     "RawForceNoiseBand",
     "BaselinesConfig",

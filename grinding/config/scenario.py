@@ -408,6 +408,34 @@ class TransitionConfig:
     # Whether the felt contact latches t_impact too (ours); false: only S_f
     # reaching 1 does, as Eq. 13 is printed.
     contact_latch: bool = True
+    # Ours: D_wall fused with the disc's own motion before Eq. 9 sees it
+    # (grinding.control.force_sensing.WallDistanceEstimate): the wall does not
+    # move, so the measured distance's noise is averaged with this time
+    # constant [s] while the kinematics carry the motion (no lag). 0: Eq. 9 on
+    # the measured D_wall, as printed (its noise then latches t_impact early).
+    distance_filter_time_s: float = 0.1
+    # Ours: the approach's speed scheduled by the (filtered) D_wall
+    # (grinding.control.transition.ApproachSpeed): the path decelerates at
+    # approach_deceleration_m_per_s2 [m/s^2] so that it reaches the creep
+    # speed at creep_distance_m [m] from the wall and holds it to the felt
+    # contact; before the contact the force channel's damping acts against
+    # the disc's speed relative to the path's, and from S_f reaching 1 F_d
+    # holds the touch force D_f x contact_speed_m_per_s (TouchForce), which
+    # that damping balances at the creep speed. Needs gains.force_ramp_start
+    # "contact", gains.approach_damping and a force damping. false: the
+    # approach at the path's speed, as printed.
+    approach_schedule: bool = True
+    # The creep speed [m/s]: the disc's speed along the normal when it
+    # touches (the touch force over gains.force_damping_Ns_per_m).
+    contact_speed_m_per_s: float = 0.002
+    approach_deceleration_m_per_s2: float = 0.5
+    # Where the creep begins [m], at least D_final_m: D_final_m (where S_f
+    # reaches 1 and F_d holds the touch force) plus the filtered distance's
+    # uncertainty (4 sigma: 0.4 mm with 1 mm of noise and a 0.1 s filter), plus
+    # R sin(theta) for a wall that may be turned theta from the one the
+    # controller is told (its disc's rim touches that much early: 3.3 mm at 3
+    # deg on the 125 mm disc).
+    creep_distance_m: float = 0.001
 
 
 @dataclass
@@ -441,6 +469,11 @@ class GainsConfig:
     # reference through the same filter, from the first felt contact on;
     # "eq7" compares it with F_d itself, as printed (see ForceCommand).
     force_feedback: str = "matched"
+    # When Eq. 13's ramp starts: "latch" at t_impact, as printed (S_f reaching
+    # 1, or the felt contact with transition.contact_latch), or "contact" (ours)
+    # at the felt contact: F_d holds F_0 (TouchForce) from t_impact until the
+    # disc is felt on the wall, so no force ramps in free space.
+    force_ramp_start: str = "contact"
     # The wrist motors cancel the moment of the measured lateral force about
     # the wrist centre (the paper's "active orientation control" outlook; see
     # grinding.control.wrist_impedance); false (the default): Eq. 14 alone.
@@ -461,6 +494,15 @@ class GainsConfig:
     # positioning joints, every tick) or "initial" (the paper's fixed q_FRI:
     # the wrist angles of the start pose, where the disc faces the wall).
     wrist_setpoint: str = "flat_on_wall"
+    # Ours, with "flat_on_wall": the setpoints lead by the KUKA damping's lag.
+    # The KRC's damping acts on the measured joint speed, so a wrist whose
+    # setpoint moves (the positioning joints carry it) lags it by D_j / k_j
+    # times the setpoint's speed (about 0.35 s here: at a 100 mm/s approach the
+    # disc trails flat by 2 deg, its rim 2 mm nearer the wall than its
+    # centre); the setpoint sent is the one that lag ahead
+    # (grinding.control.wrist_impedance.LeadTimes). false: the setpoint at the
+    # measured pose.
+    wrist_setpoint_lead: bool = True
 
 
 @dataclass
@@ -715,6 +757,29 @@ def FilteredSensorNoise(s: Scenario) -> tuple[float, float]:
         den = n * math.sin(x)
         peak += a * (1.0 if abs(den) < 1e-12 else abs(math.sin(n * x) / den))
     return white, peak
+
+
+def TouchForce(s: Scenario) -> float:
+    """F_0 of Eq. 13 as the controller uses it [N]: what F_d holds before its ramp.
+
+    ``task.initial_force_N``; with ``transition.approach_schedule``, at least
+    the touch force D_f x ``transition.contact_speed_m_per_s``, which the
+    approach's damping balances at the creep speed (:func:`CreepSpeed`).
+    """
+    F_0 = float(s.task.initial_force_N)
+    if s.transition.approach_schedule:
+        F_0 = max(F_0, s.gains.force_damping_Ns_per_m * s.transition.contact_speed_m_per_s)
+    return F_0
+
+
+def CreepSpeed(s: Scenario) -> float:
+    """The approach schedule's creep speed [m/s]: :func:`TouchForce` over D_f.
+
+    ``transition.contact_speed_m_per_s`` unless ``task.initial_force_N`` asks
+    for a larger touch force. Only meaningful with the approach schedule.
+    """
+    D_f = s.gains.force_damping_Ns_per_m
+    return TouchForce(s) / D_f if D_f > 0 else s.transition.contact_speed_m_per_s
 
 
 def ContactThreshold(s: Scenario) -> float:

@@ -14,11 +14,13 @@ import numpy as np
 
 from grinding.config.scenario import (
     DRIVER_DYNAMICS,
+    ContactThreshold,
     FilteredSensorNoise,
     PathWaypoints,
     RasterWaypoints,
     Scenario,
     ScenarioError,
+    TouchForce,
 )
 
 # Characters that str.splitlines() breaks a line at.
@@ -261,7 +263,35 @@ def ValidateScenario(s: Scenario) -> None:
             "gains.filter_samples), or the sensor alone latches t_impact; omit it to derive it",
         )
 
+    _non_negative(tr.distance_filter_time_s, "transition.distance_filter_time_s")
+    if tr.approach_schedule:
+        _positive(tr.contact_speed_m_per_s, "transition.contact_speed_m_per_s")
+        _positive(tr.approach_deceleration_m_per_s2, "transition.approach_deceleration_m_per_s2")
+        _require(math.isfinite(tr.creep_distance_m) and tr.creep_distance_m >= tr.D_final_m,
+                 "transition.creep_distance_m",
+                 f"must be >= transition.D_final_m ({tr.D_final_m} m), got {tr.creep_distance_m}")
+        for ok, field_name, what in (
+                (s.gains.force_ramp_start == "contact", "gains.force_ramp_start",
+                 "'contact' (a ramp from S_f reaching 1 would push the creeping disc)"),
+                (s.gains.approach_damping, "gains.approach_damping",
+                 "true (the damping holds the creep speed)"),
+                (s.gains.force_damping_Ns_per_m > 0, "gains.force_damping_Ns_per_m",
+                 "> 0 (the damping holds the creep speed)")):
+            _require(ok, field_name, f"transition.approach_schedule needs {field_name} {what}")
+        touch, D_f = TouchForce(s), s.gains.force_damping_Ns_per_m
+        _require(touch < k.force_N, "transition.contact_speed_m_per_s",
+                 f"the touch force D_f x {tr.contact_speed_m_per_s} m/s = {touch:g} N must be "
+                 f"below task.force_N ({k.force_N:g} N): at most "
+                 f"{k.force_N / max(D_f, 1e-12):.2g} m/s")
+        felt = 1.25 * ContactThreshold(s)
+        _require(touch >= felt, "transition.contact_speed_m_per_s",
+                 f"the touch force D_f x {tr.contact_speed_m_per_s} m/s = {touch:g} N must be "
+                 f"at least 1.25 x the contact threshold ({felt:.3g} N), or the creeping disc "
+                 f"is never felt on the wall: at least {felt / max(D_f, 1e-12):.2g} m/s")
+
     g = s.gains
+    _require(g.force_ramp_start in ("contact", "latch"), "gains.force_ramp_start",
+             f"must be 'contact' or 'latch', got '{g.force_ramp_start}'")
     for name in ("K_Pr", "K_Dr", "k_i_Nm_per_rad"):
         _positive(getattr(g, name), f"gains.{name}")
     for name in ("K_PF", "d_i", "force_damping_Ns_per_m"):

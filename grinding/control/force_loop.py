@@ -18,12 +18,13 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from grinding.framework.selectors import AddConcatenation, AddMemory, AddSelectors
+from grinding.framework.selectors import AddConcatenation, ExportLawWithMemory
 from grinding.framework.timing import Timed
 
 
 def ForceReference(
-    t: float, t_impact: float, F_final: float, w: float, F_0: float
+    t: float, t_impact: float, F_final: float, w: float, F_0: float,
+    t_ramp: float | None = None,
 ) -> float:
     """F_d(t), the desired normal force after impact (Eq. 13).
 
@@ -34,66 +35,85 @@ def ForceReference(
     so F_d is continuous after the impact (identical to the paper's when
     F_0 = 0). With w = 0 the reference steps to F_final just after t_impact.
 
+    ``t_ramp`` (ours, ``gains.force_ramp_start: contact``): the ramp starts
+    at t_ramp >= t_impact (the felt contact) instead, and F_d holds F_0 over
+    (t_impact, t_ramp] (+inf: until a contact is felt). None: t_impact, the
+    law as printed.
+
     Args:
         t: Time [s].
         t_impact: Impact time [s] (+inf before impact).
         F_final: F_final^d, the final desired force [N].
         w: Duration of the ramp [s], >= 0.
         F_0: Initial value of the ramp [N].
+        t_ramp: When the ramp starts [s] (None: t_impact; earlier values count
+            as t_impact).
 
     Returns:
         F_d [N].
 
     Raises:
-        ValueError: t or t_impact is NaN, or w < 0.
+        ValueError: t, t_impact or t_ramp is NaN, or w < 0.
     """
     t, t_impact = float(t), float(t_impact)
     if math.isnan(t):
         raise ValueError("t must not be NaN")
     if math.isnan(t_impact):
         raise ValueError("t_impact must not be NaN (use +inf before impact)")
+    t_ramp = t_impact if t_ramp is None else max(float(t_ramp), t_impact)
+    if math.isnan(t_ramp):
+        raise ValueError("t_ramp must not be NaN (use +inf before the contact)")
     if not (w >= 0.0):
         raise ValueError(f"w must be >= 0, got {w}")
     if t <= t_impact:
         return 0.0
-    if t <= t_impact + w:
-        return F_0 + (F_final - F_0) / w * (t - t_impact)
+    if t <= t_ramp:
+        return float(F_0)
+    if t <= t_ramp + w:
+        return F_0 + (F_final - F_0) / w * (t - t_ramp)
     return float(F_final)
 
 
 def ReferenceIntegral(
-    t: float, t_impact: float, F_final: float, w: float, F_0: float
+    t: float, t_impact: float, F_final: float, w: float, F_0: float,
+    t_ramp: float | None = None,
 ) -> float:
     """G(t), the integral of F_d (Eq. 13) from -inf to t [N.s], in closed form.
 
     Args:
-        t, t_impact, F_final, w, F_0: as in :func:`ForceReference`.
+        t, t_impact, F_final, w, F_0, t_ramp: as in :func:`ForceReference`.
     """
     t, t_impact = float(t), float(t_impact)
     if not t > t_impact:  # also before impact (t_impact = +inf)
         return 0.0
-    tau = t - t_impact
+    t_ramp = t_impact if t_ramp is None else max(float(t_ramp), t_impact)
+    if t <= t_ramp:
+        return F_0 * (t - t_impact)
+    held = F_0 * (t_ramp - t_impact)
+    tau = t - t_ramp
     if tau <= w:
-        return F_0 * tau + (F_final - F_0) / w * tau * tau / 2.0
-    return w * (F_0 + F_final) / 2.0 + F_final * (tau - w)
+        return held + F_0 * tau + (F_final - F_0) / w * tau * tau / 2.0
+    return held + w * (F_0 + F_final) / 2.0 + F_final * (tau - w)
 
 
 def FilteredReference(
     t: float, t_impact: float, t_contact: float, F_final: float, w: float, F_0: float,
-    window_s: float,
+    window_s: float, t_ramp: float | None = None,
 ) -> float:
     """The reference F_d seen through the force's moving average, from contact on.
 
     H[F_d](t) = (G(t) - G(a)) / T with a = max(t - T, t_contact) and T the
     filter's window (n samples at the sensor's rate): the mean of F_d over
-    the last T seconds, where the reference before the first felt contact
-    counts as zero (nothing can be pressed before the disc touches). It is 0
-    before t_contact. See :func:`ForceCommand` for why Eq. 7 compares the
-    filtered force with this rather than with F_d.
+    the last T seconds, where the reference before the contact counts as
+    zero (nothing can be pressed before the disc touches). It is 0 before
+    t_contact. See :func:`ForceCommand` for why Eq. 7 compares the filtered
+    force with this rather than with F_d.
 
     Args:
-        t, t_impact, F_final, w, F_0: as in :func:`ForceReference`.
-        t_contact: first felt contact [s] (+inf before).
+        t, t_impact, F_final, w, F_0, t_ramp: as in :func:`ForceReference`.
+        t_contact: when the disc began to press [s] (+inf before): the felt
+            contact, or with a held F_0 the touch it dates back to
+            (:func:`TouchTime`).
         window_s: T [s], > 0.
     """
     if not window_s > 0.0:
@@ -103,7 +123,34 @@ def FilteredReference(
         return 0.0
     a = max(t - window_s, t_contact)
     G = ReferenceIntegral
-    return (G(t, t_impact, F_final, w, F_0) - G(a, t_impact, F_final, w, F_0)) / window_s
+    return (G(t, t_impact, F_final, w, F_0, t_ramp)
+            - G(a, t_impact, F_final, w, F_0, t_ramp)) / window_s
+
+
+def TouchTime(t: float, F_filtered: float, F_held: float, window_s: float,
+              earliest: float) -> float:
+    """When a disc pressing F_held began to press, from the filtered force at t [s].
+
+    The moving average of a force that stepped to F_held at t_0 reads
+    F_held (t - t_0) / T within its window T, so t_0 = t - T F_filtered /
+    F_held. When F_d holds F_0 before its ramp (``gains.force_ramp_start:
+    contact``), the felt contact comes that long after the touch: the
+    matched reference (:func:`FilteredReference`) counts F_d from t_0, so at
+    the felt contact it equals the filtered force and the feedback starts
+    without a jump. Clamped to [max(t - T, ``earliest``), t]; t itself if
+    F_held <= 0.
+
+    Args:
+        t: The tick where the contact is first felt [s].
+        F_filtered: The filtered normal force then [N].
+        F_held: The force the disc pressed with [N] (F_0).
+        window_s: T [s], > 0.
+        earliest: The earliest it can be [s] (t_impact: F_0 held from then).
+    """
+    if not (F_held > 0.0 and math.isfinite(F_filtered)):
+        return float(t)
+    t_0 = t - window_s * max(F_filtered, 0.0) / F_held
+    return min(float(t), max(t_0, t - window_s, float(earliest)))
 
 
 def ForceCommand(
@@ -262,16 +309,21 @@ class MovingAverageFilter(Diagram):
         builder.BuildInto(self)
 
 
-# ForceLoopLaw's output vector: the two outputs, then what it remembers (the same two).
-_LOOP_OUTPUTS = (("F_d", 1), ("F_cmd", 1))
+# ForceLoopLaw's output vector: the two outputs, then what it remembers: the
+# same two (held when an input is not finite), whether the touch is dated and
+# when it was (TouchTime; the matched reference counts F_d from then).
+_LOOP_OUTPUTS = (("F_d", 1), ("F_cmd", 1), ("memory", 4))
+RAMP_STARTS = ("contact", "latch")
 
 
 class ForceLoopLaw(LeafSystem):
-    """ForceLoop's law: [F_d, F_cmd] at the tick, from the tick's inputs.
+    """ForceLoop's law: [F_d, F_cmd] and its memory at the tick, from the tick's inputs.
 
-    One Python callback per tick. ``last`` is its own output at the previous
-    tick (a memory in :class:`ForceLoop`), held when an input is not finite.
-    ``F_final`` (declared with ``target_input``): see :class:`ForceLoop`.
+    One Python callback per tick. ``last`` is its own memory part at the
+    previous tick (a C++ memory in :class:`ForceLoop`): the previous outputs,
+    held when an input is not finite, and the dated touch. ``F_final``
+    (declared with ``target_input``) and ``v_ref`` (``reference_input``): see
+    :class:`ForceLoop`.
 
     .. pydrake_system::
 
@@ -283,37 +335,42 @@ class ForceLoopLaw(LeafSystem):
         - v_normal
         - last
         - F_final (optional)
+        - v_ref (optional)
         output_ports:
         - y
     """
 
     def __init__(self, F_final: float, w: float, F_0: float, K_PF: float, D_f: float,
                  rate_hz: float, window_s: float, feedback: str, approach_damping: bool,
-                 target_input: bool = False):
+                 target_input: bool = False, ramp_start: str = "latch",
+                 reference_input: bool = False):
         super().__init__()
         self._F_final, self._w, self._F_0 = float(F_final), float(w), float(F_0)
         self._K_PF, self._D_f = float(K_PF), float(D_f)
         self._window, self._matched = float(window_s), feedback == "matched"
         self._approach_damping = bool(approach_damping)
+        self._from_contact = ramp_start == "contact"
         self._rate = float(rate_hz)
         self._t_impact = self.DeclareVectorInputPort("t_impact", 1)
         self._t_contact = self.DeclareVectorInputPort("t_contact", 1)
         self._F_filtered = self.DeclareVectorInputPort("F_filtered", 1)
         self._v_normal = self.DeclareVectorInputPort("v_normal", 1)
-        self._last = self.DeclareVectorInputPort("last", 2)
+        self._last = self.DeclareVectorInputPort("last", 4)
         self._target = self.DeclareVectorInputPort("F_final", 1) if target_input else None
+        self._v_ref = self.DeclareVectorInputPort("v_ref", 1) if reference_input else None
         self.DeclareVectorOutputPort(
-            "y", 2, Timed(self, self._calc),
+            "y", sum(size for _, size in _LOOP_OUTPUTS), Timed(self, self._calc),
             prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()})
 
     def _calc(self, context, out) -> None:
+        last = self._last.Eval(context)
         t = TickTime(context.get_time(), self._rate)
         t_impact = float(self._t_impact.Eval(context)[0])
         t_contact = float(self._t_contact.Eval(context)[0])
         F_res = float(self._F_filtered.Eval(context)[0])
         v_n = float(self._v_normal.Eval(context)[0])
         if not (math.isfinite(F_res) and math.isfinite(v_n)):
-            out.SetFromVector(self._last.Eval(context))  # hold the previous outputs
+            out.SetFromVector(np.concatenate([last[:2], last]))  # hold the previous outputs
             return
         if math.isnan(t_impact):
             t_impact = math.inf  # No impact known.
@@ -322,19 +379,30 @@ class ForceLoopLaw(LeafSystem):
         F_final = self._F_final
         if self._target is not None and self._target.HasValue(context):
             F_final = ForceTarget(self._target.Eval(context)[0], F_final)
-        F_d = ForceReference(t, t_impact, F_final, self._w, self._F_0)
+        t_ramp = max(t_impact, t_contact) if self._from_contact else None
+        F_d = ForceReference(t, t_impact, F_final, self._w, self._F_0, t_ramp)
         touched = t > t_contact
+        dated, t_touch = 0.0, 0.0
+        if touched:  # the touch the matched reference counts from, dated once
+            dated, t_touch = 1.0, float(last[3])
+            if last[2] < 0.5:
+                t_touch = (TouchTime(t, F_res, self._F_0, self._window, t_impact)
+                           if self._from_contact else t_contact)
         D_f = self._D_f if (touched or self._approach_damping) else 0.0
+        v_ref = 0.0
+        if (self._v_ref is not None and not touched and not t > t_impact
+                and self._v_ref.HasValue(context)):
+            v_ref = float(self._v_ref.Eval(context)[0])
+            v_ref = v_ref if math.isfinite(v_ref) else 0.0
         if not self._matched:
-            F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n)
+            F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n - v_ref)
         elif touched:
-            F_ref = FilteredReference(t, t_impact, t_contact, F_final, self._w,
-                                      self._F_0, self._window)
+            F_ref = FilteredReference(t, t_impact, t_touch, F_final, self._w, self._F_0,
+                                      self._window, t_ramp)
             F_cmd = ForceCommand(F_d, F_res, self._K_PF, D_f, v_n, F_ref)
         else:  # No feedback before the disc touches.
-            F_cmd = ForceCommand(F_d, 0.0, self._K_PF, D_f, v_n, 0.0)
-        out.SetAtIndex(0, F_d)
-        out.SetAtIndex(1, F_cmd)
+            F_cmd = ForceCommand(F_d, 0.0, self._K_PF, D_f, v_n - v_ref, 0.0)
+        out.SetFromVector([F_d, F_cmd, F_d, F_cmd, dated, t_touch])
 
 
 def ForceTarget(value: float, F_final: float) -> float:
@@ -377,6 +445,18 @@ class ForceLoop(Diagram):
     on, as a hard switch would apply it. If F_filtered or v_normal is not
     finite the tick holds the previous outputs (0 before the first tick).
 
+    ``ramp_start`` (Eq. 13): "latch" (as printed) ramps F_d from t_impact;
+    "contact" (ours) holds F_0 from t_impact and ramps from the felt contact
+    t_contact (:func:`ForceReference`'s t_ramp), and the matched reference
+    then counts F_d from the touch the filtered force dates back to
+    (:func:`TouchTime`), so the feedback starts without a jump.
+
+    Optional ``v_ref`` input (1 [m/s], + toward the wall; declared with
+    ``reference_input=True``, the approach schedule's, ours): before
+    t_impact and the felt contact, the damping acts on v_n - v_ref, the disc's
+    speed relative to the path's (the position loop's, so the two agree in
+    the transition's blend), not on v_n. Unconnected: v_ref = 0.
+
     Optional ``F_final`` input (1, [N]; declared with ``target_input=True``,
     an addition of ours for live tuning, e.g. a slider): when connected, its
     value (>= 0; a non-finite value: the constructor's) replaces
@@ -387,9 +467,10 @@ class ForceLoop(Diagram):
     measured force lags it). Unconnected (the default), F_final is the
     constructor's: the law above.
 
-    One Python callback per tick (:class:`ForceLoopLaw`); what it holds is
-    its previous output, in a C++ memory (``AddMemory``), and MatrixGains
-    hand out F_d and F_cmd.
+    One Python callback per tick (:class:`ForceLoopLaw`); what it holds (its
+    previous outputs and the dated touch) is part of its output, fed back by
+    a C++ memory (``ExportLawWithMemory``), and a Selector hands out F_d and
+    F_cmd.
 
     .. pydrake_system::
 
@@ -400,6 +481,7 @@ class ForceLoop(Diagram):
         - F_filtered
         - v_normal
         - F_final (optional)
+        - v_ref (optional)
         output_ports:
         - F_d
         - F_cmd
@@ -419,6 +501,8 @@ class ForceLoop(Diagram):
         feedback: str = "matched",
         approach_damping: bool = True,
         target_input: bool = False,
+        ramp_start: str = "latch",
+        reference_input: bool = False,
     ):
         """
         Args:
@@ -434,6 +518,9 @@ class ForceLoop(Diagram):
                 (see the class doc); false: from t_contact on.
             target_input: Declare the ``F_final`` input port (see the class
                 doc; unconnected: ``F_final``).
+            ramp_start: "latch" or "contact" (see the class doc).
+            reference_input: Declare the ``v_ref`` input port (see the class
+                doc; unconnected: 0).
         """
         super().__init__()
         for name, value in (("F_final", F_final), ("F_0", F_0)):
@@ -447,15 +534,11 @@ class ForceLoop(Diagram):
                 raise ValueError(f"{name} must be > 0, got {value}")
         if feedback not in self.FEEDBACKS:
             raise ValueError(f"feedback must be one of {self.FEEDBACKS}, got '{feedback}'")
+        if ramp_start not in RAMP_STARTS:
+            raise ValueError(f"ramp_start must be one of {RAMP_STARTS}, got '{ramp_start}'")
         builder = DiagramBuilder()
         law = builder.AddNamedSystem("law", ForceLoopLaw(
             F_final, w, F_0, K_PF, D_f, rate_hz, window_s, feedback, approach_damping,
-            target_input))
-        y = law.GetOutputPort("y")
-        builder.Connect(AddMemory(builder, y, 1.0 / rate_hz, "last"), law.GetInputPort("last"))
-        for name in ("t_impact", "t_contact", "F_filtered", "v_normal") + (
-                ("F_final",) if target_input else ()):
-            builder.ExportInput(law.GetInputPort(name), name)
-        for name, port in AddSelectors(builder, y, _LOOP_OUTPUTS).items():
-            builder.ExportOutput(port, name)
+            target_input, ramp_start, reference_input))
+        ExportLawWithMemory(builder, law, _LOOP_OUTPUTS, 1.0 / rate_hz)
         builder.BuildInto(self)

@@ -1,14 +1,16 @@
 """From the F/T sensor and the arm's pose to the wall's normal force and D_wall."""
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
 from grinding.config import Scenario
-from grinding.control.force_loop import MovingAverageFilter
-from grinding.framework.selectors import AddMemory
+from grinding.control.force_loop import MovingAverageFilter, TickTime
+from grinding.framework.selectors import AddMemory, ExportLawWithMemory
 from grinding.framework.timing import Timed
-from grinding.model.cell_model import DiscWallDistance, ToolMass, WallFacePose
+from grinding.model.cell_model import AverageOffset, DiscWallDistance, ToolMass, WallFacePose
 
 G_W = np.array([0.0, 0.0, -9.81])
 
@@ -213,3 +215,126 @@ class GeometricWallDistance(LeafSystem):
         out.SetAtIndex(0, DiscWallDistance(
             self._p.Eval(context), self._axis.Eval(context), self._R, self._p_WP, self._n_W)
             + self._std * float(self._noise.Eval(context)[0]))
+
+
+def WallOffsetStep(offset_last: float, samples: int, D_measured: float, D_kinematic: float,
+                   samples_averaged: int) -> tuple[float, int]:
+    """One tick of the wall-distance estimate (ours): (the wall's offset, good samples).
+
+    The wall does not move: the measured distance is the distance the arm's
+    kinematics give to the wall the controller is told (D_kinematic: the disc
+    face's nearest rim point, :func:`grinding.model.cell_model.DiscWallDistance`,
+    exact for the arm's own motion, tilt included) plus an offset, where the
+    real wall lies off the told one, plus noise. The offset D_measured -
+    D_kinematic is averaged (:func:`grinding.model.cell_model.AverageOffset`,
+    the camera's wall offset's average: the mean of the first
+    ``samples_averaged`` ticks, then exponential over about as many), and the
+    estimate is D_kinematic + offset: the measurement's mean without its
+    noise (over sqrt(2 n): 0.1 mm for 1 mm over n = 50 ticks, 0.1 s at 500 Hz)
+    and with no lag on the arm's motion. A non-finite measurement (a lost
+    marker) keeps the offset; before the first finite one there is none (NaN).
+
+    Args:
+        offset_last: The previous offset [m] (ignored while samples is 0).
+        samples: How many good measurements it holds (0: none yet).
+        D_measured: The tick's measured D_wall [m] (NaN or inf: none).
+        D_kinematic: The tick's distance from the kinematics [m].
+        samples_averaged: n, >= 1.
+    """
+    innovation = float(D_measured) - float(D_kinematic)
+    if not math.isfinite(innovation):
+        return (float(offset_last) if samples > 0 else math.nan), samples
+    previous = float(offset_last) if samples > 0 else 0.0  # the first sample sets it
+    return AverageOffset(previous, innovation, samples, samples_averaged), samples + 1
+
+
+# WallDistanceLaw's output vector: the estimate, then what it remembers: the
+# wall's offset, how many samples it holds and the tick it was taken at.
+_ESTIMATE_OUTPUTS = (("D_wall", 1), ("memory", 3))
+
+
+class WallDistanceLaw(LeafSystem):
+    """WallDistanceEstimate's law: the tick's estimate from the tick's inputs.
+
+    One Python callback per tick; ``last`` is its memory ([offset, samples,
+    tick time]) of the previous tick. Read again at a tick it has already
+    taken (the logger reads after the tick's updates), it answers from that
+    tick's offset rather than taking a second step.
+
+    .. pydrake_system::
+
+        name: WallDistanceLaw
+        input_ports:
+        - D_measured
+        - p_disc_W
+        - tool_axis_W
+        - last
+        output_ports:
+        - y
+    """
+
+    def __init__(self, scenario: Scenario, time_constant_s: float, rate_hz: float):
+        super().__init__()
+        X_WP = WallFacePose(scenario.wall)
+        self._p_WP = X_WP.translation().copy()
+        self._n_W = X_WP.rotation().matrix()[:, 2].copy()
+        self._R = scenario.tool.disc_diameter_m / 2
+        self._rate = float(rate_hz)
+        self._n = max(1, round(float(time_constant_s) * self._rate))
+        self._D = self.DeclareVectorInputPort("D_measured", 1)
+        self._p = self.DeclareVectorInputPort("p_disc_W", 3)
+        self._axis = self.DeclareVectorInputPort("tool_axis_W", 3)
+        self._last = self.DeclareVectorInputPort("last", 3)
+        self.DeclareVectorOutputPort(
+            "y", 4, Timed(self, self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()})
+
+    def _calc(self, context, out) -> None:
+        offset, samples, tick_last = self._last.Eval(context).tolist()
+        kinematic = DiscWallDistance(self._p.Eval(context), self._axis.Eval(context), self._R,
+                                     self._p_WP, self._n_W)
+        tick = TickTime(context.get_time(), self._rate)
+        if not (samples > 0 and tick == tick_last):  # a new tick: take its step
+            offset, samples = WallOffsetStep(offset, int(samples),
+                                             float(self._D.Eval(context)[0]), kinematic, self._n)
+        out.SetFromVector([kinematic + offset, offset, samples, tick])
+
+
+class WallDistanceEstimate(Diagram):
+    """D_wall for the transition (ours): the measured distance fused with the arm's kinematics.
+
+    Eq. 9 as printed takes D_wall as measured, and its noise (the camera's
+    1 mm precision) makes S_f reach 1, and latch t_impact, before the disc
+    touches. This estimate (:func:`WallOffsetStep`, at ``rate_hz``) averages
+    the wall's offset from the told wall over ``time_constant_s`` (that many
+    ticks) while the kinematics carry the arm's motion, so it has the measurement's mean
+    without its noise and without lag (``transition.distance_filter_time_s``;
+    0: the controller uses the measurement, as printed, and builds none). Its
+    output at a tick includes that tick's measurement (no period added).
+
+    .. pydrake_system::
+
+        name: WallDistanceEstimate
+        input_ports:
+        - D_measured
+        - p_disc_W
+        - tool_axis_W
+        output_ports:
+        - D_wall
+    """
+
+    def __init__(self, scenario: Scenario, time_constant_s: float, rate_hz: float):
+        """
+        Args:
+            scenario: The wall the controller is told and the disc's size.
+            time_constant_s: tau [s], > 0.
+            rate_hz: The control rate [Hz], > 0.
+        """
+        super().__init__()
+        for name, value in (("time_constant_s", time_constant_s), ("rate_hz", rate_hz)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be > 0, got {value}")
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("law", WallDistanceLaw(scenario, time_constant_s, rate_hz))
+        ExportLawWithMemory(builder, law, _ESTIMATE_OUTPUTS, 1.0 / rate_hz)
+        builder.BuildInto(self)

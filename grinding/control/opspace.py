@@ -123,7 +123,8 @@ def SaturateTorque(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
 # last, "dynamics", is DYNAMICS_LAYOUT (what Eq. 1-6 need of the arm's model).
 DYNAMICS_LAYOUT = (("J", 9), ("H", 9), ("c", 3), ("Jdot_v", 3), ("g", 7))
 KINEMATICS_LAYOUT = (("p_wrist_W", 3), ("v_wrist_W", 3), ("p_disc_W", 3), ("v_disc_W", 3),
-                     ("tool_axis_W", 3), ("R_WS", 9), ("R_WB", 9), ("J_w_wrist", 9),
+                     ("tool_axis_W", 3), ("R_WS", 9), ("R_WB", 9), ("w_WB_W", 3),
+                     ("J_w_wrist", 9),
                      ("dynamics", sum(size for _, size in DYNAMICS_LAYOUT)))
 KINEMATICS_SIZE = sum(size for _, size in KINEMATICS_LAYOUT)
 _DYNAMICS_START = KINEMATICS_SIZE - KINEMATICS_LAYOUT[-1][1]
@@ -138,12 +139,14 @@ class ArmKinematicsCalculator:
     velocity (P_res, V_res of Eq. 8), the disc face centre T's position and
     velocity, the tool axis Tz, the orientations R_WS (F/T sensor) and R_WB
     (the wrist's base frame B, for its inverse kinematics), both row-major,
-    J_w_wrist (the tool's angular-velocity Jacobian over joints 5-7,
-    row-major), and ``dynamics`` (DYNAMICS_LAYOUT): the wrist centre's 3x3
-    translational Jacobian J over the positioning joints, their 3x3 inertia
-    H, the Coriolis torques c the KUKA controller leaves to us
-    (``ArmModel.coriolis_left``), the bias acceleration Jdot qdot of E, and
-    Eq. 5's g on all 7 joints (``ArmModel.UncompensatedGravity``).
+    w_WB_W (B's angular velocity: the positioning joints' part of the
+    flange's angular velocity, joints 1-4 carrying B), J_w_wrist (the
+    tool's angular-velocity Jacobian over joints 5-7, row-major), and
+    ``dynamics`` (DYNAMICS_LAYOUT): the wrist centre's 3x3 translational
+    Jacobian J over the positioning joints, their 3x3 inertia H, the Coriolis
+    torques c the KUKA controller leaves to us (``ArmModel.coriolis_left``),
+    the bias acceleration Jdot qdot of E, and Eq. 5's g on all 7 joints
+    (``ArmModel.UncompensatedGravity``).
 
     The flange link L7 carries E, the sensor S and the tool T at fixed
     offsets, so one pose (X_WL7), one 6x7 spatial Jacobian (of the point E)
@@ -173,6 +176,8 @@ class ArmKinematicsCalculator:
         # J_v over the positioning joints of the 6x7 J6, H of the 7x7 M.
         self._R_of_4x4 = np.array([4 * i + j for i in range(3) for j in range(3)])
         self._J_w_wrist = np.array([7 * i + j for i in range(3) for j in WRIST_JOINTS])
+        self._J_w_arm = np.array([7 * i + j for i in range(3) for j in range(WRIST_JOINTS[0])])
+        self._v_arm = slice(0, WRIST_JOINTS[0])
         self._J_v_positioning = np.array([7 * (3 + i) + j for i in range(3) for j in self._idx])
         self._H_positioning = np.array([7 * i + j for i in self._idx for j in self._idx])
         self._coriolis = model.coriolis_left
@@ -212,7 +217,8 @@ class ArmKinematicsCalculator:
         return np.concatenate((
             p_E, v_E, p_T, v_E + Cross(V_E[:3], p_T - p_E), X_WT[:3, 2],
             (X_WL7[:3, :3] @ self._R_L7S).ravel(), R_WB.take(self._R_of_4x4),
-            J6.take(self._J_w_wrist), J6.take(self._J_v_positioning),
+            J6.take(self._J_w_arm).reshape(3, -1) @ v[self._v_arm], J6.take(self._J_w_wrist),
+            J6.take(self._J_v_positioning),
             plant.CalcMassMatrix(pc).take(self._H_positioning), c, Jdot_v.ravel(), g))
 
 
@@ -271,8 +277,8 @@ class ArmKinematics(Diagram):
     Outputs (world frame), computed once per tick by :class:`DirectKinematics`
     (one Python callback; :class:`ArmKinematicsCalculator` says what each is)
     and handed out by a Selector (grinding.framework.selectors): p_wrist_W,
-    v_wrist_W, p_disc_W, v_disc_W, tool_axis_W, R_WS, R_WB, J_w_wrist and
-    ``dynamics`` (J, H, c, Jdot_v, g: DYNAMICS_LAYOUT, for Eq. 1-6).
+    v_wrist_W, p_disc_W, v_disc_W, tool_axis_W, R_WS, R_WB, w_WB_W, J_w_wrist
+    and ``dynamics`` (J, H, c, Jdot_v, g: DYNAMICS_LAYOUT, for Eq. 1-6).
 
     .. pydrake_system::
 
@@ -288,6 +294,7 @@ class ArmKinematics(Diagram):
         - tool_axis_W
         - R_WS
         - R_WB
+        - w_WB_W
         - J_w_wrist
         - dynamics
     """

@@ -350,12 +350,21 @@ class TrajectoryGenerator(LeafSystem):
     default), the rate's target is 1: the planned path, as above. A hold
     still ramps s to 0.
 
+    Optional ``speed_limit`` input (1 [m/s]; declared with
+    ``limit_input=True``, the approach schedule's, ours,
+    grinding.control.transition.ApproachSpeedLimit): the path's speed never
+    exceeds it: at each tick the clock's rate is at most the limit over the
+    planned speed |r'(tau)| there (no ramp: the limit is smooth in time
+    itself); +inf or unconnected: no limit. When the limit lifts, s ramps back
+    to its target as after a hold.
+
     .. pydrake_system::
 
         name: TrajectoryGenerator
         input_ports:
         - hold (optional)
         - speed_scale (optional)
+        - speed_limit (optional)
         output_ports:
         - r_d
         - r_d_dot
@@ -369,7 +378,8 @@ class TrajectoryGenerator(LeafSystem):
     """
 
     def __init__(self, path: PathTrajectory, rate_hz: float, hold_input: bool = False,
-                 hold_ramp_s: float = 0.2, speed_input: bool = False):
+                 hold_ramp_s: float = 0.2, speed_input: bool = False,
+                 limit_input: bool = False):
         """
         Args:
             path: The trajectory to sample.
@@ -379,6 +389,8 @@ class TrajectoryGenerator(LeafSystem):
                 when the ``hold`` input is connected [s], > 0.
             speed_input: Declare the ``speed_scale`` input port (the clock's
                 rate follows it; unconnected: 1).
+            limit_input: Declare the ``speed_limit`` input port (the path's
+                speed at most that; unconnected: no limit).
 
         Raises:
             ValueError: rate_hz or hold_ramp_s is not positive.
@@ -389,8 +401,9 @@ class TrajectoryGenerator(LeafSystem):
         self._hold_ramp = _check_positive("hold_ramp_s", hold_ramp_s)
         self._hold = self.DeclareVectorInputPort("hold", 1) if hold_input else None
         self._speed = self.DeclareVectorInputPort("speed_scale", 1) if speed_input else None
+        self._limit = self.DeclareVectorInputPort("speed_limit", 1) if limit_input else None
         self._clock = (self.DeclareDiscreteState([0.0, 1.0, 0.0])
-                       if hold_input or speed_input else None)
+                       if hold_input or speed_input or limit_input else None)
         r0, v0, a0 = path.eval(0.0)
         self._groups = [
             self.DeclareDiscreteState(r0),
@@ -422,14 +435,22 @@ class TrajectoryGenerator(LeafSystem):
         t = context.get_time()
         hold = self._hold is not None and self._hold.HasValue(context)
         speed = self._speed is not None and self._speed.HasValue(context)
-        if not (hold or speed):
+        limit = self._limit is not None and self._limit.HasValue(context)
+        if not (hold or speed or limit):
             self._sample(t, 1.0, 0.0, discrete_state)
             return
         tau, s, t_last = context.get_discrete_state(self._clock).get_value().tolist()
         target = SpeedTarget(self._speed.Eval(context)[0]) if speed else 1.0
+        s_max = math.inf
+        if limit:
+            # The planned speed where the clock will be (its larger at both ends of
+            # the step, so the sample taken there keeps the limit).
+            planned = max(float(np.linalg.norm(self._path.eval(tau)[1])),
+                          float(np.linalg.norm(self._path.eval(tau + s * (t - t_last))[1])))
+            s_max = RateLimit(float(self._limit.Eval(context)[0]), planned)
         tau, s, s_dot = HoldClock(tau, s, t - t_last,
                                   hold and self._hold.Eval(context)[0] > 0.5, self._hold_ramp,
-                                  target)
+                                  target, s_max)
         discrete_state.set_value(self._clock, np.array([tau, s, t]))
         self._sample(tau, s, s_dot, discrete_state)
 
@@ -444,8 +465,22 @@ class TrajectoryGenerator(LeafSystem):
         discrete_state.set_value(segment, np.array([float(self._path.segment_at(tau))]))
 
 
+def RateLimit(speed_limit: float, planned_speed: float) -> float:
+    """The largest clock rate that keeps the path's speed within ``speed_limit``.
+
+    The path at clock rate s moves at s |r'(tau)|, so s <= limit / |r'|;
+    +inf where the path is at rest or the limit is +inf, 0 for a limit <= 0
+    or NaN (stop: an unknown limit is the strictest).
+    """
+    if not speed_limit > 0.0:  # also NaN
+        return 0.0
+    if math.isinf(speed_limit) or not planned_speed > 0.0:
+        return math.inf
+    return speed_limit / planned_speed
+
+
 def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float,
-              target: float = 1.0) -> tuple[float, float, float]:
+              target: float = 1.0, s_max: float = math.inf) -> tuple[float, float, float]:
     """One step of a pausable path clock: tau advances at rate s, s ramps to 0 or ``target``.
 
     Args:
@@ -456,6 +491,8 @@ def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float,
         ramp_s: Time for s to change by 1 [s] (from 1 to 0).
         target: The running rate, >= 0 (1: the planned path; the
             ``speed_scale`` input sets it).
+        s_max: The rate's cap at this step, >= 0 (:func:`RateLimit`; applied
+            after the ramp, at once).
 
     Returns:
         (tau, s, ds/dt) at this step; tau advances by the trapezoid of s.
@@ -468,6 +505,7 @@ def HoldClock(tau: float, s: float, dt: float, hold: bool, ramp_s: float,
         s_new = min(goal, s + step)
     else:
         s_new = s
+    s_new = min(s_new, s_max)
     s_dot = (s_new - s) / dt if dt > 0 else 0.0
     return tau + 0.5 * (s + s_new) * dt, s_new, s_dot
 
@@ -478,11 +516,40 @@ def SpeedTarget(speed_scale: float) -> float:
     return max(0.0, speed_scale) if math.isfinite(speed_scale) else 1.0
 
 
+def BrakingDistance(speed: float, a_max: float, j_max: float) -> float:
+    """How far the path's smooth trapezoid travels while stopping from ``speed`` [m]."""
+    profile = SmoothTrapezoid(10.0 * speed + 1.0, speed, a_max, j_max)
+    return profile.peak_velocity * profile.accel_time / 2.0
+
+
+# How far beyond the wall face the approach still moves at its speed [m]
+# (ApproachDepth): more than the contact's compression at any force the cell
+# takes (0.3 mm at 80 N on the default wall), and than the wall face's
+# deviation a wall survey leaves.
+APPROACH_MARGIN_M = 0.002
+
+
+def ApproachDepth(task) -> float:
+    """How far behind the wall face the approach, and the path, end [m].
+
+    ``task.approach_overtravel_m``, or deeper where the approach's smooth
+    trapezoid would already brake before the disc reaches the wall: the
+    braking distance from ``task.approach_speed_m_per_s`` (at ``a_max``,
+    ``j_max``) plus APPROACH_MARGIN_M, so the path reaches the wall at its
+    approach speed (the transition, or a controller's own contact logic,
+    decides where the arm stops; at the paper's 15 mm/s the braking takes
+    1.9 mm and the 5 mm overtravel stands).
+    """
+    return max(float(task.approach_overtravel_m),
+               BrakingDistance(task.approach_speed_m_per_s, task.a_max_m_per_s2,
+                               task.j_max_m_per_s3) + APPROACH_MARGIN_M)
+
+
 def MakePath(scenario: Scenario, model: ArmModel | None = None) -> PathTrajectory:
     """The wrist centre's path: the approach, then the grinding waypoints.
 
     The disc's targets are the scenario's waypoints on the wall, each
-    ``approach_overtravel_m`` behind the face (the force loop, not the path,
+    :func:`ApproachDepth` behind the face (the force loop, not the path,
     sets the depth); the wrist centre lies ``WristToDiscFace`` in front of
     the disc, along the wall normal (the disc faces the wall).
 
@@ -500,7 +567,8 @@ def MakePath(scenario: Scenario, model: ArmModel | None = None) -> PathTrajector
     plant.SetPositions(context, model.q0)
     p0 = plant.CalcRelativeTransform(context, plant.world_frame(),
                                      model.handles.wrist_frame).translation()
-    targets = [X_WP.multiply([x, y, -task.approach_overtravel_m]) + L * n_W
+    depth = ApproachDepth(task)
+    targets = [X_WP.multiply([x, y, -depth]) + L * n_W
                for x, y in PathWaypoints(task)]
     D0 = float((X_WP.inverse().multiply(p0 - L * n_W))[2])
     if D0 <= scenario.transition.D_final_m:

@@ -267,3 +267,78 @@ class TransitionSelector(Diagram):
             contact_latch))
         ExportLawWithMemory(builder, law, _OUTPUTS, 1.0 / rate_hz)
         builder.BuildInto(self)
+
+
+def ApproachSpeed(D_wall: float, creep_speed: float, deceleration: float,
+                  creep_distance: float) -> float:
+    """The approach schedule's speed limit at a distance D_wall from the wall [m/s] (ours).
+
+    v(D) = sqrt(v_c^2 + 2 a (D - D_c)) beyond the creep distance D_c, v_c
+    within it: the fastest approach that can decelerate at ``deceleration``
+    a to the creep speed v_c by D_c, and then creeps. A non-finite D_wall (no
+    distance known) gives v_c.
+
+    Args:
+        D_wall: The (filtered) distance to the wall [m].
+        creep_speed: v_c [m/s], > 0 (grinding.config.CreepSpeed).
+        deceleration: a [m/s^2], > 0.
+        creep_distance: D_c [m], >= 0.
+
+    Returns:
+        The largest speed toward the wall the path may have there [m/s].
+    """
+    D_wall = float(D_wall)
+    if not math.isfinite(D_wall) or D_wall <= creep_distance:
+        return float(creep_speed)
+    return math.sqrt(creep_speed * creep_speed + 2.0 * deceleration * (D_wall - creep_distance))
+
+
+class ApproachSpeedLimit(LeafSystem):
+    """The approach schedule (ours): the path's speed limit from D_wall, until the contact.
+
+    Before the felt contact (t_contact = +inf) ``speed_limit`` is
+    :func:`ApproachSpeed` of the distance, so the path (and with it the
+    position loop) slows as the disc nears the wall and arrives at the creep
+    speed; from the felt contact on it is +inf (the path runs as planned: the
+    force loop holds the wall). After the transition's reset (a re-approach)
+    t_contact is +inf again and the limit applies again. One Python callback
+    per evaluation, at the control ticks (its consumer, the trajectory
+    generator, reads it in its update).
+
+    .. pydrake_system::
+
+        name: ApproachSpeedLimit
+        input_ports:
+        - D_wall
+        - t_contact
+        output_ports:
+        - speed_limit
+    """
+
+    def __init__(self, creep_speed: float, deceleration: float, creep_distance: float):
+        """
+        Args:
+            creep_speed: v_c [m/s], > 0.
+            deceleration: a [m/s^2], > 0.
+            creep_distance: D_c [m], >= 0.
+        """
+        super().__init__()
+        for name, value in (("creep_speed", creep_speed), ("deceleration", deceleration)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be > 0, got {value}")
+        if not (math.isfinite(creep_distance) and creep_distance >= 0.0):
+            raise ValueError(f"creep_distance must be >= 0, got {creep_distance}")
+        self._v_c, self._a, self._D_c = float(creep_speed), float(deceleration), float(
+            creep_distance)
+        self._D_wall = self.DeclareVectorInputPort("D_wall", 1)
+        self._t_contact = self.DeclareVectorInputPort("t_contact", 1)
+        self.DeclareVectorOutputPort(
+            "speed_limit", 1, Timed(self, self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc(self, context, out) -> None:
+        if math.isfinite(float(self._t_contact.Eval(context)[0])):
+            out.SetAtIndex(0, math.inf)
+            return
+        out.SetAtIndex(0, ApproachSpeed(self._D_wall.Eval(context)[0], self._v_c, self._a,
+                                        self._D_c))

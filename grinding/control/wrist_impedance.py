@@ -132,6 +132,34 @@ def WristAxisAngles(a_B: np.ndarray, q_near: np.ndarray) -> np.ndarray:
     return np.array(best)
 
 
+def LeadTimes(stiffness: np.ndarray, damping: np.ndarray, M_diag: np.ndarray) -> np.ndarray:
+    """How long a joint held by the KUKA impedance lags a moving setpoint [s]: D_j / k_j.
+
+    The KRC's law k (q_FRI - q) - D q' (Eq. 14, D = 2 zeta sqrt(k M_jj),
+    grinding.cell.kuka_driver) follows a setpoint moving at a steady speed
+    w with the error D w / k: it lags it by T = D / k = 2 zeta sqrt(M_jj / k).
+    Sending the setpoint T ahead, q_FRI + T q_FRI', cancels that lag:
+    k (q_FRI + T q_FRI' - q) - D q' = k (q_FRI - q) - D (q' - q_FRI'), the
+    damper acting on the error's speed. 0 where the stiffness is 0.
+
+    Args:
+        stiffness, damping: k_j [N.m/rad] and KUKA's normalised zeta_j [-].
+        M_diag: the joint-space inertia's diagonal M_jj [kg.m^2].
+    """
+    k = np.asarray(stiffness, float)
+    out = np.zeros_like(k)
+    held = k > 0.0
+    out[held] = 2.0 * np.asarray(damping, float)[held] * np.sqrt(
+        np.asarray(M_diag, float)[held] / k[held])
+    return out
+
+
+# The step over which the wrist's setpoint speed is taken [s] (the setpoint at
+# B's orientation that far ahead, at its angular velocity): short against the
+# lag it cancels, long against rounding.
+_LEAD_STEP_S = 1e-3
+
+
 def JointImpedanceCommands(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The constant parts: (E1's setpoint, stiffness, damping), 7 each.
 
@@ -158,7 +186,13 @@ class WristImpedance(LeafSystem):
 
     Input ``R_WB`` is the orientation of the wrist's base frame B (joint 5's
     parent frame on link 4) from the measured positions (row-major, 9), as
-    ``ArmKinematics`` outputs it.
+    ``ArmKinematics`` outputs it; ``w_WB_W`` (declared with
+    ``gains.wrist_setpoint_lead`` and "flat_on_wall") B's angular velocity:
+    the flat-on-wall setpoints of joints 5 and 6 are then sent
+    :func:`LeadTimes` ahead (q_set + T q_set', q_set' from the setpoint at
+    B's orientation _LEAD_STEP_S ahead), so the wrist does not trail them.
+    The lead times come from the arm model's inertia at the start pose (the
+    wrist's M_jj changes little along a path; tested). Unconnected, no lead.
 
     .. pydrake_system::
 
@@ -166,6 +200,7 @@ class WristImpedance(LeafSystem):
         input_ports:
         - q
         - R_WB
+        - w_WB_W (optional)
         output_ports:
         - position_command
         - stiffness
@@ -200,6 +235,13 @@ class WristImpedance(LeafSystem):
         self._axis_W = DesiredToolOrientation(scenario)[:, 2].copy()
         self._q = self.DeclareVectorInputPort("q", 7)
         self._R_WB = self.DeclareVectorInputPort("R_WB", 9)
+        self._w_WB = None
+        if self._track and scenario.gains.wrist_setpoint_lead:
+            context = plant.CreateDefaultContext()
+            plant.SetPositions(context, model.q0)
+            lead = LeadTimes(k, d, np.diag(plant.CalcMassMatrix(context)))
+            self._lead = lead[self._wrist[:2]] / _LEAD_STEP_S
+            self._w_WB = self.DeclareVectorInputPort("w_WB_W", 3)
         self.DeclareVectorOutputPort("position_command", 7, Timed(self, self._calc_setpoint),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
         # Constant: computed once per Context (no prerequisite), never again.
@@ -215,8 +257,16 @@ class WristImpedance(LeafSystem):
         setpoint = np.where(self._follow, q, self._setpoint)
         if self._track:
             R_WB = self._R_WB.Eval(context).reshape(3, 3)
-            setpoint[self._wrist[:2]] = WristAxisAngles(R_WB.T @ self._axis_W,
-                                                        q[self._wrist[:2]])
+            q_56 = q[self._wrist[:2]]
+            now = WristAxisAngles(R_WB.T @ self._axis_W, q_56)
+            if self._w_WB is not None and self._w_WB.HasValue(context):
+                # The setpoint at B's orientation a short step ahead: a_B moves as
+                # R_WB^T (a - h w x a).
+                w = self._w_WB.Eval(context)
+                ahead = WristAxisAngles(
+                    R_WB.T @ (self._axis_W - _LEAD_STEP_S * Cross(w, self._axis_W)), now)
+                now = now + self._lead * (ahead - now)
+            setpoint[self._wrist[:2]] = now
         out.SetFromVector(setpoint)
 
 

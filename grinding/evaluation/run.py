@@ -22,7 +22,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from grinding.config import PathWaypoints, Scenario, WriteScenario
+from grinding.config import PathWaypoints, Scenario, TouchForce, WriteScenario
 from grinding.diagrams.closed_loop import BuildClosedLoop, ReadLog, RunMonitor
 from grinding.diagrams.meshcat_view import LocalMeshcat, SaveReplay, StartReplayRecording
 from grinding.diagrams.station import InitializeContext
@@ -69,7 +69,9 @@ def MakeLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenario) -> di
 
     Positions are in the plan's wall frame (``wall``, what the controller is
     told); the contact's normal force, its centre of pressure and the true
-    D_wall are taken on the real wall (``RealWallPose``). ``zmp_T`` is the
+    D_wall are taken on the real wall (``RealWallPose``, its outward normal
+    ``n_real_W``); ``v_true`` is the disc face centre's velocity in the cell
+    (the measured one, ``v``, on the hardware path). ``zmp_T`` is the
     centre of pressure of the contact wrench (``CentreOfPressure``),
     ``zmp_ft_T`` the zero-moment point from the F/T wrench (``FtZeroMomentPoint``),
     both in the tool frame T. ``process_power_W`` is the drag's power; with
@@ -102,6 +104,7 @@ def MakeLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenario) -> di
     return {
         **removal, "process_power_W": raw.get("true_process_power_W", np.full(t.size, np.nan)),
         "t": t, "r_d": r_d, "r_d_dot": raw["r_d_dot"], "p": p, "v": raw["v_disc_W"],
+        "v_true": raw["true_disc_velocity_W"], "n_real_W": n_real,
         "R_WP": R_WP, "p_WP": X_WP.translation().copy(),
         "F_d": raw["F_d"], "F_filtered": raw["F_filtered"], "F_raw": raw["F_normal"],
         "F_contact": F_contact, "F_cmd": raw["F_cmd"], "S_f": raw["S_f"], "S_v": raw["S_v"],
@@ -109,7 +112,8 @@ def MakeLog(raw: dict[str, np.ndarray], t: np.ndarray, scenario: Scenario) -> di
         "tau_wrist": raw["joint_torque_measured"][:, 4:6],
         "tau_wrist_external": raw["joint_torque_external"][:, 4:6],
         "zmp_T": zmp, "zmp_ft_T": zmp_ft, "disc_radius": np.array(tool.disc_diameter_m / 2),
-        "D_wall": raw["D_wall"], "t_impact": raw["t_impact"], "segment": raw["segment"],
+        "D_wall": raw["D_wall"], "t_impact": raw["t_impact"],
+        "t_contact": raw.get("t_contact", np.full(t.size, np.inf)), "segment": raw["segment"],
         "q": raw["joint_position_measured"], "process_force_W": raw["true_process_force_W"],
         "process_torque_W": raw["true_process_torque_W"],
         "contact_force_W": F_contact_W, "contact_moment_W": raw["true_contact_moment_W"],
@@ -257,7 +261,8 @@ def RunMetrics(log: dict, scenario: Scenario, path, sim_time: float, wall: float
     seg_times = path.segment_start_times
     grinding_start = seg_times[1] if len(seg_times) > 1 else path.duration
     metrics = ComputeMetrics(log, scenario.task.ramp_time_s, grinding_start,
-                             path.duration, scenario.transition.D_initial_m)
+                             path.duration, scenario.transition.D_initial_m,
+                             TouchForce(scenario))
     finite = all(np.all(np.isfinite(log[k])) for k in ("q", "F_cmd", "p"))
     metrics.update(SafetyMetrics(log))
     metrics.update(RemovalMetrics(log))

@@ -279,6 +279,20 @@ def DiscWallDistance(p_disc_W: np.ndarray, tool_axis_W: np.ndarray, disc_radius:
     return float((p_disc_W - p_WP) @ n_W) - disc_radius * np.sqrt(1.0 - cos_tilt**2)
 
 
+def AverageOffset(previous: float, measured: float, good_frames: int, n: int) -> float:
+    """The wall offset's running average: the mean of the first n samples, then exponential.
+
+    c <- c + (c_measured - c) / min(k + 1, n) with k the good samples so far:
+    the first sets c, samples 2..n give their plain mean, later ones an
+    exponential average over about n samples. The wall does not move, so its
+    offset from where the controller believes it is can be averaged while
+    the arm's kinematics carry the disc's motion: the camera's marker frames
+    (grinding.perception.camera_distance) and the transition's distance
+    estimate (grinding.control.force_sensing.WallOffsetStep) both do.
+    """
+    return previous + (measured - previous) / min(good_frames + 1, max(1, n))
+
+
 def ContactCompliance(scenario) -> float:
     """The disc-wall contact's compliance [m/N] from the scenario's hydroelastic models.
 

@@ -55,7 +55,7 @@ from grinding.config import CameraSpec, Scenario
 from grinding.framework.selectors import AddSelectors
 from grinding.framework.timing import Timed
 from grinding.model.aruco_marker import ArucoDictionary
-from grinding.model.cell_model import DiscWallDistance
+from grinding.model.cell_model import AverageOffset, DiscWallDistance
 from grinding.perception.camera_calibration import CameraCalibration, UndistortPoints
 
 REFINEMENTS = ("edges", "subpix", "none")
@@ -524,16 +524,6 @@ class CameraDistanceEstimator(LeafSystem):
         output.SetAtIndex(0, float(ApproachMustStop(
             float(self._t_impact.Eval(context)[0]), self._age(context) <= self._max_age,
             self._distances(context)[0], self._near_wall)))
-
-
-def AverageOffset(previous: float, measured: float, good_frames: int, n: int) -> float:
-    """The wall offset's running average: the mean of the first n frames, then exponential.
-
-    c <- c + (c_measured - c) / min(k + 1, n) with k the good frames so far:
-    the first frame sets c, frames 2..n give their plain mean, later ones an
-    exponential average over about n frames.
-    """
-    return previous + (measured - previous) / min(good_frames + 1, max(1, n))
 
 
 def ApproachMustStop(t_impact: float, valid: bool, D_wall: float, near_wall_m: float) -> bool:

@@ -10,7 +10,6 @@ Paper: &Paper
   task: &PaperTask
     force_N: 80.0              # F^d_final, Eq. 13
     ramp_time_s: 1.0           # w, Eq. 13
-    initial_force_N: 0.0       # F_0, Eq. 13
     waypoints_m: [[-0.06, 0.0], [0.06, 0.0], [0.06, 0.04], [-0.06, 0.04]]
     v_max_m_per_s: 0.015
     a_max_m_per_s2: 0.1
@@ -62,24 +61,31 @@ Short:
     dwell_s: 1.5
 
 # The paper's controller as printed (our reading, grinding/config/scenario.py
-# documents each switch): Table 1's gains, Eq. 7 with F_d itself (no matched
-# filter, no force damping), Eq. 14 with fixed wrist setpoints (the start
-# pose's), t_impact only when S_f reaches 1, no wrist-moment compensation.
-# The paper has no safety supervisor: it only records what it would trip on,
-# so the run goes to its end whatever happens. It may miss the bounds the
-# default meets; the README's status and benchmarks/ablation.md say how.
+# documents each switch): Table 1's gains, Eq. 8 on the wrist centre h_c, Eq. 7
+# with F_d itself (no matched filter, no force damping), Eq. 13's ramp from
+# t_impact (S_f reaching 1, on the measured D_wall), the approach at the
+# path's speed, Eq. 14 with fixed wrist setpoints (the start pose's), no
+# wrist-moment compensation. The paper has no safety supervisor: it only
+# records what it would trip on, so the run goes to its end whatever happens.
+# It may miss the bounds the default meets; the README's status and
+# benchmarks/ablation.md say how.
 PaperAsPrinted:
   <<: *Paper
   gains:
     <<: *PaperGains
+    position_point: wrist
     force_damping_Ns_per_m: 0.0
     approach_damping: false
     force_feedback: eq7
+    force_ramp_start: latch
     wrist_moment_compensation: false
     wrist_setpoint: initial
+    wrist_setpoint_lead: false
   transition:
     <<: *PaperTransition
     contact_latch: false
+    distance_filter_time_s: 0.0
+    approach_schedule: false
   safety:
     enabled: false
 
@@ -87,7 +93,13 @@ PaperAsPrinted:
 # 3 degrees, the controller is told it is flat (as from a CAD model): its
 # force direction, wrist setpoints and geometric D_wall are the flat wall's,
 # and only the compliant wrist can turn the disc onto the real wall.
+# The controller is told the wall is flat to within 3.5 deg, so its disc may
+# touch with the rim R sin(3.5 deg) = 3.8 mm before its face: the approach
+# creeps from 4 mm (transition.creep_distance_m).
 UnknownTilt:
   <<: *Paper
+  transition:
+    <<: *PaperTransition
+    creep_distance_m: 0.004
   wall_deviation:
     pitch_deg: 3.0
