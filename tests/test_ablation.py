@@ -32,8 +32,21 @@ def test_the_rows_are_the_paper_each_addition_the_default_less_or_plus_each():
     # damping, and removing the damping from the default removes it too
     # (else "default - force_damping" would still damp: a row that cannot differ).
     assert rows[AloneLabel("approach_braking")] == {"approach_braking", "force_damping"}
-    assert rows[WithoutLabel("force_damping")] == every - {"force_damping", "approach_braking"}
-    assert rows[WithoutLabel("approach_braking")] == every - {"approach_braking"}
+    # (The approach schedule creeps on both: it goes with them.)
+    assert rows[WithoutLabel("force_damping")] == every - {"force_damping", "approach_braking",
+                                                           "approach_schedule"}
+    assert rows[WithoutLabel("approach_braking")] == every - {"approach_braking",
+                                                              "approach_schedule"}
+    # The approach schedule creeps on the damping and ramps from the contact: alone it
+    # comes with them, and removing any of them from the default removes it too (its
+    # validation refuses it without them).
+    assert rows[AloneLabel("approach_schedule")] == {
+        "approach_schedule", "approach_braking", "force_damping", "ramp_from_contact"}
+    assert "approach_schedule" not in rows[WithoutLabel("ramp_from_contact")]
+    assert rows[AloneLabel("wrist_lead")] == {"wrist_lead", "wrist_tracking"}
+    # Every row is a scenario that loads.
+    for on in rows.values():
+        LoadScenario(name="Short", overrides=RowSets(on))
 
 
 def test_a_row_sets_the_paper_or_the_default_value_of_each_switch():
@@ -55,21 +68,21 @@ def test_a_row_sets_the_paper_or_the_default_value_of_each_switch():
 
 
 def test_the_report_says_when_an_addition_buys_nothing():
-    base = {"touchdown_peak_N": 84.0, "force_error_ramp_max_N": 25.0,
-            "force_error_true_max_N": 4.0, "path_error_max_mm": 3.0,
-            "cop_median_offset_mm": 30.0, "completed": True}
+    base = {"contact_speed_mm_s": 15.0, "impact_excess_N": 24.0,
+            "force_error_ramp_max_N": 25.0, "force_error_true_max_N": 4.0,
+            "path_error_max_mm": 3.0, "cop_median_offset_mm": 30.0, "completed": True}
     rows = [{"row": "as printed", **base}, {"row": "default", **base,
-                                            "touchdown_peak_N": 80.0}]
+                                            "impact_excess_N": 20.0}]
     for a in ADDITIONS:
         rows.append({"row": AloneLabel(a.name), **base})
         rows.append({"row": WithoutLabel(a.name) if a.in_default else WithLabel(a.name),
-                     **base, "touchdown_peak_N": 80.0})
-    # matched_feedback alone lowers the peak by 4 N; removed from the default it adds 4 N.
-    rows[[r["row"] for r in rows].index(AloneLabel("matched_feedback"))]["touchdown_peak_N"] = 80.0
+                     **base, "impact_excess_N": 20.0})
+    # matched_feedback alone lowers the excess by 4 N; removed from the default it adds 4 N.
+    rows[[r["row"] for r in rows].index(AloneLabel("matched_feedback"))]["impact_excess_N"] = 20.0
     rows[[r["row"] for r in rows].index(WithoutLabel("matched_feedback"))][
-        "touchdown_peak_N"] = 84.0
+        "impact_excess_N"] = 24.0
     lines = {line.split("**")[1]: line for line in Effects(rows)}
-    assert "touch-down peak -4.0 N alone, +4.0 N when removed" in lines["matched_feedback"]
+    assert "impact excess -4.0 N alone, +4.0 N when removed" in lines["matched_feedback"]
     assert "buys nothing measurable" not in lines["matched_feedback"]
     assert "buys nothing measurable" in lines["contact_latch"]
     # One the default leaves off is measured added to it.

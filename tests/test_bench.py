@@ -14,12 +14,12 @@ from pydrake.systems.framework import LeafSystem
 
 from conftest import quiet_scenario
 from grinding.apps.bench import main
-from grinding.control.trajectory import SmoothTrapezoid
+from grinding.config import LoadScenario
+from grinding.control.trajectory import ApproachDepth, BrakingDistance, SmoothTrapezoid
 from grinding.evaluation.bench import OverheadRatio, _Fastest
 from grinding.evaluation.contact_quality import (
     COLUMNS,
     VARIANTS,
-    BrakingDistance,
     ContactQuality,
     SweepOverrides,
 )
@@ -53,37 +53,36 @@ def test_sweep_reaches_the_wall_at_speed():
     s = quiet_scenario(name="Short")
     for v in (0.005, 0.1):
         over = dict(o.split("=") for o in SweepOverrides(s, v))
-        overtravel = float(over["task.approach_overtravel_m"])
-        assert overtravel >= BrakingDistance(v, 0.1, 1.0) + 0.002 - 1e-12
-        assert overtravel >= s.task.force_N / s.baselines.impedance_stiffness_N_per_m
+        swept = LoadScenario(name="Short", overrides=[f"{k}={x}" for k, x in over.items()])
+        depth = ApproachDepth(swept.task)
+        assert depth >= BrakingDistance(v, 0.1, 1.0) + 0.002 - 1e-12
+        assert depth >= s.task.force_N / s.baselines.impedance_stiffness_N_per_m
         assert float(over["task.approach_speed_m_per_s"]) == v
 
 
-def _log(F, t, v_n=-0.02):
+def _log(F, t):
     n = t.size
-    R_WP = np.eye(3)
-    return {"t": t, "F_contact": F, "v": np.tile([0.0, 0.0, v_n], (n, 1)), "R_WP": R_WP,
-            "S_f": np.r_[np.zeros(n // 2), np.ones(n - n // 2)]}
+    return {"t": t, "F_contact": F, "S_f": np.r_[np.zeros(n // 2), np.ones(n - n // 2)]}
 
 
-def test_contact_quality_settling_and_speed():
+def test_contact_quality_settling_and_the_runs_metrics():
     s = quiet_scenario(name="Short")
     t = np.arange(0.0, 4.0, 0.002)
     F = np.where(t < 1.0, 0.0, 80.0)
     F[(t >= 1.0) & (t < 1.5)] = 40.0  # out of the 2 N band until 1.5 s
     F[(t >= 2.0) & (t < 2.1)] = 83.0  # and again until 2.1 s
-    q = ContactQuality({"impact_overshoot_N": 3.0, "completed": True, "grinding_start_s": 3.0},
-                       _log(F, t), s.task.force_N)
+    q = ContactQuality({"impact_excess_N": 3.0, "contact_speed_mm_s": 20.0, "completed": True,
+                        "grinding_start_s": 3.0}, _log(F, t), s.task.force_N)
     assert math.isclose(q["settling_time_s"], 2.1 - 1.0, abs_tol=1e-9)
-    assert math.isclose(q["contact_speed_mm_s"], 20.0)  # toward the wall (-n)
-    assert q["S_f_max_step"] == 1.0 and q["impact_overshoot_N"] == 3.0
+    assert q["contact_speed_mm_s"] == 20.0 and q["impact_excess_N"] == 3.0  # the run's
+    assert q["S_f_max_step"] == 1.0
     # Out of the band at the end of the window: not settled.
     F[t > 2.5] = 70.0
     q = ContactQuality({"grinding_start_s": 3.0}, _log(F, t), s.task.force_N)
     assert math.isnan(q["settling_time_s"])
     # No contact at all.
     q = ContactQuality({"grinding_start_s": 3.0}, _log(np.zeros(t.size), t), s.task.force_N)
-    assert math.isnan(q["contact_speed_mm_s"]) and math.isnan(q["settling_time_s"])
+    assert math.isnan(q["settling_time_s"])
 
 
 def test_overhead_ratio_weights_the_phases():
@@ -166,9 +165,7 @@ def test_quick_bench_writes_well_formed_results(quick):
         for key, _, _ in COLUMNS:
             assert key in r, key
         assert r["completed"] in (True, False)
-    (a,) = results["attribution"]
-    assert a["by_transition_N"] + a["by_approach_braking_N"] == pytest.approx(a["reduction_N"])
-    assert {t["target"] for t in results["targets"]} and len(results["targets"]) == 8
+    assert {t["target"] for t in results["targets"]} and len(results["targets"]) == 7
     cost = results["cost"]
     for key in ("realtime_factor", "realtime_factor_free", "wall_time_s"):
         assert cost["default"][key] is None or cost["default"][key] > 0
@@ -221,18 +218,3 @@ def test_bad_arguments_exit_2(capsys):
     assert main(["--jobs", "0"]) == 2
     assert "--jobs" in capsys.readouterr().err
     assert main(["--speeds", "-5"]) == 2
-
-
-def test_a_share_of_a_reduction_within_the_noise_is_not_given():
-    from grinding.evaluation.contact_quality import MIN_REDUCTION_N, Attribution
-
-    def rows(hard, fair, default):
-        return [{"variant": v, "approach_speed_mm_s": 15.0, "touchdown_peak_N": p}
-                for v, p in (("hard-switch", hard), ("smooth, D_f from contact", fair),
-                             ("smooth", default), ("smooth, no D_f", 80.0))]
-
-    small = Attribution(rows(79.2, 79.3, 79.1))[0]  # 0.1 N: the runs' noise
-    assert small["reduction_N"] < MIN_REDUCTION_N and math.isnan(small["transition_share"])
-    real = Attribution(rows(90.0, 84.0, 80.0))[0]
-    assert real["transition_share"] == pytest.approx(0.6)
-    assert real["by_approach_braking_N"] == pytest.approx(4.0)

@@ -16,6 +16,8 @@ EPILOG = """examples:
   grinding-bench --jobs 2 --out benchmarks # regenerate the repository's committed results
   grinding-bench --quick --out /tmp/bench  # tiny durations (for the tests: not the figures)
   grinding-bench --ablation --jobs 2 --out benchmarks  # the paper as printed vs each addition
+  grinding-bench --impact --jobs 2 --out benchmarks    # the fair touch-down study (~30 min)
+  grinding-bench --impact --quick --out /tmp/impact    # one speed, noise and seed per row
 
 exit codes:
   0    the results were written (the targets met or not: see results.md)
@@ -42,10 +44,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--speeds", nargs="+", type=float, default=list(SPEEDS_MM_S),
                    metavar="MM_PER_S", help="approach speeds [mm/s] (default: %(default)s; "
                    "the paper's is added)")
-    p.add_argument("--ablation", action="store_true",
-                   help="instead: the paper's law as printed, each addition alone, all, and "
-                   "all less each, on Paper and Short (and UnknownTilt); the runs go under "
-                   "runs/ablation/")
+    study = p.add_mutually_exclusive_group()
+    study.add_argument("--ablation", action="store_true",
+                       help="instead: the paper's law as printed, each addition alone, all, "
+                       "and all less each, on Paper and Short (and UnknownTilt); the runs go "
+                       "under runs/ablation/")
+    study.add_argument("--impact", action="store_true",
+                       help="instead: the fair impact study, the smooth transition against "
+                       "the hard switch on the same trigger and law, at 5-100 mm/s, two D_wall "
+                       "noises, 10 seeds (impact.md, impact.json, impact.png; runs under "
+                       "runs/impact/; with --quick one speed, noise and seed)")
     return p
 
 
@@ -64,6 +72,21 @@ def main(argv=None) -> int:
         return 2
     out = args.out or NewRunFolder("bench-")
     before = FileTimes(out)
+    if args.impact:
+        from grinding.evaluation.impact_study import RunImpactStudy, WriteImpact
+
+        grid = dict(speeds_mm_s=(100.0,), noises_mm=(1.0,), seeds=(0,)) if args.quick else {}
+        results = RunImpactStudy(Path("runs") / "impact", workers=args.jobs,
+                                 echo=lambda line: print(line, file=sys.stderr, flush=True),
+                                 **grid)
+        command = ("grinding-bench --impact" + (" --quick" if args.quick else "")
+                   + (f" --jobs {args.jobs}" if args.jobs > 1 else ""))
+        WriteImpact(results, out, command)
+        for t in results["targets"]:
+            print(f"  {t['target']}: worst {_fmt(t['worst'], 2)} ({t['op']} {t['goal']:g}): "
+                  f"{'met' if t['met'] else 'not met'}")
+        print(f"wrote {out}/: {DescribeFiles(WrittenSince(out, before))}")
+        return 0
     if args.ablation:
         from grinding.evaluation.ablation import RunAblation, WriteAblation
 

@@ -75,9 +75,28 @@ ADDITIONS = (
              "felt contact on (as printed: against F_d, from the start)"),
     Addition("contact_latch", ("transition.contact_latch",),
              "the felt contact latches t_impact too (as printed: only S_f reaching 1)"),
+    Addition("distance_filter", ("transition.distance_filter_time_s",),
+             "D_wall fused with the arm's kinematics before Eq. 9: the measured distance's "
+             "noise averaged, the motion carried without lag (as printed: the measured D_wall)"),
+    Addition("ramp_from_contact", ("gains.force_ramp_start",),
+             "Eq. 13's ramp starts at the felt contact, F_d holding F_0 from t_impact until then "
+             "(as printed: the ramp from t_impact, S_f reaching 1, in free space if the distance "
+             "says so early)"),
+    Addition("approach_schedule", ("transition.approach_schedule",),
+             "the approach's speed scheduled by D_wall down to a 2 mm/s creep, the damping "
+             "relative to the path's speed, F_d holding the touch force D_f v_c until the felt "
+             "contact (as printed: the approach at the path's speed)",
+             requires=("force_damping", "approach_braking", "ramp_from_contact")),
+    Addition("disc_point", ("gains.position_point",),
+             "Eq. 8 regulates the disc face's centre, shifted by the lever to the wrist centre "
+             "(as printed: the wrist centre h_c itself)"),
     Addition("wrist_tracking", ("gains.wrist_setpoint",),
              "Eq. 14's wrist setpoints recomputed each tick to put the disc flat on the wall "
              "(as printed: fixed at the start pose's)"),
+    Addition("wrist_lead", ("gains.wrist_setpoint_lead",),
+             "the flat-on-wall setpoints sent the KUKA damping's lag ahead, so the compliant "
+             "wrist does not trail them while the arm moves (as printed: no such setpoints)",
+             requires=("wrist_tracking",)),
     Addition("moment_compensation", ("gains.wrist_moment_compensation",),
              "the wrist motors cancel the measured lateral force's moment about the wrist "
              "centre (the paper's outlook; off by default: it rings, see robustness.md)",
@@ -89,6 +108,8 @@ RECORD_ONLY = "safety.enabled=false"
 # The columns of the tables: (metric key, header, digits).
 COLUMNS = (
     ("completed", "completed", None),
+    ("contact_speed_mm_s", "contact speed [mm/s]", 1),
+    ("impact_excess_N", "impact excess [N]", 1),
     ("touchdown_peak_N", "touch-down peak [N]", 1),
     ("force_error_ramp_max_N", "ramp error max [N]", 1),
     ("contact_force_max_N", "max force [N]", 1),
@@ -103,7 +124,8 @@ COLUMNS = (
     ("safety_stop", "would trip", None),
 )
 # The metrics the summary compares, with the sense of "better".
-SUMMARY = (("touchdown_peak_N", "touch-down peak", "N", "lower"),
+SUMMARY = (("contact_speed_mm_s", "contact speed", "mm/s", "lower"),
+           ("impact_excess_N", "impact excess", "N", "lower"),
            ("force_error_ramp_max_N", "ramp error", "N", "lower"),
            ("force_error_true_max_N", "true force error max", "N", "lower"),
            ("path_error_max_mm", "path error max", "mm", "lower"),
@@ -279,13 +301,16 @@ def AblationMarkdown(results: dict, command: str) -> str:
                + ", ".join(f"`{f}={v}`" for f, v in zip(a.fields, a.on, strict=True)))
         out.append(f"- `{a.name}` ({', '.join(f'`{f}`' for f in a.fields)}{needs}{off}): "
                    f"{a.what}.")
-    out += ["", "Metrics (grinding.evaluation.metrics.ComputeMetrics): the touch-down window "
-            "runs from the first contact to t_impact + w, the grinding window from t_impact + w "
-            "to the path's end (the filtered-force error from 0.5 s later); `CoP` is the centre "
-            "of pressure of the contact's wrench, off the disc's centre; `F/T ZMP inside` is "
-            "the share of grinding samples whose zero-moment point from the F/T wrench lies "
-            "inside the disc (the paper's figure). A contact-wrench centre of pressure lies "
-            "inside the contact patch by construction, so its offset, not an inside share, "
+    out += ["", "Metrics (grinding.evaluation.metrics.ComputeMetrics): the contact speed "
+            "is the disc's speed along the wall's normal as it first touches, the impact excess "
+            "the largest true force less F_d within 0.1 s of that touch (ImpactMetrics; "
+            "benchmarks/impact.md holds the fair touch-down study over speeds and seeds); the "
+            "touch-down window runs from the first contact to t_impact + w, the grinding window "
+            "from t_impact + w to the path's end (the filtered-force error from 0.5 s later); "
+            "`CoP` is the centre of pressure of the contact's wrench, off the disc's centre; `F/T "
+            "ZMP inside` is the share of grinding samples whose zero-moment point from the F/T "
+            "wrench lies inside the disc (the paper's figure). A contact-wrench centre of pressure "
+            "lies inside the contact patch by construction, so its offset, not an inside share, "
             "says how near the rim the disc rides.", ""]
     for name, rows in results["scenarios"].items():
         out += [f"## {name}", "", *Table(rows), "", "What each addition does here:", "",

@@ -83,7 +83,6 @@ from grinding.evaluation.contact_quality import (
     CONTACT_N,
     SPEEDS_MM_S,
     VARIANTS,
-    Attribution,
     ImpactPlot,
     QualityMarkdown,
     RunContactQuality,
@@ -656,7 +655,7 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
     echo(f"contact quality: {len(variants)} variants x speeds {speeds} mm/s (Short)")
     rows = RunContactQuality(runs_dir, speeds, variants, overrides, dwell, jobs, echo)
     results = {"quick": quick, "paper_approach_speed_mm_s": paper_speed,
-               "quality": rows, "attribution": Attribution(rows)}
+               "quality": rows}
 
     # Cost.
     d_full = 1.0 if quick else None  # the whole default run
@@ -751,23 +750,13 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
 
 
 def Targets(results: dict) -> list[dict]:
-    """The issue's targets, measured (none is asserted anywhere)."""
+    """The cost targets, measured (none is asserted anywhere; the touch-down's are the
+    impact study's, grinding.evaluation.impact_study.TARGETS)."""
     cost = results["cost"]
-    paper_speed = results["paper_approach_speed_mm_s"]
-    at_paper = next((a for a in results["attribution"]
-                     if a["approach_speed_mm_s"] == paper_speed), None)
-    # The hard switch's touch-down excess over F_final, against the smooth
-    # controller's on the same terms (D_f from the felt contact: the
-    # transition's own share, not the approach braking's).
-    force = LoadScenario(name="Short").task.force_N
-    ratio = ((at_paper["hard_switch_N"] - force) / max(at_paper["smooth_fair_N"] - force, 0.1)
-             if at_paper else math.nan)
     camera = next((c for c in cost["camera"] if c["camera_rate_hz"] == 30.0), None)
     tick = cost["ticks"]["controller"]
     hw = cost["hardware_1khz"]
     rows = [
-        ("hard-switch / smooth (D_f from contact) touch-down excess over F_final at the "
-         "paper's speed", ratio, ">= 10", ratio >= 10),
         ("default scenario realtime factor, geometric distance",
          cost["default"]["realtime_factor"], ">= 2", cost["default"]["realtime_factor"] >= 2),
         ("default scenario realtime factor, camera on (camera distance, 30 Hz)",
@@ -854,11 +843,12 @@ def Markdown(results: dict) -> str:
                    f"{_fmt(t['met'])} |")
     out += ["", "## 1. Contact quality", "",
             "The `Short` scenario, every variant on the same path at each approach speed "
-            "(grinding/evaluation/contact_quality.py says how, and why the comparison is fair: "
-            "every controller with a force channel gets D_f and the matched feedback from the "
-            "felt contact; the default smooth controller adds the approach braking).", "",
+            "(grinding/evaluation/contact_quality.py says how). The fair comparison of the "
+            "smooth transition with the hard switch (the same trigger and law, ten seeds, two "
+            "D_wall noises) is [impact.md](impact.md).", "",
             *QualityMarkdown(results["quality"])]
-    out += ["", "![touch-down peak against approach speed](impact_vs_speed.png)", "",
+    out += ["", "![the impact's excess over F_d against approach speed](impact_vs_speed.png)",
+            "",
             "## 2. Cost", "", "The realtime factors of the targets (this run, the physics "
             "alone, the camera at 30 Hz) are each the fastest of "
             f"{len(cost['default'].get('realtime_factors_of_repeats', [0]))} runs (`_Fastest`: "

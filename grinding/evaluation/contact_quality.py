@@ -1,33 +1,25 @@
-"""The touch-down compared across contact strategies, and what earns the smooth one its result.
+"""The touch-down compared across contact strategies: the smooth transition and the baselines.
 
 Each variant (``VARIANTS``) runs the ``Short`` scenario (one 3 cm stroke)
-from the same start at each approach speed ``task.approach_speed_m_per_s``.
-So that the path still moves at that speed when the disc reaches the wall,
-its approach ends ``max(task.approach_overtravel_m, braking distance + 2 mm,
-the impedance's setpoint depth + 1 mm)`` behind the face (the same path for
-every variant), and the dwell on the wall is 2.5 s (to see the force settle
-before the stroke). The safety supervisor only records (a baseline's impact
-must be measured, not cut short).
+from the same start at each approach speed ``task.approach_speed_m_per_s``;
+the path reaches the wall at that speed (grinding.control.trajectory.
+ApproachDepth; the approach also ends deeper than the impedance's setpoint),
+and the dwell on the wall is 2.5 s (to see the force settle before the
+stroke). The safety supervisor only records (a baseline's impact must be
+measured, not cut short). The variants: the default smooth controller, the
+previous default (without the approach schedule, the distance estimate, the
+ramp from the felt contact and the wrist's lead:
+grinding.evaluation.impact_study's row), the hard switch, the impedance and
+the admittance baselines. The fair comparison of the smooth transition with
+the hard switch, on the same trigger and law, over seeds and noise levels,
+is the impact study (grinding.evaluation.impact_study,
+benchmarks/impact.md); this one shows where every strategy stands.
 
-The fair comparison. Every variant with a force channel gets the same force
-damping D_f and the same force feedback (matched, ``gains.force_feedback``)
-from the same moment, the felt contact (the filtered F/T force crossing the
-contact threshold): the hard switch cannot have them earlier (its S_f is 0
-until it switches), and the felt contact is the one moment every controller
-observes the same way. ``smooth, D_f from contact`` is the smooth transition
-on those terms; the default ``smooth`` adds the approach braking (D_f acting
-through S_f before contact) and ``smooth, no D_f`` has no damping at all. So
-per speed the touch-down peak splits into what the transition itself earns
-(hard switch against ``smooth, D_f from contact``) and what the approach
-braking earns (that against the default). The impedance baseline's
-damping is its Cartesian D (no separate force channel) and the admittance's
-its admittance D, both on from the start of the run.
-
-Per run: the metrics of ``metrics.json``, the disc's normal speed just before
-first contact, the largest one-tick step of S_f, the settling time (from the
-first contact until the true force stays within 2 N of F_final, up to the
-stroke's start; null if it never does) and the supervisor's first trip. The
-runs go through the sweep engine (``grinding.evaluation.sweep``, Dask).
+Per run: the metrics of ``metrics.json`` (the impact's among them:
+ImpactMetrics), the largest one-tick step of S_f, the settling time (from
+the first contact until the true force stays within 2 N of F_final, up to
+the stroke's start; null if it never does) and the supervisor's first trip.
+The runs go through the sweep engine (``grinding.evaluation.sweep``, Dask).
 """
 
 from __future__ import annotations
@@ -39,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from grinding.config import LoadScenario, Scenario
+from grinding.evaluation.impact_study import PREVIOUS_DEFAULT_SETS
 from grinding.evaluation.sweep import RunPoints, SweepPoint
 
 SETTLE_BAND_N = 2.0
@@ -47,36 +40,29 @@ CONTACT_N = 0.5  # true contact force that counts as touching (as grinding.evalu
 # (label, controller, extra --set overrides).
 VARIANTS = (
     ("smooth", "smooth", ()),
-    ("smooth, D_f from contact", "smooth", ("gains.approach_damping=false",)),
-    ("smooth, no D_f", "smooth", ("gains.force_damping_Ns_per_m=0",)),
+    ("smooth, previous default", "smooth", PREVIOUS_DEFAULT_SETS),
     ("hard-switch", "hard-switch", ()),
     ("impedance", "impedance", ()),
     ("admittance", "admittance", ()),
 )
-FAIR = "smooth, D_f from contact"
-QUALITY_KEYS = ("impact_overshoot_N", "touchdown_peak_N", "contact_force_max_N",
-                "force_error_ramp_max_N", "force_error_rms_N", "path_error_max_mm",
-                "free_space_error_max_mm", "completed", "safety_stop")
-
-
-def BrakingDistance(speed: float, a_max: float, j_max: float) -> float:
-    """How far the path's smooth trapezoid travels while stopping from ``speed`` [m]."""
-    from grinding.control.trajectory import SmoothTrapezoid
-
-    profile = SmoothTrapezoid(10.0 * speed + 1.0, speed, a_max, j_max)
-    return profile.peak_velocity * profile.accel_time / 2.0
+QUALITY_KEYS = ("contact_speed_mm_s", "impact_excess_N", "impact_impulse_Ns",
+                "touchdown_contact_losses", "ramp_lead_s", "touchdown_peak_N",
+                "contact_force_max_N", "force_error_ramp_max_N", "force_error_rms_N",
+                "path_error_max_mm", "free_space_error_max_mm", "completed", "safety_stop")
 
 
 def SweepOverrides(scenario: Scenario, speed: float, dwell_s: float = 2.5) -> list[str]:
-    """The approach at ``speed`` [m/s], still at that speed when it reaches the wall."""
+    """The approach at ``speed`` [m/s], still at that speed when it reaches the wall.
+
+    The path's own ApproachDepth reaches the wall at speed; the impedance's
+    setpoint must lie within the path's depth too.
+    """
     from grinding.model.cell_model import ContactCompliance
 
     k = scenario.task
     depth = k.force_N * (1.0 / scenario.baselines.impedance_stiffness_N_per_m
                          + ContactCompliance(scenario))
-    overtravel = max(k.approach_overtravel_m,
-                     BrakingDistance(speed, k.a_max_m_per_s2, k.j_max_m_per_s3) + 0.002,
-                     depth + 0.001)
+    overtravel = max(k.approach_overtravel_m, depth + 0.001)
     return [f"task.approach_speed_m_per_s={speed}", f"task.approach_overtravel_m={overtravel}",
             f"task.dwell_s={dwell_s}", "safety.enabled=false"]
 
@@ -84,20 +70,16 @@ def SweepOverrides(scenario: Scenario, speed: float, dwell_s: float = 2.5) -> li
 def ContactQuality(metrics: dict, log: dict, force_N: float) -> dict:
     """The contact figures of one run (see the module doc)."""
     t, F = log["t"], log["F_contact"]
-    n_W = log["R_WP"][:, 2]
     touching = np.flatnonzero(F > CONTACT_N)
     out = {key: metrics.get(key, math.nan) for key in QUALITY_KEYS if key in metrics}
     out["completed"] = bool(metrics.get("completed", False))
     out["safety_stop"] = metrics.get("safety_stop")
     out["S_f_max_step"] = float(np.max(np.abs(np.diff(log["S_f"])))) if t.size > 1 else math.nan
-    out["contact_speed_mm_s"] = math.nan
     out["settling_time_s"] = math.nan
     start = metrics.get("grinding_start_s")
     start = math.inf if start is None else float(start)
     if touching.size:
-        i = int(touching[0])
-        out["contact_speed_mm_s"] = -1000.0 * float(log["v"][max(i - 1, 0)] @ n_W)
-        t_c = float(t[i])
+        t_c = float(t[int(touching[0])])
         window = (t >= t_c) & (t < start)
         outside = np.flatnonzero(window & (np.abs(F - force_N) > SETTLE_BAND_N))
         last = int(np.flatnonzero(window)[-1]) if window.any() else -1
@@ -112,7 +94,7 @@ def _Summary(point: SweepPoint, folder: Path, code: int) -> dict:
     del code
     metrics = json.loads((folder / "metrics.json").read_text())
     with np.load(folder / "log.npz") as data:
-        log = {k: data[k] for k in ("t", "F_contact", "R_WP", "S_f", "v")}
+        log = {k: data[k] for k in ("t", "F_contact", "S_f")}
     return ContactQuality(metrics, log, float(point.values["force_N"]))
 
 
@@ -133,35 +115,6 @@ def RunContactQuality(out_dir: Path, speeds_mm_s=SPEEDS_MM_S, variants=VARIANTS,
                      summarize=_Summary, workers=workers, echo=echo)
 
 
-# A share of the touch-down reduction is given only when the reduction is at
-# least this much [N]: a share of a reduction within the runs' noise (tenths of
-# a newton) says nothing.
-MIN_REDUCTION_N = 1.0
-
-
-def Attribution(rows: list[dict]) -> list[dict]:
-    """Per speed: the touch-down peak of the hard switch, the fair smooth and the default,
-    and the shares of the reduction earned by the transition and by the approach braking
-    (the transition's share NaN unless the reduction is at least MIN_REDUCTION_N)."""
-    def peak(variant, speed):
-        row = next((r for r in rows if r["variant"] == variant
-                    and r["approach_speed_mm_s"] == speed), None)
-        return math.nan if row is None else float(row.get("touchdown_peak_N") or math.nan)
-
-    out = []
-    for speed in sorted({r["approach_speed_mm_s"] for r in rows}):
-        hard, fair, default = (peak(v, speed) for v in ("hard-switch", FAIR, "smooth"))
-        total = hard - default
-        entry = {"approach_speed_mm_s": speed, "hard_switch_N": hard, "smooth_fair_N": fair,
-                 "smooth_default_N": default, "smooth_no_damping_N": peak("smooth, no D_f", speed),
-                 "reduction_N": total, "by_transition_N": hard - fair,
-                 "by_approach_braking_N": fair - default}
-        entry["transition_share"] = ((hard - fair) / total if total >= MIN_REDUCTION_N
-                                     else math.nan)
-        out.append(entry)
-    return out
-
-
 def _fmt(value, digits: int = 1) -> str:
     try:
         x = float(value)
@@ -175,9 +128,10 @@ def _fmt(value, digits: int = 1) -> str:
 COLUMNS = (
     ("variant", "variant", None), ("approach_speed_mm_s", "approach [mm/s]", 0),
     ("contact_speed_mm_s", "at contact [mm/s]", 1),
+    ("impact_excess_N", "excess over F_d, 0.1 s [N]", 1),
+    ("impact_impulse_Ns", "its impulse [N.s]", 3),
+    ("touchdown_contact_losses", "contact losses", 0),
     ("touchdown_peak_N", "touch-down peak [N]", 1),
-    ("impact_overshoot_N", "overshoot over F_d [N]", 1),
-    ("force_error_ramp_max_N", "ramp error max [N]", 1),
     ("settling_time_s", "settling to 2 N [s]", 2), ("force_error_rms_N", "force_error_rms_N", 2),
     ("path_error_max_mm", "path_error_max_mm", 1),
     ("S_f_max_step", "S_f max step", 3), ("completed", "completed", None),
@@ -186,7 +140,7 @@ COLUMNS = (
 
 
 def QualityMarkdown(rows: list[dict]) -> list[str]:
-    """The comparison's tables: every run, then the attribution per speed."""
+    """The comparison's table: every run."""
     out = ["| " + " | ".join(title for _, title, _ in COLUMNS) + " |",
            "|" + "---|" * len(COLUMNS)]
     for r in rows:
@@ -194,24 +148,11 @@ def QualityMarkdown(rows: list[dict]) -> list[str]:
             (_fmt(r.get(k), d) if d is not None else
              ("yes" if r.get(k) is True else "no" if r.get(k) is False else _fmt(r.get(k))))
             for k, _, d in COLUMNS) + " |")
-    out += ["", "Where the smooth controller's smaller touch-down peak comes from, per "
-            "approach speed (touch-down peak, the largest true contact force from the first "
-            "contact to the end of the force ramp):", "",
-            "| approach [mm/s] | hard switch [N] | smooth, D_f from contact [N] | smooth "
-            "(default) [N] | smooth, no D_f [N] | by the transition [N] | by the approach "
-            "braking [N] | transition's share |", "|---|---|---|---|---|---|---|---|"]
-    for a in Attribution(rows):
-        out.append(f"| {a['approach_speed_mm_s']:.0f} | {_fmt(a['hard_switch_N'])} | "
-                   f"{_fmt(a['smooth_fair_N'])} | {_fmt(a['smooth_default_N'])} | "
-                   f"{_fmt(a['smooth_no_damping_N'])} | {_fmt(a['by_transition_N'])} | "
-                   f"{_fmt(a['by_approach_braking_N'])} | "
-                   + (f"{100 * a['transition_share']:.0f} %"
-                      if math.isfinite(a["transition_share"]) else "—") + " |")
     return out
 
 
 def ImpactPlot(rows: list[dict], path: Path) -> None:
-    """The touch-down peak against approach speed, one line per variant (a small PNG)."""
+    """The impact's excess over F_d against approach speed, one line per variant (a small PNG)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -219,16 +160,17 @@ def ImpactPlot(rows: list[dict], path: Path) -> None:
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     for variant in dict.fromkeys(r["variant"] for r in rows):
-        pts = sorted((r["approach_speed_mm_s"], r.get("touchdown_peak_N")) for r in rows
+        pts = sorted((r["approach_speed_mm_s"], r.get("impact_excess_N")) for r in rows
                      if r["variant"] == variant)
         y = [float(p[1]) if p[1] not in (None, "") and math.isfinite(float(p[1])) else np.nan
              for p in pts]
         ax.plot([p[0] for p in pts], y, marker="o", label=variant)
     ax.set_xlabel("approach speed [mm/s]")
-    ax.set_ylabel("touch-down peak [N]")
+    ax.set_ylabel("excess over F_d [N]")
     ax.set_xscale("log")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title("Touch-down peak (largest true contact force until F_d = F_final)", fontsize=9)
+    ax.set_title("The impact: the largest true force less F_d within 0.1 s of the touch",
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
