@@ -8,9 +8,11 @@ that runs without the rest of the controller. Pick one with ``--block``:
   builder), its four inputs fixed: the impact latched at ``--impact`` s
   (``t_impact``; ``t_contact`` 20 ms before), a filtered normal force of
   ``--force`` N (``F_filtered``) and the tool still (``v_normal`` = 0). It
-  prints the reference F_d ramping from F_0 to F_final over
-  ``task.ramp_time_s`` (Eq. 13) and the command F_cmd (Eq. 7, with the
-  matched reference: F_d + K_PF (F_ref - F_filtered)).
+  prints the reference F_d ramping from F_0 (``TouchForce``: the touch force
+  with the approach schedule) to F_final over ``task.ramp_time_s`` (Eq. 13;
+  with ``gains.force_ramp_start: contact`` from the touch the felt contact
+  dates, never before t_impact) and the command F_cmd (Eq. 7,
+  with the matched reference: F_d + K_PF (F_ref - F_filtered)).
 - ``trajectory``: the trapezoidal trajectory generator (``TrajectoryGenerator``
   on the scenario's path, ``MakePath``), its optional ``speed_scale`` input
   fixed at ``--speed``: the path's clock runs at that fraction of the planned
@@ -33,6 +35,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from grinding import LoadScenario
+from grinding.config.scenario import TouchForce
 from grinding.control.trajectory import MakePath, TrajectoryGenerator
 from grinding.diagrams.smooth_controller import MakeForceLoop
 
@@ -47,8 +50,9 @@ def RunForceLoop(scenario, args) -> None:
     block.GetInputPort("v_normal").FixValue(context, [0.0])
     simulator.Initialize()
     task = scenario.task
+    start = "t_contact" if scenario.gains.force_ramp_start == "contact" else "t_impact"
     print(f"ForceLoop: F_final {task.force_N:g} N, ramp {task.ramp_time_s:g} s from "
-          f"{task.initial_force_N:g} N, K_PF {scenario.gains.K_PF:g}, "
+          f"{TouchForce(scenario):g} N (from {start}), K_PF {scenario.gains.K_PF:g}, "
           f"F_filtered fixed at {args.force:g} N, t_impact {args.impact:g} s")
     print(f"{'t_s':>6} {'F_d_N':>8} {'F_cmd_N':>8}")
     for t in np.arange(0.0, args.duration + 1e-9, args.every):

@@ -6,7 +6,6 @@ check the measuring, not the speed.
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -98,8 +97,21 @@ def test_overhead_ratio_weights_the_phases():
     assert math.isclose(r["overhead_ratio_contact"], 0.4)
 
 
+class _FakeClock:
+    """A clock [s] that moves only when a block says it spent time: no wall clock."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+CLOCK = _FakeClock()
+
+
 class _Sleeper(LeafSystem):
-    """A block whose output takes a known time and evaluates another timed block."""
+    """A block whose output takes a known time (on CLOCK) and evaluates another timed block."""
 
     def __init__(self, seconds, inner=None):
         super().__init__()
@@ -108,9 +120,7 @@ class _Sleeper(LeafSystem):
             self.time_ticket()})
 
     def _calc(self, context, out):
-        end = time.perf_counter() + self._seconds
-        while time.perf_counter() < end:
-            pass
+        CLOCK.now += self._seconds
         if self._inner is not None:
             system, ctx = self._inner
             system.get_output_port().Eval(ctx)
@@ -125,15 +135,15 @@ _StationSleeper.__module__ = "grinding.cell.test_only"
 
 
 def test_callback_times_group_and_exclude_nested_callbacks():
-    times = CallbackTimes()
+    times = CallbackTimes(clock=CLOCK)
     with times:
         inner = _StationSleeper(0.02)
         outer = _Sleeper(0.01, (inner, inner.CreateDefaultContext()))
     untimed = _Sleeper(0.01)  # built outside the recording: not wrapped
     outer.get_output_port().Eval(outer.CreateDefaultContext())
     untimed.get_output_port().Eval(untimed.CreateDefaultContext())
-    assert 0.02 <= times.GroupTotal("station") < 0.03
-    assert 0.01 <= times.GroupTotal("controller") < 0.018  # the nested 20 ms excluded
+    assert times.GroupTotal("station") == pytest.approx(0.02)
+    assert times.GroupTotal("controller") == pytest.approx(0.01)  # the nested 20 ms excluded
     assert times.GroupCalls("controller") == 1 and times.GroupCalls("station") == 1
     assert set(times.totals) == {"controller:_Sleeper", "station:_StationSleeper"}
     # Outside a recording the hook hands back the callback itself: nothing is paid.

@@ -83,8 +83,15 @@ def test_closed_loop():
 def test_one_block():
     rows = _Table(_Run("one_block", "--duration", "2.5", "--every", "0.25").stdout, "t_s")
     by_t = {round(r["t_s"], 2): r for r in rows}
-    # Short: F_final 80 N over a 1 s ramp from 0 N, impact at 1 s, F_filtered 60 N.
-    assert by_t[0.5]["F_d_N"] == 0.0 and by_t[1.5]["F_d_N"] == pytest.approx(40.0)
+    # Short: F_final 80 N over a 1 s ramp from the touch force F_0, from t_impact (1 s: the
+    # touch is dated no earlier, t_contact is 0.98 s); F_filtered 60 N.
+    from grinding import LoadScenario
+    from grinding.config.scenario import TouchForce
+
+    F_0 = TouchForce(LoadScenario(name="Short"))
+    assert F_0 > 0.0
+    assert by_t[0.5]["F_d_N"] == 0.0 and by_t[1.0]["F_d_N"] == 0.0
+    assert by_t[1.5]["F_d_N"] == pytest.approx(F_0 + (80.0 - F_0) * 0.5)
     assert by_t[2.5]["F_d_N"] == pytest.approx(80.0)
     assert by_t[2.5]["F_cmd_N"] > 80.0  # pressing harder: 60 N felt, 80 N wanted
     slow = _Table(_Run("one_block", "--block", "trajectory", "--duration", "2", "--every", "1",

@@ -129,3 +129,21 @@ def test_the_landed_run_touches_down_softly_at_50_mm_per_s(tmp_path):
     assert smooth["impact_excess_N"] <= 2.0 and smooth["touchdown_contact_losses"] == 0
     assert hard["contact_speed_mm_s"] == pytest.approx(50.0, rel=0.1)
     assert math.isfinite(hard["impact_excess_N"]) and hard["impact_excess_N"] > 10.0
+
+
+@pytest.mark.slow
+def test_a_wall_pitched_3_deg_off_is_touched_as_softly():
+    """UnknownTilt: the rim meets the real wall first, 3.3 mm before the told face; the
+    approach creeps from its 4 mm creep distance and keeps the same targets."""
+    from grinding.control.trajectory import MakePath
+
+    scenario = LoadScenario(name="UnknownTilt", overrides=["camera.enabled=false"])
+    end = MakePath(scenario).segment_start_times[1]  # the touch-down and the dwell
+    m, _ = RunScenario(scenario, replay=False, figures=False, progress=False, duration_s=end)
+    assert m["contact_speed_mm_s"] <= 3.0 and m["impact_excess_N"] <= 2.0
+    assert m["touchdown_contact_losses"] == 0 and m["safety_stop"] is None
+    # The told wall's creep distance would not do: the rim touches at the path's speed.
+    short = LoadScenario(name="UnknownTilt", overrides=["camera.enabled=false",
+                                                        "transition.creep_distance_m=0.001"])
+    m, _ = RunScenario(short, replay=False, figures=False, progress=False, duration_s=end)
+    assert m["contact_speed_mm_s"] > 10.0
