@@ -13,8 +13,9 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Adder, ConstantVectorSource, PassThrough
 
 from grinding.config import Scenario
+from grinding.control.finite_guard import FiniteGuard
 from grinding.control.force_sensing import WallForceFilter
-from grinding.control.safety import COMMAND_PORTS, FiniteGuard, SafetySupervisor
+from grinding.control.safety import COMMAND_PORTS, SafetySupervisor
 from grinding.control.wrist_impedance import WristMomentCompensation
 from grinding.framework.selectors import AddSelectors
 from grinding.model.arm_model import ArmModel

@@ -13,9 +13,13 @@ from pydrake.systems.analysis import Simulator
 
 from grinding.cell.kuka_driver import JointImpedanceTorque
 from grinding.config import LoadScenario, ScenarioError
+from grinding.control.joint_safety import HoldImpedance, SoftJointLimits
 from grinding.control.opspace import POSITIONING_JOINTS
 from grinding.control.safety import (
-    FiniteGuard,
+    ALWAYS,
+    FAULTS,
+    REASON_MODE,
+    Fault,
     HoldTorque,
     InitialState,
     Median3,
@@ -29,6 +33,7 @@ from grinding.control.safety import (
     StateFields,
     SupervisorInputs,
     SupervisorStep,
+    TripMode,
     WithFields,
 )
 from grinding.control.transition import TransitionSelector
@@ -561,24 +566,6 @@ def test_supervisor_on_the_lcm_interface_keeps_the_bridges_impedance(scenario):
     np.testing.assert_array_equal(_out(dut, context, "joint_torque_command"), np.zeros(7))
 
 
-def test_finite_guard_passes_finite_values_and_holds_the_last_one():
-    dut = FiniteGuard(3, 500.0, initial=[1.0, 2.0, 3.0])
-    context = dut.CreateDefaultContext()
-    dut.get_input_port().FixValue(context, [np.nan, 0.0, 0.0])
-    np.testing.assert_array_equal(dut.get_output_port().Eval(context), [1.0, 2.0, 3.0])
-    simulator = Simulator(dut, context)
-    dut.get_input_port().FixValue(context, [4.0, 5.0, 6.0])
-    simulator.Initialize()
-    np.testing.assert_array_equal(dut.get_output_port().Eval(context), [4.0, 5.0, 6.0])
-    simulator.AdvanceTo(0.001)  # the tick at 0 keeps it
-    dut.get_input_port().FixValue(context, [np.inf, 0.0, 0.0])
-    np.testing.assert_array_equal(dut.get_output_port().Eval(context), [4.0, 5.0, 6.0])
-    simulator.AdvanceTo(0.01)  # held over the ticks, however long
-    np.testing.assert_array_equal(dut.get_output_port().Eval(context), [4.0, 5.0, 6.0])
-    dut.get_input_port().FixValue(context, [7.0, 8.0, 9.0])
-    np.testing.assert_array_equal(dut.get_output_port().Eval(context), [7.0, 8.0, 9.0])
-
-
 def test_transition_reset_reopens_the_latch():
     dut = TransitionSelector(0.01, 0.0005, 0.05, 1.5, 500.0, reset_input=True)
     context = dut.CreateDefaultContext()
@@ -635,3 +622,78 @@ def test_safety_metrics_from_a_status_log():
 def test_safety_fields_are_validated(override, field):
     with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
         LoadScenario(overrides=[override])
+
+
+# ---------------------------------------------------------------------------
+# The fault table: a new fault is one row.
+
+
+def test_the_reasons_and_their_modes_come_from_the_table():
+    assert [(f.name, f.code) for f in FAULTS][:5] == [
+        ("non_finite", 1), ("joint_position", 2), ("joint_velocity", 3), ("joint_torque", 4),
+        ("overforce", 5)]
+    # The codes logs keep are stable; the names and modes follow the rows.
+    assert (Reason.FORCE_ERROR, Reason.NO_WALL, Reason.NONE) == (11, 10, 0)
+    assert REASON_MODE[Reason.CONTACT_LOST] == Mode.REAPPROACH
+    assert {ReasonName(f.code) for f in FAULTS} == {f.name for f in FAULTS}
+    assert set(REASON_MODE) == set(Reason) - {Reason.NONE}
+
+
+def test_a_new_fault_is_one_row_of_the_table(scenario, limits):
+    hot = Fault("wrist_torque_high", 12, Mode.RETRACT, ALWAYS,
+                lambda x, u, lim, commands: commands and abs(u.tau_cmd[5]) > 20.0)
+    table = (*FAULTS, hot)
+    x = _settled(scenario, limits)
+    u = _grinding_inputs(scenario, t=5.0, tau_cmd=np.where(np.arange(7) == 5, 25.0, 1.0))
+    assert Mode(int(f(SupervisorStep(x, u, limits)).mode)) == Mode.RUN  # not in the table
+    y = SupervisorStep(x, u, limits, faults=table)
+    assert f(y).reason == 12 and Mode(int(f(y).mode)) == Mode.RETRACT
+    assert f(y).trips == 1 and f(y).first_reason == 12 and f(y).hold_path is True
+    assert ReasonName(f(y).reason, table) == "wrist_torque_high"
+    np.testing.assert_array_equal(f(y).q_target, StartPose(scenario))  # latched: the hold pose
+    # The table's order is the check order: on a tick where it and a non-finite
+    # velocity trip, the row listed first wins.
+    both = u._replace(v=np.full(7, np.inf))
+    assert f(SupervisorStep(x, both, limits, faults=(hot, *FAULTS))).reason == 12
+    assert Reason(int(f(SupervisorStep(x, both, limits, faults=table)).reason)) == \
+        Reason.NON_FINITE
+    # Checked only in the modes it names, and only when its mode is more severe.
+    soft = Fault("soft_only", 13, Mode.STOP_APPROACH, (Mode.REAPPROACH,),
+                 lambda x, u, lim, commands: True)
+    assert Mode(int(f(SupervisorStep(x, u, limits, faults=(soft,))).mode)) == Mode.RUN
+
+
+def test_without_reapproach_a_reapproaching_fault_holds(scenario, limits):
+    holding = replace(limits, reapproach=False)
+    assert TripMode(next(f for f in FAULTS if f.name == "contact_lost"), holding) == Mode.HOLD
+    assert TripMode(next(f for f in FAULTS if f.name == "contact_lost"), limits) == \
+        Mode.REAPPROACH
+    assert TripMode(FAULTS[0], holding) == Mode.HOLD
+
+
+def test_the_supervisor_and_the_bridge_share_the_soft_limits_and_the_hold(scenario, limits):
+    from grinding.hardware.fri_bridge import BridgeConfig
+
+    model_limits = MakeArmModelLimits(scenario)
+    lower, upper = SoftJointLimits(model_limits, scenario.safety.joint_limit_margin_deg)
+    np.testing.assert_array_equal(limits.q_lower, lower)
+    np.testing.assert_array_equal(limits.q_upper, upper)
+    bridge = BridgeConfig.FromScenario(scenario)
+    lower, upper = SoftJointLimits(model_limits, scenario.hardware.joint_limit_margin_deg)
+    np.testing.assert_array_equal(bridge.q_lower, lower)
+    np.testing.assert_array_equal(bridge.q_upper, upper)
+    k, d = HoldImpedance(scenario)
+    np.testing.assert_array_equal(bridge.hold_stiffness, k)
+    np.testing.assert_array_equal(bridge.hold_damping, d)
+    np.testing.assert_array_equal(k, K_HOLD)  # the scenario's figures, independently
+    np.testing.assert_array_equal(d, D_HOLD)
+    dut = SafetySupervisor(scenario)
+    context = dut.CreateDefaultContext()
+    np.testing.assert_array_equal(dut.GetOutputPort("joint_stiffness").Eval(context), k)
+
+
+def MakeArmModelLimits(scenario):
+    from grinding.model.cell_model import JointLimits
+
+    plant, h = MakeArmModel(scenario, with_tool=False)
+    return JointLimits(plant, h.arm)

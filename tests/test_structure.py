@@ -25,6 +25,7 @@ from grinding.control.baselines import (
     ResolvedRateIK,
     WallClampedReference,
 )
+from grinding.control.finite_guard import FiniteGuard
 from grinding.control.force_loop import ForceLoop
 from grinding.control.force_sensing import (
     GeometricWallDistance,
@@ -38,7 +39,7 @@ from grinding.control.opspace import (
     OperationalSpaceCombiner,
     PositionLoopSystem,
 )
-from grinding.control.safety import FiniteGuard, SafetySupervisor
+from grinding.control.safety import SafetySupervisor
 from grinding.control.trajectory import MakePath, TrajectoryGenerator
 from grinding.control.transition import TransitionSelector
 from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensation

@@ -10,7 +10,8 @@ tell it is there. It also samples and holds those commands at the control
 rate (it replaces the zero-order holds the controller had), so in ``run`` it
 passes them through unchanged, on the same ticks.
 
-Modes (:class:`Mode`, by severity) and what trips them (:class:`Reason`):
+Modes (:class:`Mode`, by severity) and what trips them (one row of :data:`FAULTS`
+each, its :class:`Reason`; the table's order is the check order):
 
 - ``run``: pass-through.
 - ``stop_approach`` (recoverable): the wall distance is invalid before
@@ -62,20 +63,21 @@ systems call them.
 from __future__ import annotations
 
 import enum
-import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ZeroOrderHold
 
 from grinding.config import ContactThreshold, RawForceNoiseBand, Scenario
+from grinding.control.finite_guard import AllFinite
+from grinding.control.joint_safety import HoldImpedance, SoftJointLimits
 from grinding.control.opspace import POSITIONING_JOINTS
-from grinding.framework.selectors import AddJoin, AddSelectors
+from grinding.framework.layout import BOOL, Layout
+from grinding.framework.selectors import AddJoin
 from grinding.framework.timing import Timed
 from grinding.model.arm_model import ArmModel, DeclarePlantContext
 from grinding.model.cell_model import WallFacePose
@@ -91,45 +93,8 @@ class Mode(enum.IntEnum):
     HOLD = 4
 
 
-class Reason(enum.IntEnum):
-    """Why the supervisor tripped (NONE while running)."""
-
-    NONE = 0
-    NON_FINITE = 1
-    JOINT_POSITION = 2
-    JOINT_VELOCITY = 3
-    JOINT_TORQUE = 4
-    OVERFORCE = 5
-    FT_STALE = 6
-    FT_MISMATCH = 7
-    CONTACT_LOST = 8
-    DISTANCE_INVALID = 9
-    NO_WALL = 10
-    FORCE_ERROR = 11
-
-
+LATCHED = (Mode.RETRACT, Mode.HOLD)  # left only by a new run
 MODE_NAMES = {m: m.name.lower() for m in Mode}
-REASON_NAMES = {r: r.name.lower() for r in Reason}
-# The mode each reason leads to.
-REASON_MODE = {
-    Reason.NON_FINITE: Mode.HOLD, Reason.JOINT_POSITION: Mode.HOLD,
-    Reason.JOINT_VELOCITY: Mode.HOLD, Reason.JOINT_TORQUE: Mode.HOLD,
-    Reason.OVERFORCE: Mode.RETRACT, Reason.FT_STALE: Mode.RETRACT,
-    Reason.FT_MISMATCH: Mode.RETRACT, Reason.CONTACT_LOST: Mode.REAPPROACH,
-    Reason.DISTANCE_INVALID: Mode.STOP_APPROACH, Reason.NO_WALL: Mode.HOLD,
-    Reason.FORCE_ERROR: Mode.RETRACT,
-}
-# safety_status output: [mode, reason, trip_time, trips, first_reason, first_trip_time].
-STATUS_SIZE = 6
-
-
-def ReasonName(code: float) -> str | None:
-    """The name of a reason code (None for NONE or an unknown code)."""
-    try:
-        reason = Reason(int(round(code)))
-    except (ValueError, OverflowError):
-        return None
-    return None if reason == Reason.NONE else REASON_NAMES[reason]
 
 
 @dataclass
@@ -174,7 +139,7 @@ class SafetyLimits:
         """
         f = scenario.safety
         limits = (model if model is not None else ArmModel(scenario)).limits
-        margin = math.radians(f.joint_limit_margin_deg)
+        q_lower, q_upper = SoftJointLimits(limits, f.joint_limit_margin_deg)
         F, noise = scenario.task.force_N, RawForceNoiseBand(scenario)
         return cls(
             F_max=max(f.max_force_ratio * F, F + noise), F_final=F,
@@ -182,8 +147,7 @@ class SafetyLimits:
             F_contact_loss=f.contact_loss_ratio * scenario.task.force_N,
             contact_loss_time=f.contact_loss_time_s, ramp_time=scenario.task.ramp_time_s,
             contact_force=ContactThreshold(scenario),
-            max_penetration=f.max_penetration_m,
-            q_lower=limits["position_lower"] + margin, q_upper=limits["position_upper"] - margin,
+            max_penetration=f.max_penetration_m, q_lower=q_lower, q_upper=q_upper,
             v_max=f.velocity_limit_fraction * limits["velocity"],
             tau_max=f.torque_limit_fraction * limits["effort"],
             ft_stale_time=f.ft_stale_time_s, ft_mismatch=f.ft_mismatch_N,
@@ -218,9 +182,9 @@ class SupervisorInputs(NamedTuple):
     d_cmd: Sequence[float]
 
 
-# The supervisor's memory: one plain vector of discrete state, (field, size).
-# safety_status is its first STATUS_SIZE elements.
-STATE_LAYOUT = (
+# The supervisor's memory: one plain vector of discrete state. safety_status
+# is its first fields (STATUS).
+STATE = Layout((
     ("mode", 1), ("reason", 1), ("trip_time", 1),  # of the current (or last) trip
     ("trips", 1), ("first_reason", 1), ("first_trip_time", 1),
     ("low_since", 1),  # the force below the contact-loss level since [s]
@@ -229,58 +193,39 @@ STATE_LAYOUT = (
     ("F_hist", 3),  # the raw normal force of the last 3 ticks
     ("ft_last", 6), ("q_valid", 7), ("v_valid", 7),
     ("q_target", 7),  # the hold's or the retract's setpoint
-    ("hold_path", 1), ("reset", 1),
-    ("flushed", 1),  # the force filter has dropped below contact since the trip
-)
-STATE_SIZE = sum(size for _, size in STATE_LAYOUT)
-# Field -> its index (size 1) or slice (vectors) in the state.
-STATE_INDEX: dict[str, int | slice] = {}
-_start = 0
-for _name, _size in STATE_LAYOUT:
-    STATE_INDEX[_name] = _start if _size == 1 else slice(_start, _start + _size)
-    _start += _size
-(_MODE, _REASON, _TRIP_TIME, _TRIPS, _FIRST_REASON, _FIRST_TRIP_TIME, _LOW_SINCE, _SAME_SINCE,
- _MISMATCH_SINCE, _HOLD_PATH, _RESET, _FLUSHED) = (STATE_INDEX[n] for n in (
-    "mode", "reason", "trip_time", "trips", "first_reason", "first_trip_time", "low_since",
-    "same_since", "mismatch_since", "hold_path", "reset", "flushed"))
-_F_HIST, _FT_LAST, _Q_VALID, _V_VALID, _Q_TARGET = (STATE_INDEX[n] for n in (
-    "F_hist", "ft_last", "q_valid", "v_valid", "q_target"))
-assert STATE_LAYOUT[STATUS_SIZE - 1][0] == "first_trip_time"
+    ("hold_path", 1, BOOL), ("reset", 1, BOOL),
+    ("flushed", 1, BOOL),  # the force filter has dropped below contact since the trip
+))
+# safety_status: [mode, reason, trip_time, trips, first_reason, first_trip_time].
+STATUS = STATE.Take("mode", "reason", "trip_time", "trips", "first_reason", "first_trip_time")
+STATUS_SIZE = STATUS.size
+S = STATE.indices
+assert STATE.fields[:len(STATUS)] == STATUS.fields  # the status is the state's beginning
 
 
 def InitialState(q0: Sequence[float]) -> list[float]:
     """The state before any tick: running, no trip, the last valid pose ``q0`` (at rest)."""
-    x = [0.0] * STATE_SIZE
-    x[_MODE], x[_REASON] = float(Mode.RUN), float(Reason.NONE)
-    x[_TRIP_TIME] = x[_FIRST_TRIP_TIME] = math.nan
-    x[_FIRST_REASON] = float(Reason.NONE)
-    x[_LOW_SINCE] = x[_SAME_SINCE] = x[_MISMATCH_SINCE] = math.inf
-    x[_F_HIST] = [math.nan] * 3
-    x[_FT_LAST] = [math.nan] * 6
-    x[_Q_VALID] = list(map(float, q0))
-    x[_Q_TARGET] = list(map(float, q0))
+    x = STATE.Zeros()
+    x[S.mode], x[S.reason] = float(Mode.RUN), 0.0
+    x[S.trip_time] = x[S.first_trip_time] = math.nan
+    x[S.first_reason] = 0.0
+    x[S.low_since] = x[S.same_since] = x[S.mismatch_since] = math.inf
+    x[S.F_hist] = [math.nan] * 3
+    x[S.ft_last] = [math.nan] * 6
+    x[S.q_valid] = list(map(float, q0))
+    x[S.q_target] = list(map(float, q0))
     return x
 
 
 def StateFields(x: Sequence[float]) -> dict:
-    """The state's fields by name (floats, and lists for the vectors): for reading, not per tick."""
-    x = list(map(float, x))
-    return {name: x[index] for name, index in STATE_INDEX.items()}
+    """The state's fields by name (floats, bools, lists for the vectors): for reading, not
+    per tick."""
+    return STATE.Read(x)
 
 
 def WithFields(x: Sequence[float], **fields) -> list[float]:
     """A copy of the state with some fields replaced (for tests and tools, not per tick)."""
-    y = list(map(float, x))
-    for name, value in fields.items():
-        index = STATE_INDEX[name]
-        y[index] = list(map(float, value)) if isinstance(index, slice) else float(value)
-    return y
-
-
-def _finite(*vectors) -> bool:
-    """Whether every element of the vectors is finite."""
-    # On Python floats: for a few short vectors several times cheaper than numpy's.
-    return all(map(math.isfinite, itertools.chain(*vectors)))
+    return STATE.With(x, **fields)
 
 
 def _outside(x: Sequence[float], lower: Sequence[float], upper: Sequence[float]) -> bool:
@@ -304,65 +249,6 @@ def Grinding(u: SupervisorInputs, lim: SafetyLimits) -> bool:
     return math.isfinite(u.t_impact) and u.t >= u.t_impact + lim.ramp_time
 
 
-def HardFault(x: list[float], u: SupervisorInputs, lim: SafetyLimits,
-              commands: bool = True) -> Reason:
-    """The first fault that retracts or holds, on this tick's inputs (NONE if none).
-
-    ``x`` is the state after this tick's bookkeeping (force history, staleness
-    and mismatch timers; see :func:`SupervisorStep`). Order: non-finite
-    inputs or commands, joint position, velocity and torque limits, the
-    overforce (median of the last 3 raw normal forces above F_max), the same
-    median above F_d + the force-error band while grinding, a frozen F/T
-    reading in contact, the measured force off the commanded one in contact.
-    With ``commands`` false (a latched mode, where the raw commands are not
-    sent) only the measurements are checked.
-    """
-    raw = (u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd) if commands else ()
-    if not _finite(u.q, u.v, u.wrench, *raw):
-        return Reason.NON_FINITE
-    if _outside(u.q, lim.q_lower_list, lim.q_upper_list):
-        return Reason.JOINT_POSITION
-    if any(abs(v) > limit for v, limit in zip(u.v, lim.v_max_list, strict=True)):
-        return Reason.JOINT_VELOCITY
-    if commands and any(abs(tau) >= limit for tau, limit in zip(
-            u.tau_cmd, lim.tau_max_list, strict=True)):
-        return Reason.JOINT_TORQUE
-    F = Median3(x[_F_HIST])
-    if F > lim.F_max:
-        return Reason.OVERFORCE
-    if lim.force_error > 0 and Grinding(u, lim) and math.isfinite(u.F_d) and (
-            F > u.F_d + lim.force_error):
-        return Reason.FORCE_ERROR
-    at_wall = math.isfinite(u.t_impact) or math.isfinite(u.t_contact)
-    if lim.ft_stale_time > 0 and at_wall and u.t - x[_SAME_SINCE] >= lim.ft_stale_time - 1e-9:
-        return Reason.FT_STALE
-    if lim.ft_mismatch > 0 and u.t - x[_MISMATCH_SINCE] >= lim.ft_mismatch_time - 1e-9:
-        return Reason.FT_MISMATCH
-    return Reason.NONE
-
-
-def SoftFault(x: list[float], u: SupervisorInputs, lim: SafetyLimits) -> Reason:
-    """A recoverable fault in the current mode (NONE if none).
-
-    In ``run``: contact lost while grinding, or the distance invalid before
-    contact. In ``reapproach``: the disc beyond the wall face by more than
-    ``max_penetration`` without a contact force (median below the
-    contact-loss level): no wall there.
-    """
-    mode = x[_MODE]
-    if mode == Mode.RUN:
-        if Grinding(u, lim) and u.t - x[_LOW_SINCE] >= lim.contact_loss_time - 1e-9:
-            return Reason.CONTACT_LOST
-        if DistanceInvalid(u):
-            return Reason.DISTANCE_INVALID
-    # No wall: deep beyond the face with no real contact force (t_contact
-    # alone cannot tell: the F/T also feels the arm's push on the tool).
-    if mode == Mode.REAPPROACH and math.isfinite(u.D_wall) and (
-            u.D_wall < -lim.max_penetration) and not Median3(x[_F_HIST]) >= lim.F_contact_loss:
-        return Reason.NO_WALL
-    return Reason.NONE
-
-
 def DistanceInvalid(u: SupervisorInputs) -> bool:
     """Before contact, the camera stops the approach (or, without one, D_wall is not finite)."""
     if math.isfinite(u.t_impact):
@@ -372,21 +258,173 @@ def DistanceInvalid(u: SupervisorInputs) -> bool:
     return not math.isfinite(u.D_wall)
 
 
+# ---------------------------------------------------------------------------
+# The faults: one table row each.
+#
+# A check is a predicate of (x, u, lim, commands): x the state after this
+# tick's bookkeeping (force history, staleness and mismatch timers; see
+# SupervisorStep), u the tick's inputs, lim the limits, commands whether the
+# raw commands are sent in the current mode (false in a latched mode, where
+# only the measurements are checked).
+
+
+def _NonFinite(x, u, lim, commands) -> bool:
+    raw = (u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd) if commands else ()
+    return not AllFinite(u.q, u.v, u.wrench, *raw)
+
+
+def _JointPosition(x, u, lim, commands) -> bool:
+    return _outside(u.q, lim.q_lower_list, lim.q_upper_list)
+
+
+def _JointVelocity(x, u, lim, commands) -> bool:
+    return any(abs(v) > limit for v, limit in zip(u.v, lim.v_max_list, strict=True))
+
+
+def _JointTorque(x, u, lim, commands) -> bool:
+    return commands and any(abs(tau) >= limit
+                            for tau, limit in zip(u.tau_cmd, lim.tau_max_list, strict=True))
+
+
+def _Overforce(x, u, lim, commands) -> bool:
+    return Median3(x[S.F_hist]) > lim.F_max
+
+
+def _ForceError(x, u, lim, commands) -> bool:
+    return (lim.force_error > 0 and Grinding(u, lim) and math.isfinite(u.F_d)
+            and Median3(x[S.F_hist]) > u.F_d + lim.force_error)
+
+
+def _FtStale(x, u, lim, commands) -> bool:
+    at_wall = math.isfinite(u.t_impact) or math.isfinite(u.t_contact)
+    return (lim.ft_stale_time > 0 and at_wall
+            and u.t - x[S.same_since] >= lim.ft_stale_time - 1e-9)
+
+
+def _FtMismatch(x, u, lim, commands) -> bool:
+    return lim.ft_mismatch > 0 and u.t - x[S.mismatch_since] >= lim.ft_mismatch_time - 1e-9
+
+
+def _ContactLost(x, u, lim, commands) -> bool:
+    return Grinding(u, lim) and u.t - x[S.low_since] >= lim.contact_loss_time - 1e-9
+
+
+def _DistanceInvalid(x, u, lim, commands) -> bool:
+    return DistanceInvalid(u)
+
+
+def _NoWall(x, u, lim, commands) -> bool:
+    # Deep beyond the face with no real contact force (t_contact alone cannot
+    # tell: the F/T also feels the arm's push on the tool).
+    return (math.isfinite(u.D_wall) and u.D_wall < -lim.max_penetration
+            and not Median3(x[S.F_hist]) >= lim.F_contact_loss)
+
+
+ALWAYS = tuple(Mode)  # a hard fault: checked in every mode
+
+
+class Fault(NamedTuple):
+    """One row of the supervisor's fault table (:data:`FAULTS`).
+
+    Attributes:
+        name: The reason's name (logs, metrics.json).
+        code: Its code in ``safety_status`` (stable: logs keep it).
+        mode: The mode it trips (with ``SafetyLimits.reapproach`` false, a
+            fault that would re-approach holds).
+        checked_in: The modes it is checked in (``ALWAYS``: a hard fault).
+        check: The predicate (x, u, lim, commands) -> bool.
+    """
+
+    name: str
+    code: int
+    mode: Mode
+    checked_in: tuple[Mode, ...]
+    check: Callable[[list, SupervisorInputs, SafetyLimits, bool], bool]
+
+
+# The faults in the order they are checked; on each tick the first that
+# trips and leads to a more severe mode than the current one wins. A new
+# fault is one row here.
+FAULTS: tuple[Fault, ...] = (
+    # Non-finite inputs, or raw commands while they are sent.
+    Fault("non_finite", 1, Mode.HOLD, ALWAYS, _NonFinite),
+    # A measured joint beyond its soft limit (the margin inside the model's).
+    Fault("joint_position", 2, Mode.HOLD, ALWAYS, _JointPosition),
+    # A measured speed above the velocity limits' fraction.
+    Fault("joint_velocity", 3, Mode.HOLD, ALWAYS, _JointVelocity),
+    # A commanded additive torque at the torque limits' fraction.
+    Fault("joint_torque", 4, Mode.HOLD, ALWAYS, _JointTorque),
+    # The median of the last 3 raw normal forces above F_max.
+    Fault("overforce", 5, Mode.RETRACT, ALWAYS, _Overforce),
+    # The same median above F_d + the force-error band while grinding.
+    Fault("force_error", 11, Mode.RETRACT, ALWAYS, _ForceError),
+    # A frozen F/T reading at the wall.
+    Fault("ft_stale", 6, Mode.RETRACT, ALWAYS, _FtStale),
+    # The measured force off the commanded one for a while in contact.
+    Fault("ft_mismatch", 7, Mode.RETRACT, ALWAYS, _FtMismatch),
+    # The force below the contact-loss level for its time while grinding.
+    Fault("contact_lost", 8, Mode.REAPPROACH, (Mode.RUN,), _ContactLost),
+    # Before contact, the distance to the wall invalid.
+    Fault("distance_invalid", 9, Mode.STOP_APPROACH, (Mode.RUN,), _DistanceInvalid),
+    # Re-approaching, the disc deep beyond the face with no contact force: no wall.
+    Fault("no_wall", 10, Mode.HOLD, (Mode.REAPPROACH,), _NoWall),
+)
+assert len({f.code for f in FAULTS}) == len(FAULTS) and all(f.code > 0 for f in FAULTS)
+
+# Why the supervisor tripped (NONE while running): generated from the table.
+Reason = enum.IntEnum("Reason", [("NONE", 0)] + [(f.name.upper(), f.code) for f in FAULTS],
+                      module=__name__)
+Reason.__doc__ = "Why the supervisor tripped (NONE while running): one per row of FAULTS."
+REASON_NAMES = {r: r.name.lower() for r in Reason}
+REASON_MODE = {Reason(f.code): f.mode for f in FAULTS}  # the mode each reason leads to
+
+
+def ReasonName(code: float, faults: Sequence[Fault] = FAULTS) -> str | None:
+    """The name of a reason code (None for NONE or an unknown code)."""
+    try:
+        c = int(round(code))
+    except (ValueError, OverflowError, TypeError):
+        return None
+    return next((f.name for f in faults if f.code == c), None)
+
+
+def TripMode(fault: Fault, lim: SafetyLimits) -> Mode:
+    """The mode ``fault`` trips (a re-approach holds when ``lim.reapproach`` is false)."""
+    return Mode.HOLD if fault.mode == Mode.REAPPROACH and not lim.reapproach else fault.mode
+
+
+def FirstFault(x: list[float], u: SupervisorInputs, lim: SafetyLimits, mode: Mode,
+               faults: Sequence[Fault] = FAULTS) -> Fault | None:
+    """The first fault of ``faults`` checked in ``mode`` that trips a more severe mode.
+
+    ``x`` is the state after this tick's bookkeeping (see :func:`SupervisorStep`).
+    In a latched mode (retract, hold), where the raw commands are not sent,
+    only the measurements are checked.
+    """
+    commands = mode not in LATCHED
+    for fault in faults:
+        if (mode in fault.checked_in and TripMode(fault, lim) > mode
+                and fault.check(x, u, lim, commands)):
+            return fault
+    return None
+
+
 def Recovered(x: list[float], u: SupervisorInputs, lim: SafetyLimits) -> bool:
     """Whether a recoverable mode goes back to ``run`` on this tick."""
-    mode = x[_MODE]
+    mode = x[S.mode]
     if mode == Mode.STOP_APPROACH:
         return not DistanceInvalid(u)
     if mode == Mode.REAPPROACH:
         # Contact felt again under the new latch, the ramp over, and a real
         # contact force (the F/T also feels the tool's own acceleration).
-        return (x[_RESET] < 0.5 and math.isfinite(u.t_contact) and math.isfinite(u.t_impact)
-                and u.t_impact >= x[_TRIP_TIME] and u.t >= u.t_impact + lim.ramp_time
-                and Median3(x[_F_HIST]) >= lim.F_contact_loss)
+        return (not x[S.reset] and math.isfinite(u.t_contact) and math.isfinite(u.t_impact)
+                and u.t_impact >= x[S.trip_time] and u.t >= u.t_impact + lim.ramp_time
+                and Median3(x[S.F_hist]) >= lim.F_contact_loss)
     return False
 
 
-def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits) -> list[float]:
+def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits,
+                   faults: Sequence[Fault] = FAULTS) -> list[float]:
     """One tick of the supervisor: its bookkeeping, then the mode (pure).
 
     Bookkeeping: the last valid q, v (kept when this tick's are not finite);
@@ -395,22 +433,22 @@ def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits) -
     measured force off the command (in contact, after the force filter's
     window).
 
-    Mode: the first hard fault (:func:`HardFault`) escalates to its mode
-    (``retract`` or ``hold``) unless the mode is already as severe; in a
-    latched mode nothing else changes. Otherwise a recoverable mode goes back
-    to ``run`` (:func:`Recovered`), and a soft fault (:func:`SoftFault`) trips
-    its mode. Every trip sets the reason and trip time and counts; the first
-    one is kept. The path is held in every mode but ``run``; the transition's
-    latch is reset in ``reapproach`` while the old latch remains or until the
-    filtered force has dropped below the contact threshold once since the
-    trip (it forgets the old contact; a new light touch must not reset the
-    new latch). With ``lim.act`` false the modes are tracked and
-    recorded but the path and the latch are never touched.
+    Mode: the first fault of the table that trips a more severe mode than the
+    current one (:func:`FirstFault`) trips it; in a latched mode nothing else
+    changes. Otherwise a recoverable mode goes back to ``run``
+    (:func:`Recovered`). Every trip sets the reason and trip time and
+    counts; the first one is kept. The path is held in every mode but
+    ``run``; the transition's latch is reset in ``reapproach`` while the old
+    latch remains or until the filtered force has dropped below the contact
+    threshold once since the trip (it forgets the old contact; a new light
+    touch must not reset the new latch). With ``lim.act`` false the modes
+    are tracked and recorded but the path and the latch are never touched.
 
     Args:
-        x: The state (STATE_LAYOUT), not modified.
+        x: The state (STATE), not modified.
         u: The tick's inputs.
         lim: The limits.
+        faults: The fault table (default :data:`FAULTS`).
 
     Returns:
         The new state, a list (``q_target`` is the last valid q on a trip
@@ -418,56 +456,46 @@ def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits) -
     """
     x = list(x)
     t = u.t
-    if _finite(u.q, u.v):
-        x[_Q_VALID] = list(u.q)
-        x[_V_VALID] = list(u.v)
+    if AllFinite(u.q, u.v):
+        x[S.q_valid] = list(u.q)
+        x[S.v_valid] = list(u.v)
     if math.isfinite(u.F_normal):
-        x[_F_HIST] = [x[_F_HIST.start + 1], x[_F_HIST.start + 2], u.F_normal]
+        h = S.F_hist.start
+        x[S.F_hist] = [x[h + 1], x[h + 2], u.F_normal]
     in_contact = math.isfinite(u.t_contact)
     wrench = list(u.wrench)
-    if not (_finite(wrench) and wrench == x[_FT_LAST]):
-        x[_SAME_SINCE], x[_FT_LAST] = t, wrench
-    x[_LOW_SINCE] = (min(x[_LOW_SINCE], t) if Median3(x[_F_HIST]) < lim.F_contact_loss
-                     else math.inf)
+    if not (AllFinite(wrench) and wrench == x[S.ft_last]):
+        x[S.same_since], x[S.ft_last] = t, wrench
+    x[S.low_since] = (min(x[S.low_since], t) if Median3(x[S.F_hist]) < lim.F_contact_loss
+                      else math.inf)
     settled = in_contact and t >= u.t_contact + lim.filter_window
     off = (math.isfinite(u.F_cmd) and math.isfinite(u.F_filtered)
            and abs(u.F_cmd - u.F_filtered) > lim.ft_mismatch)
-    x[_MISMATCH_SINCE] = min(x[_MISMATCH_SINCE], t) if (settled and off) else math.inf
+    x[S.mismatch_since] = min(x[S.mismatch_since], t) if (settled and off) else math.inf
 
-    mode = Mode(int(x[_MODE]))
-    hard = HardFault(x, u, lim, commands=mode not in (Mode.RETRACT, Mode.HOLD))
-    new_mode, reason = mode, Reason.NONE
-    if hard != Reason.NONE and REASON_MODE[hard] > mode:
-        new_mode, reason = REASON_MODE[hard], hard
-    elif mode in (Mode.STOP_APPROACH, Mode.REAPPROACH):
-        soft = SoftFault(x, u, lim)
-        if soft != Reason.NONE:
-            new_mode, reason = REASON_MODE[soft], soft
-        elif Recovered(x, u, lim):
-            new_mode = Mode.RUN
-            x[_REASON] = float(Reason.NONE)
-            x[_LOW_SINCE] = math.inf
-    elif mode == Mode.RUN:
-        soft = SoftFault(x, u, lim)
-        if soft == Reason.CONTACT_LOST and not lim.reapproach:
-            new_mode, reason = Mode.HOLD, soft
-        elif soft != Reason.NONE:
-            new_mode, reason = REASON_MODE[soft], soft
-    if reason != Reason.NONE:
-        x[_REASON], x[_TRIP_TIME] = float(reason), t
-        x[_FLUSHED] = 0.0
-        x[_TRIPS] += 1.0
-        if x[_FIRST_REASON] == Reason.NONE:
-            x[_FIRST_REASON], x[_FIRST_TRIP_TIME] = float(reason), t
-        if new_mode in (Mode.HOLD, Mode.RETRACT):
-            x[_Q_TARGET] = x[_Q_VALID]
-    x[_MODE] = float(new_mode)
+    mode = Mode(int(x[S.mode]))
+    new_mode = mode
+    fault = FirstFault(x, u, lim, mode, faults)
+    if fault is not None:
+        new_mode = TripMode(fault, lim)
+        x[S.reason], x[S.trip_time] = float(fault.code), t
+        x[S.flushed] = False
+        x[S.trips] += 1.0
+        if x[S.first_reason] == 0:
+            x[S.first_reason], x[S.first_trip_time] = float(fault.code), t
+        if new_mode in LATCHED:
+            x[S.q_target] = x[S.q_valid]
+    elif mode in (Mode.STOP_APPROACH, Mode.REAPPROACH) and Recovered(x, u, lim):
+        new_mode = Mode.RUN
+        x[S.reason] = 0.0
+        x[S.low_since] = math.inf
+    x[S.mode] = float(new_mode)
     act = lim.act
-    x[_HOLD_PATH] = float(act and new_mode != Mode.RUN)
+    x[S.hold_path] = act and new_mode != Mode.RUN
     if not u.F_filtered >= lim.contact_force:
-        x[_FLUSHED] = 1.0
-    old_latch = math.isfinite(u.t_impact) and u.t_impact < x[_TRIP_TIME]
-    x[_RESET] = float(act and new_mode == Mode.REAPPROACH and (old_latch or x[_FLUSHED] < 0.5))
+        x[S.flushed] = True
+    old_latch = math.isfinite(u.t_impact) and u.t_impact < x[S.trip_time]
+    x[S.reset] = act and new_mode == Mode.REAPPROACH and (old_latch or not x[S.flushed])
     return x
 
 
@@ -483,12 +511,12 @@ def SafeCommands(x: Sequence[float], u: SupervisorInputs, k_hold: np.ndarray,
     ``hold_torque``, the LCM interface's torque hold, with the raw
     impedance) and the hold impedance.
     """
-    raw_ok = _finite(u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd)
-    latched = x[_MODE] in (Mode.RETRACT, Mode.HOLD)
+    raw_ok = AllFinite(u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd)
+    latched = x[S.mode] in LATCHED
     if raw_ok and not (act and latched):
         return u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd
-    q = x[_Q_TARGET] if latched else x[_Q_VALID]
-    if hold_torque is not None and _finite(u.k_cmd, u.d_cmd, hold_torque):
+    q = x[S.q_target] if latched else x[S.q_valid]
+    if hold_torque is not None and AllFinite(u.k_cmd, u.d_cmd, hold_torque):
         return q, hold_torque, u.k_cmd, u.d_cmd
     return q, _ZERO7, k_hold, d_hold
 
@@ -524,128 +552,19 @@ def HoldTorque(q_target: np.ndarray, q: np.ndarray, v: np.ndarray, k_cmd: np.nda
     return k_extra * (np.asarray(q_target) - np.asarray(q)) - damping * np.asarray(v)
 
 
-
-
-class LastFinite(LeafSystem):
-    """FiniteGuard's law: y = [u_1, ..., u_n] if every element is finite, else the last y.
-
-    One input port per guarded signal (``inputs``: (name, size) pairs), so
-    that no C++ Multiplexer comes before it (a Multiplexer's output depends
-    on time, and everything computed from it would be computed again at
-    every step). The output is [y, y - initial]: its second half is what the
-    guard's memory keeps (a ZeroOrderHold, whose default is zero), fed back
-    as ``last`` (so last + initial is the last y, ``initial`` before any).
-
-    The output's prerequisites are the guarded inputs only, not ``last``:
-    y depends on ``last`` only while an input is not finite, and then
-    ``last`` does not change (it samples y itself, which is ``last``), so
-    the cached y is always this calculation's result. Declaring ``last``
-    would make the memory's own sample, at each tick, invalidate y and the
-    arm's kinematics after it, computed again before the next measurement
-    (the wall-force filter reads them at the F/T's rate).
-
-    .. pydrake_system::
-
-        name: LastFinite
-        input_ports:
-        - <inputs' names>
-        - last
-        output_ports:
-        - y
-    """
-
-    def __init__(self, inputs: tuple[tuple[str, int], ...], initial: np.ndarray):
-        super().__init__()
-        self._u = [self.DeclareVectorInputPort(name, size) for name, size in inputs]
-        n = sum(size for _, size in inputs)
-        self._initial = np.asarray(initial, float)
-        self._last = self.DeclareVectorInputPort("last", n)
-        self._n = n
-        self.DeclareVectorOutputPort("y", 2 * n, Timed(self, self._calc),
-                                     prerequisites_of_calc={u.ticket() for u in self._u})
-
-    def _calc(self, context, output) -> None:
-        values = [port.Eval(context) for port in self._u]
-        y = output.get_mutable_value()
-        n = self._n
-        if all(_finite(u.tolist()) for u in values):
-            start = 0
-            for u in values:
-                y[start:start + u.size] = u
-                start += u.size
-            y[n:] = y[:n] - self._initial
-        else:
-            last = self._last.Eval(context)
-            y[n:] = last
-            y[:n] = last + self._initial
-
-
-class FiniteGuard(Diagram):
-    """Passes measurements through, or their last finite values when one is not finite.
-
-    Output ``y`` = ``u`` (the inputs, concatenated) if every element is
-    finite, else the last finite value (``initial`` before any): the
-    controller's laws never see a NaN, the supervisor (fed the raw
-    measurement) holds. With several inputs (``inputs``), a tick where any
-    is not finite holds them all, as the supervisor's last valid state does
-    for q and v (the controller guards them with one: ``GuardMeasurements``).
-
-    One Python callback per change of the inputs (:class:`LastFinite`). The
-    last finite value is y itself, sampled at each tick of ``rate_hz`` by a
-    C++ ZeroOrderHold and fed back.
-
-    .. pydrake_system::
-
-        name: FiniteGuard
-        input_ports:
-        - u (or the names of ``inputs``)
-        output_ports:
-        - y
-    """
-
-    def __init__(self, size: int, rate_hz: float, initial=None,
-                 inputs: tuple[tuple[str, int], ...] | None = None):
-        """
-        Args:
-            size: The size of y (the inputs' sizes add up to it).
-            rate_hz: The tick rate of the measurements [Hz].
-            initial: y before any finite input (default zeros).
-            inputs: (name, size) of the input ports (default one, "u").
-        """
-        super().__init__()
-        inputs = (("u", size),) if inputs is None else tuple(inputs)
-        if sum(n for _, n in inputs) != size:
-            raise ValueError(f"the inputs' sizes add up to {sum(n for _, n in inputs)}, "
-                             f"not {size}")
-        initial = np.zeros(size) if initial is None else np.asarray(initial, float)
-        if initial.shape != (size,) or not np.all(np.isfinite(initial)):
-            raise ValueError(f"initial must be {size} finite values")
-        builder = DiagramBuilder()
-        leaf = builder.AddNamedSystem("last_finite", LastFinite(inputs, initial))
-        ports = AddSelectors(builder, leaf.GetOutputPort("y"),
-                             (("y", size), ("from_initial", size)))
-        period = 1.0 / rate_hz
-        last = builder.AddNamedSystem("last", ZeroOrderHold(period, size))
-        builder.Connect(ports["from_initial"], last.get_input_port())
-        builder.Connect(last.get_output_port(), leaf.GetInputPort("last"))
-        for name, _ in inputs:
-            builder.ExportInput(leaf.GetInputPort(name), name)
-        builder.ExportOutput(ports["y"], "y")
-        builder.BuildInto(self)
-
-
 COMMAND_PORTS = ("joint_position_command", "joint_torque_command", "joint_stiffness",
                  "joint_damping")
-_RAW = ("position_command", "torque_command", "stiffness", "damping")
-_SIGNALS = ("F_normal", "F_filtered", "F_cmd", "F_d", "D_wall", "t_impact", "t_contact")
 # The supervisor's inputs (all but the camera's optional approach_stop), in the
-# order of the one vector its tick reads: joined in C++ by SafetySupervisor.
-SUPERVISOR_INPUTS = (
-    (("joint_position_measured", 7), ("joint_velocity_estimated", 7), ("ft_wrench_S", 6))
-    + tuple((name, 1) for name in _SIGNALS) + tuple((name, 7) for name in _RAW))
-_RAW_START = sum(size for _, size in SUPERVISOR_INPUTS[:-len(_RAW)])  # where the commands start
-_RAW_STARTS = tuple(_RAW_START + 7 * i for i in range(len(_RAW)))
-assert _RAW_START == 27  # q, v, the wrench (20), the 7 signals
+# order of the one vector its tick reads (joined in C++ by SafetySupervisor):
+# the raw measurements and the controller's signals, then the raw commands.
+SIGNAL_INPUTS = Layout((
+    ("joint_position_measured", 7), ("joint_velocity_estimated", 7), ("ft_wrench_S", 6),
+    ("F_normal", 1), ("F_filtered", 1), ("F_cmd", 1), ("F_d", 1), ("D_wall", 1),
+    ("t_impact", 1), ("t_contact", 1)))
+RAW_COMMANDS = Layout((("position_command", 7), ("torque_command", 7), ("stiffness", 7),
+                       ("damping", 7)))
+SUPERVISOR_INPUTS = SIGNAL_INPUTS + RAW_COMMANDS
+_I = SUPERVISOR_INPUTS.indices
 
 
 class SafetySupervisor(Diagram):
@@ -653,7 +572,7 @@ class SafetySupervisor(Diagram):
 
     Runs at ``control.rate_hz`` (periodic discrete update at offset 0, plus one
     at initialization), one Python callback per tick (:class:`SafetyCheck`):
-    :func:`SupervisorStep` on the state vector (STATE_LAYOUT, Python floats),
+    :func:`SupervisorStep` on the state vector (STATE, Python floats),
     the retract setpoint on a trip into ``retract`` (:func:`RetractSetpoint`,
     J at the last valid q), then :func:`SafeCommands` into the command
     state. Its inputs reach that callback joined into one vector by a C++
@@ -678,7 +597,7 @@ class SafetySupervisor(Diagram):
     controller adds it to this port in C++ so that it reaches the trajectory
     on that very tick) and ``reset_transition``.
 
-    Discrete state (the check's): the state vector (STATE_LAYOUT), one group
+    Discrete state (the check's): the state vector (STATE), one group
     per command, and the status, hold and reset groups the outputs show.
 
     .. pydrake_system::
@@ -728,12 +647,12 @@ class SafetySupervisor(Diagram):
         builder = DiagramBuilder()
         check = builder.AddNamedSystem("check", SafetyCheck(
             scenario, model, reapproach, hold_impedance))
-        join, joined = AddJoin(builder, SUPERVISOR_INPUTS, "inputs")
+        join, joined = AddJoin(builder, SUPERVISOR_INPUTS.pairs, "inputs")
         builder.Connect(joined, check.GetInputPort("u"))
-        for name, _ in SUPERVISOR_INPUTS[:10]:
+        for name in SIGNAL_INPUTS.names:
             builder.ExportInput(join.GetInputPort(name), name)
         builder.ExportInput(check.GetInputPort("approach_stop"), "approach_stop")
-        for name, _ in SUPERVISOR_INPUTS[10:]:
+        for name in RAW_COMMANDS.names:
             builder.ExportInput(join.GetInputPort(name), name)
         for name in (*COMMAND_PORTS, "safety_status", "hold_path", "reset_transition"):
             builder.ExportOutput(check.GetOutputPort(name), name)
@@ -745,8 +664,7 @@ class SafetySupervisor(Diagram):
         return self._check.limits()
 
     def state(self, context) -> list[float]:
-        """The state vector in this diagram's ``context`` (STATE_LAYOUT; ``StateFields``
-        names it)."""
+        """The state vector in this diagram's ``context`` (STATE; ``StateFields`` names it)."""
         return self._check.state(self.GetSubsystemContext(self._check, context))
 
 
@@ -778,11 +696,9 @@ class SafetyCheck(LeafSystem):
         super().__init__()
         model = ArmModel(scenario) if model is None else model
         self._limits = SafetyLimits.FromScenario(scenario, reapproach, model)
-        h = scenario.hardware
-        self._k_hold = np.asarray(h.hold_stiffness_Nm_per_rad, float)
-        self._d_hold = np.full(7, h.hold_damping)
-        self._impedance = (h.interface == "simulation") if hold_impedance is None \
-            else bool(hold_impedance)
+        self._k_hold, self._d_hold = HoldImpedance(scenario)
+        self._impedance = (scenario.hardware.interface == "simulation") \
+            if hold_impedance is None else bool(hold_impedance)
         self._n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2].copy()
         self._retract = scenario.safety.retract_distance_m
         self._plant = model.plant
@@ -790,16 +706,16 @@ class SafetyCheck(LeafSystem):
         self._plant_context = DeclarePlantContext(self, model.plant)
         x0 = InitialState(model.q0)
 
-        self._u = self.DeclareVectorInputPort("u", sum(n for _, n in SUPERVISOR_INPUTS))
+        self._u = self.DeclareVectorInputPort("u", SUPERVISOR_INPUTS.size)
         self._approach_stop = self.DeclareVectorInputPort("approach_stop", 1)
 
         self._state = self.DeclareDiscreteState(x0)
         # The commands before the first update: the hold at the initial pose.
         self._commands = [self.DeclareDiscreteState(v) for v in (
-            x0[_Q_VALID], np.zeros(7), self._k_hold, self._d_hold)]
+            x0[S.q_valid], np.zeros(7), self._k_hold, self._d_hold)]
         self._status = self.DeclareDiscreteState(x0[:STATUS_SIZE])
-        self._hold = self.DeclareDiscreteState([x0[_HOLD_PATH]])
-        self._reset = self.DeclareDiscreteState([x0[_RESET]])
+        self._hold = self.DeclareDiscreteState([float(x0[S.hold_path])])
+        self._reset = self.DeclareDiscreteState([float(x0[S.reset])])
         period = 1.0 / scenario.control.rate_hz
         update = Timed(self, self._update)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, update)
@@ -815,49 +731,54 @@ class SafetyCheck(LeafSystem):
         return self._limits
 
     def state(self, context) -> list[float]:
-        """The state vector in ``context`` (STATE_LAYOUT; ``StateFields`` names it)."""
+        """The state vector in ``context`` (STATE; ``StateFields`` names it)."""
         return context.get_discrete_state(self._state).get_value().tolist()
 
     def _update(self, context, discrete_state) -> None:
         x_old = context.get_discrete_state(self._state).get_value().tolist()
         joined = self._u.Eval(context)
         values = joined.tolist()
-        q, v, wrench = values[0:7], values[7:14], values[14:20]
-        F_normal, F_filtered, F_cmd, F_d, D_wall, t_impact, t_contact = values[20:_RAW_START]
         stop = (bool(self._approach_stop.Eval(context)[0] > 0.5)
                 if self._approach_stop.HasValue(context) else None)
+        t_impact, t_contact = values[_I.t_impact], values[_I.t_contact]
         # The raw commands: numpy (written as they are if sent) and lists (checked).
-        raw = [joined[i:i + 7] for i in _RAW_STARTS]
-        q_cmd, tau_cmd, k_cmd, d_cmd = (values[i:i + 7] for i in _RAW_STARTS)
+        raw = [joined[_I.position_command], joined[_I.torque_command], joined[_I.stiffness],
+               joined[_I.damping]]
         u = SupervisorInputs(
-            context.get_time(), q, v, wrench, F_normal, F_filtered, F_cmd, F_d, D_wall,
+            context.get_time(), values[_I.joint_position_measured],
+            values[_I.joint_velocity_estimated], values[_I.ft_wrench_S], values[_I.F_normal],
+            values[_I.F_filtered], values[_I.F_cmd], values[_I.F_d], values[_I.D_wall],
             math.inf if t_impact != t_impact else t_impact,  # NaN: no latch
             math.inf if t_contact != t_contact else t_contact, stop,
-            q_cmd, tau_cmd, k_cmd, d_cmd)
+            values[_I.position_command], values[_I.torque_command], values[_I.stiffness],
+            values[_I.damping])
         x = SupervisorStep(x_old, u, self._limits)
-        mode = x[_MODE]
-        latched = mode in (Mode.RETRACT, Mode.HOLD)
-        if mode != x_old[_MODE] and mode == Mode.RETRACT:
-            x[_Q_TARGET] = RetractSetpoint(x[_Q_VALID], self._Jacobian(context, x[_Q_VALID]),
-                                           self._n_W, self._retract).tolist()
+        mode = x[S.mode]
+        latched = mode in LATCHED
+        if mode != x_old[S.mode] and mode == Mode.RETRACT:
+            x[S.q_target] = RetractSetpoint(
+                x[S.q_valid], self._Jacobian(context, x[S.q_valid]), self._n_W,
+                self._retract).tolist()
         hold_torque = None
         if not self._impedance and latched:
-            hold_torque = HoldTorque(x[_Q_TARGET], x[_Q_VALID], x[_V_VALID], k_cmd,
+            hold_torque = HoldTorque(x[S.q_target], x[S.q_valid], x[S.v_valid], u.k_cmd,
                                      self._k_hold, self._d_hold,
-                                     self._MassDiagonal(context, x[_Q_VALID]))
+                                     self._MassDiagonal(context, x[S.q_valid]))
         commands = SafeCommands(x, u, self._k_hold, self._d_hold, self._limits.act, hold_torque)
-        discrete_state.set_value(self._state, np.array(x))
-        for group, value, sent, given in zip(self._commands, commands, raw, u[-4:],
-                                             strict=True):
-            discrete_state.set_value(group, sent if value is given else np.asarray(value, float))
+        discrete_state.set_value(self._state, np.array(x, float))
+        given = (u.q_cmd, u.tau_cmd, u.k_cmd, u.d_cmd)
+        for group, value, sent, raw_value in zip(self._commands, commands, raw, given,
+                                                 strict=True):
+            discrete_state.set_value(
+                group, sent if value is raw_value else np.asarray(value, float))
         # The status, hold and reset groups only change on a trip or a recovery.
-        if (mode != x_old[_MODE] or x[_REASON] != x_old[_REASON]
-                or x[_TRIPS] != x_old[_TRIPS]):
-            discrete_state.set_value(self._status, np.array(x[:STATUS_SIZE]))
-        if x[_HOLD_PATH] != x_old[_HOLD_PATH]:
-            discrete_state.set_value(self._hold, np.array([x[_HOLD_PATH]]))
-        if x[_RESET] != x_old[_RESET]:
-            discrete_state.set_value(self._reset, np.array([x[_RESET]]))
+        if (mode != x_old[S.mode] or x[S.reason] != x_old[S.reason]
+                or x[S.trips] != x_old[S.trips]):
+            discrete_state.set_value(self._status, np.array(x[:STATUS_SIZE], float))
+        if x[S.hold_path] != x_old[S.hold_path]:
+            discrete_state.set_value(self._hold, np.array([x[S.hold_path]], float))
+        if x[S.reset] != x_old[S.reset]:
+            discrete_state.set_value(self._reset, np.array([x[S.reset]], float))
 
     def _Jacobian(self, context, q) -> np.ndarray:
         plant, pc = self._plant, self._plant_context.Eval(context)
