@@ -1,5 +1,6 @@
 """Scenario loading: strict keys, typed values, validation, named scenarios."""
 
+import re
 import textwrap
 
 import numpy as np
@@ -243,3 +244,56 @@ def test_the_seed_is_one_field_for_the_whole_run():
         LoadScenario(overrides=["ft_sensor.seed=3"])
     assert LoadScenario(overrides=["driver.dynamics=gravity_coriolis"]).driver.dynamics == \
         "gravity_coriolis"
+
+
+@pytest.mark.parametrize("override, message", [
+    ("hardware.lcm_url=udpm://239.255.76.67:7667?ttl=255",
+     "'hardware.lcm_url': multicast TTL 255 puts the bus"),
+    ("hardware.lcm_url=udpm://239.255.76.67:7667?ttl=1", "use ttl=0, or set "
+     "hardware.allow_network_lcm: true"),
+    ("hardware.lcm_url=udpm://239.255.76.67:7667?ttl=many", "TTL must be an integer"),
+    ("hardware.lcm_url=udpm://10.0.0.1:7667", "IPv4 multicast group"),
+    ("hardware.lcm_url=tcpq://10.0.0.1:7700", "'tcpq://' may reach beyond this machine"),
+    ("hardware.lcm_url=localhost", "must be an LCM URL"),
+    ("hardware.command_channel=LWR_STATUS",
+     "'hardware.status_channel': 'LWR_STATUS' is also hardware.command_channel"),
+    ("hardware.camera_channel=LWR_FT", "'hardware.camera_channel': 'LWR_FT' is also "
+     "hardware.ft_channel"),
+    ("hardware.max_additive_torque_Nm=[1e6,1e6,1e6,1e6,1e6,1e6,1e6]",
+     "'hardware.max_additive_torque_Nm[0]': 1e+06 N.m is above the LWR 4+'s torque limit "
+     "of joint 1 (A1: 176 N.m)"),
+    ("hardware.max_additive_torque_Nm=[176,176,100,100,100,38,38.5]",
+     "'hardware.max_additive_torque_Nm[6]'"),
+    ("hardware.joint_limit_margin_deg=500",
+     "'hardware.joint_limit_margin_deg': 500 deg leaves joint 2 (A2, +-120 deg) no range"),
+    ("safety.joint_limit_margin_deg=120", "'safety.joint_limit_margin_deg': 120 deg"),
+    ("hardware.allow_network_lcm=2", "hardware.allow_network_lcm"),
+])
+def test_the_loader_refuses_what_would_endanger_the_arm(override, message):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        LoadScenario(overrides=[override])
+
+
+def test_a_network_bus_needs_to_be_asked_for_and_the_local_ones_need_not():
+    for url in ("memq://", "udpm://239.255.76.67:7667?ttl=0", "udpm://239.255.76.67:7667"):
+        assert LoadScenario(overrides=[f"hardware.lcm_url={url}"]).hardware.lcm_url == url
+    s = LoadScenario(overrides=["hardware.lcm_url=udpm://239.255.76.67:7667?ttl=1",
+                                "hardware.allow_network_lcm=true"])
+    assert s.hardware.allow_network_lcm
+    # The LWR's own torque limits are allowed, to the figure.
+    LoadScenario(overrides=["hardware.max_additive_torque_Nm=[176,176,100,100,100,38,38]"])
+
+
+def test_the_lwr_figures_are_the_arm_models():
+    from grinding.config import lwr4plus
+    from grinding.model.cell_model import JointLimits, MakeArmModel
+
+    plant, h = MakeArmModel(LoadScenario(name="Short"), with_tool=False)
+    limits = JointLimits(plant, h.arm)
+    np.testing.assert_allclose(np.degrees(limits["position_upper"]),
+                               lwr4plus.POSITION_LIMITS_DEG)
+    np.testing.assert_allclose(np.degrees(-limits["position_lower"]),
+                               lwr4plus.POSITION_LIMITS_DEG)
+    np.testing.assert_allclose(np.degrees(limits["velocity"]),
+                               lwr4plus.VELOCITY_LIMITS_DEG_PER_S)
+    np.testing.assert_allclose(limits["effort"], lwr4plus.TORQUE_LIMITS_NM)

@@ -518,8 +518,14 @@ class HardwareConfig:
     # "simulation" (the simulated cell) or "lcm" (a real arm, through LCM).
     interface: str = "simulation"
     # LCM URL shared by the controller and the bridge; memq://null keeps
-    # every message in the process (tests, loopback).
+    # every message in the process (tests, loopback). Between processes on
+    # one machine: udpm://239.255.76.67:7667?ttl=0 (TTL 0: the multicast
+    # never leaves the machine). A TTL above 0, or another provider, puts
+    # the arm's commands on the network: refused unless allow_network_lcm.
     lcm_url: str = "memq://null"
+    # true: allow an LCM URL that reaches beyond this machine (a controller
+    # on another computer than the bridge, on a network of its own).
+    allow_network_lcm: bool = False
     # Channels: joint commands (lcmt_iiwa_command), status (lcmt_iiwa_status),
     # the F/T wrench (lcmt_force_torque) and camera images (lcmt_image).
     command_channel: str = "LWR_COMMAND"

@@ -9,9 +9,11 @@ from __future__ import annotations
 import ipaddress
 import math
 import re
+import urllib.parse
 
 import numpy as np
 
+from grinding.config import lwr4plus
 from grinding.config.scenario import (
     DRIVER_DYNAMICS,
     FilteredSensorNoise,
@@ -72,6 +74,47 @@ def Ipv4Problem(text: str, interface: bool) -> str | None:
             return f"must be a local interface's address (or 0.0.0.0), got {address}"
     elif address.is_unspecified or address.is_multicast or str(address) == "255.255.255.255":
         return f"must name one host (not {address})"
+    return None
+
+
+def LcmUrlProblem(url: str, allow_network: bool) -> str | None:
+    """Why an LCM URL may not be used, or None.
+
+    ``memq://`` stays in the process. ``udpm://GROUP:PORT?ttl=N`` is LCM's
+    UDP multicast: with TTL 0 (LCM's default) its packets never leave this
+    machine; a TTL above 0 puts the bus, and with it the arm's commands, on
+    the network, so it needs ``allow_network`` (``hardware.allow_network_lcm``).
+    Any other provider (``tcpq://``, ...) reaches beyond this machine too.
+    """
+    text = str(url).strip()
+    scheme, sep, _ = text.partition("://")
+    if not sep:
+        return f"must be an LCM URL such as memq:// or udpm://239.255.76.67:7667?ttl=0, got '{url}'"
+    if scheme == "memq":
+        return None
+    if scheme != "udpm":
+        return None if allow_network else (
+            f"the LCM provider '{scheme}://' may reach beyond this machine; use memq:// or "
+            "udpm://...?ttl=0, or set hardware.allow_network_lcm: true")
+    parsed = urllib.parse.urlsplit(text)
+    try:
+        group = ipaddress.IPv4Address(parsed.hostname or "")
+        port = parsed.port
+    except ValueError:
+        return f"'{url}' is not udpm://GROUP:PORT with an IPv4 multicast group"
+    if not group.is_multicast or port is None:
+        return f"'{url}' is not udpm://GROUP:PORT with an IPv4 multicast group"
+    query = urllib.parse.parse_qs(parsed.query)
+    ttl_text = query.get("ttl", ["0"])[-1]
+    try:
+        ttl = int(ttl_text)
+    except ValueError:
+        return f"the multicast TTL must be an integer, got '{ttl_text}'"
+    if ttl < 0 or ttl > 255:
+        return f"the multicast TTL must be 0..255, got {ttl}"
+    if ttl > 0 and not allow_network:
+        return (f"multicast TTL {ttl} puts the bus (the arm's commands) on the network beyond "
+                "this machine; use ttl=0, or set hardware.allow_network_lcm: true")
     return None
 
 
@@ -364,6 +407,16 @@ def _validate_baselines(s: Scenario) -> None:
         f"{b.admittance_damping_Ns_per_m * dt / 2:.3g} kg)",
     )
 
+def _JointMargin(margin_deg: float, field_name: str) -> None:
+    """A joint-limit margin [deg]: >= 0, and leaving every joint of the LWR 4+ a range."""
+    _non_negative(margin_deg, field_name)
+    j = min(range(7), key=lambda i: lwr4plus.POSITION_LIMITS_DEG[i])
+    limit = lwr4plus.POSITION_LIMITS_DEG[j]
+    _require(margin_deg < limit, field_name,
+             f"{margin_deg:g} deg leaves joint {j + 1} ({lwr4plus.JOINT_NAMES[j]}, +-{limit:g} "
+             "deg) no range")
+
+
 def _validate_safety(s: Scenario) -> None:
     """Checks the safety supervisor's limits."""
     f = s.safety
@@ -374,9 +427,10 @@ def _validate_safety(s: Scenario) -> None:
              "safety.contact_loss_ratio", f"must be in (0, 1), got {f.contact_loss_ratio}")
     for name in ("retract_distance_m", "contact_loss_time_s", "max_penetration_m"):
         _positive(getattr(f, name), f"safety.{name}")
-    for name in ("force_error_ratio", "joint_limit_margin_deg", "ft_stale_time_s",
-                 "ft_mismatch_N", "ft_mismatch_time_s", "stop_after_s"):
+    for name in ("force_error_ratio", "ft_stale_time_s", "ft_mismatch_N",
+                 "ft_mismatch_time_s", "stop_after_s"):
         _non_negative(getattr(f, name), f"safety.{name}")
+    _JointMargin(f.joint_limit_margin_deg, "safety.joint_limit_margin_deg")
     for name in ("velocity_limit_fraction", "torque_limit_fraction"):
         value = getattr(f, name)
         _require(math.isfinite(value) and 0.0 < value <= 1.0, f"safety.{name}",
@@ -394,8 +448,19 @@ def _validate_hardware(s: Scenario) -> None:
         f"must be 'simulation' or 'lcm', got '{h.interface}'",
     )
     _require(bool(h.lcm_url.strip()), "hardware.lcm_url", "must not be empty")
-    for name in ("command_channel", "status_channel", "ft_channel", "camera_channel"):
-        _require(bool(getattr(h, name).strip()), f"hardware.{name}", "must not be empty")
+    _require(isinstance(h.allow_network_lcm, bool), "hardware.allow_network_lcm",
+             f"must be true or false, got {h.allow_network_lcm!r}")
+    problem = LcmUrlProblem(h.lcm_url, h.allow_network_lcm)
+    _require(problem is None, "hardware.lcm_url", problem or "")
+    channels = ("command_channel", "status_channel", "ft_channel", "camera_channel")
+    seen: dict[str, str] = {}
+    for name in channels:
+        channel = getattr(h, name).strip()
+        _require(bool(channel), f"hardware.{name}", "must not be empty")
+        _require(channel not in seen, f"hardware.{name}",
+                 f"'{channel}' is also hardware.{seen.get(channel)}: each message type needs "
+                 "its own channel")
+        seen[channel] = name
     _require(1 <= h.fri_port <= 65535, "hardware.fri_port", f"must be 1..65535, got {h.fri_port}")
     for name, interface in (("bridge_host", True), ("krc_address", False)):
         problem = Ipv4Problem(getattr(h, name), interface)
@@ -408,7 +473,8 @@ def _validate_hardware(s: Scenario) -> None:
         "only); set hardware.bridge_host to the interface facing the KRC",
     )
     _require(
-        math.isfinite(h.fri_cycle_s) and 0.001 - 1e-12 <= h.fri_cycle_s <= 0.1 + 1e-12,
+        math.isfinite(h.fri_cycle_s) and lwr4plus.FRI_CYCLE_RANGE_S[0] - 1e-12 <= h.fri_cycle_s
+        <= lwr4plus.FRI_CYCLE_RANGE_S[1] + 1e-12,
         "hardware.fri_cycle_s", f"FRI cycles are 1-100 ms, got {h.fri_cycle_s} s",
     )
     _require(
@@ -424,12 +490,17 @@ def _validate_hardware(s: Scenario) -> None:
              f"{h.max_missed_cycles} cycles of {h.fri_cycle_s} s is more than 1 s without "
              "fresh data before the bridge holds")
     _positive(h.max_contact_force_N, "hardware.max_contact_force_N")
-    _non_negative(h.joint_limit_margin_deg, "hardware.joint_limit_margin_deg")
+    _JointMargin(h.joint_limit_margin_deg, "hardware.joint_limit_margin_deg")
     for name in ("max_additive_torque_Nm", "hold_stiffness_Nm_per_rad"):
         values = getattr(h, name)
         _finite_list(values, 7, f"hardware.{name}")
         for i, v in enumerate(values):
             _positive(v, f"hardware.{name}[{i}]")
+    for i, (v, limit) in enumerate(zip(h.max_additive_torque_Nm, lwr4plus.TORQUE_LIMITS_NM,
+                                       strict=True)):
+        _require(v <= limit, f"hardware.max_additive_torque_Nm[{i}]",
+                 f"{v:g} N.m is above the LWR 4+'s torque limit of joint {i + 1} "
+                 f"({lwr4plus.JOINT_NAMES[i]}: {limit:g} N.m)")
     _non_negative(h.hold_damping, "hardware.hold_damping")
     if h.interface != "lcm":
         return
