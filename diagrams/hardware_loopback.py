@@ -24,6 +24,7 @@ acts on the KRC's packets before they leave.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 import threading
 import time
@@ -83,9 +84,11 @@ class HardwareLoopback:
         self.lcm = DrakeLcm(scenario.hardware.lcm_url)
         self.runner = LcmControllerLoop(scenario, self.lcm, duration_s, controller,
                                         spool_dir=spool_dir, progress=progress)
-        # The bridge's clock is the KRC's simulated time.
-        self.core = FriBridgeCore(BridgeConfig.FromScenario(scenario), self.lcm,
-                                  clock=lambda: self.krc.time_s)
+        # The bridge's clock is the KRC's simulated time; in one process with the
+        # controller it never waits for a command (the answer comes while the bus
+        # is handled, or not at all).
+        config = dataclasses.replace(BridgeConfig.FromScenario(scenario), command_wait_s=0.0)
+        self.core = FriBridgeCore(config, self.lcm, clock=lambda: self.krc.time_s)
         self.udp = FriBridgeUdp(self.core, scenario.hardware.bridge_host, 0,
                                 silence_timeout_s=1.0)
         self.krc = SimulatedKrc(

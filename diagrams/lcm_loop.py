@@ -16,16 +16,32 @@ its end (the path's end, or the safety stop after a trip) come from the
 controller's Simulator monitor (``grinding.diagrams.closed_loop.RunMonitor``),
 as in a simulated run.
 
+Only checked messages reach the diagram. The loop listens to the bus itself
+and hands the station (on a private in-process bus of its own) only a
+status that is an ``lcmt_iiwa_status`` of 7 joints, no more than
+``hardware.max_status_gap_s`` after the last one (an older or repeated one is
+ignored), and F/T messages that decode (any other becomes a NaN wrench: the
+supervisor holds). A malformed status or a jump in time stops the loop with
+the reason in ``failure``; a non-finite value reaches the safety supervisor,
+which holds (its reason ``non_finite``). Nothing a message holds ends the
+process: the run's outputs are written. The commands the station publishes
+on the private bus go out on the bus with the ``utime`` of the status they
+answer (the answer chain the bridge checks).
+
 One controller at a time. The loop also listens to its own command channel:
 a command it did not publish is another controller's. Heard before its own
 first command (it listens ``listen_s`` of status time before starting), the
 loop refuses to start (``refused``); heard later, it stops commanding, with
-the reason in ``failure`` (the bridge holds the arm: its command stream has
-two sources).
+the reason in ``failure``, and asks the bridge for a hold at once
+(``grinding.hardware.lcm_messages.MakeHoldRequest``). A loop that has
+commanded asks for that hold whenever it stops early (a bad message, a
+failure); at the path's end it simply stops, and the bridge holds once no
+fresh command comes.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -33,7 +49,8 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from drake import lcmt_iiwa_command, lcmt_iiwa_status
+from drake import lcmt_iiwa_command
+from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder
 
@@ -52,6 +69,14 @@ from grinding.diagrams.closed_loop import (
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.lcm_station import MakeLcmStation
 from grinding.diagrams.station import InitializeContext
+from grinding.hardware.lcm_messages import (
+    EncodeWrench,
+    IsHoldRequest,
+    MakeHoldRequest,
+    StatusProblem,
+    WithUtime,
+    WrenchIsWellFormed,
+)
 from grinding.hardware.signal_spool import SignalSpool
 from grinding.hardware.timing import LatencyHistogram
 from grinding.model.arm_model import ArmModel
@@ -89,14 +114,16 @@ def BuildLcmClosedLoop(scenario: Scenario, lcm, controller: str = "smooth") -> C
 class LcmControllerLoop:
     """Runs the controller diagram one status message at a time.
 
-    Subscribes to ``hardware.status_channel`` after the station's own
-    subscribers (so a status is latched before its tick runs). Its
-    Simulator's monitor (``RunMonitor``) prints the progress and ends the
-    run ``safety.stop_after_s`` after a trip into hold or retract.
+    Subscribes to ``hardware.status_channel`` (and the F/T and camera
+    channels) on ``lcm`` and forwards what passes its checks to the
+    station's private bus (module docstring). Its Simulator's monitor
+    (``RunMonitor``) prints the progress and ends the run
+    ``safety.stop_after_s`` after a trip into hold or retract.
 
     Args:
         scenario: A validated scenario.
-        lcm: The bus (DrakeLcmInterface).
+        lcm: The bus to the bridge (a DrakeLcm, or anything with ``Publish``,
+            ``Subscribe`` and ``HandleSubscriptions``).
         duration_s: Controller time after which it stops commanding (the
             bridge then holds); default the path plus ``settle_time_s``.
         controller: The controller diagram's name (default the paper's).
@@ -112,6 +139,8 @@ class LcmControllerLoop:
         refused: Why it did not start (another controller's command heard
             while listening), or None.
         foreign_commands: Commands heard on the channel that it did not send.
+        refused_statuses: Statuses refused (malformed, a jump in time).
+        hold_requests: Hold requests it sent (0 or 1).
         done: Whether it has stopped (end reached, safety stop or failed).
         finished: A threading.Event set once it has stopped.
     """
@@ -120,7 +149,10 @@ class LcmControllerLoop:
                  controller: str = "smooth", listen_s: float = 0.0,
                  spool_dir: str | os.PathLike | None = None, progress: bool = False):
         self.scenario = scenario
-        self.loop = BuildLcmClosedLoop(scenario, lcm, controller)
+        h = scenario.hardware
+        self._bus = lcm
+        self._inner = DrakeLcm("memq://")  # the station's: only checked messages
+        self.loop = BuildLcmClosedLoop(scenario, self._inner, controller)
         self.simulator = Simulator(self.loop.diagram)
         context = self.simulator.get_mutable_context()
         InitializeContext(self.loop.diagram, context, scenario)
@@ -132,10 +164,14 @@ class LcmControllerLoop:
                                   progress=progress, label="controller ")
         self.simulator.set_monitor(self.monitor)
         self._period = 1.0 / scenario.control.rate_hz
+        self._max_gap_us = round(h.max_status_gap_s * 1e6)
         self._utime0: int | None = None
+        self._last_utime: int | None = None  # of the last status ticked
+        self._status_utime: int | None = None  # of the status being answered
         self._listen_s = listen_s
         self._listen_from: int | None = None
         self._own: deque[int] = deque(maxlen=256)  # our commands' utimes, not heard back yet
+        self._hold_utime: int | None = None  # our hold request's
         self.spool = (SignalSpool(self.loop.logger, Path(spool_dir) / "controller_signals.f8")
                       if spool_dir is not None else None)
         # Each status's tick [s]: wall time, and this thread's CPU time (the
@@ -145,32 +181,72 @@ class LcmControllerLoop:
         self.statuses = 0
         self.commands = 0
         self.foreign_commands = 0
+        self.refused_statuses = 0
+        self.hold_requests = 0
         self.failure: str | None = None
         self.refused: str | None = None
         self.done = False
         self.finished = threading.Event()
-        lcm.Subscribe(scenario.hardware.status_channel, self._OnStatus)
-        lcm.Subscribe(scenario.hardware.command_channel, self._OnCommand)
+        lcm.Subscribe(h.ft_channel, self._OnWrench)
+        if scenario.camera.enabled:
+            lcm.Subscribe(h.camera_channel, lambda data: self._inner.Publish(
+                h.camera_channel, data))
+        lcm.Subscribe(h.status_channel, self._OnStatus)
+        lcm.Subscribe(h.command_channel, self._OnCommand)
+        self._inner.Subscribe(h.command_channel, self._OnStationCommand)
 
     @property
     def time_s(self) -> float:
         """The controller's time [s]."""
         return self.simulator.get_context().get_time()
 
+    def _OnWrench(self, data: bytes) -> None:
+        channel = self.scenario.hardware.ft_channel
+        self._inner.Publish(channel, data if WrenchIsWellFormed(data)
+                            else EncodeWrench([math.nan] * 6, 0))
+
     def _OnStatus(self, data: bytes) -> None:
         if self.done:
             return
         try:
-            utime = lcmt_iiwa_status.decode(data).utime
+            utime, problem = StatusProblem(data)
+            if problem is not None:
+                self.refused_statuses += 1
+                self._Fault(f"refused a status on {self.scenario.hardware.status_channel}: "
+                            f"{problem}")
+                return
             if self._utime0 is None and self._listen_s > 0:
                 if self._listen_from is None:
                     self._listen_from = utime
                 if (utime - self._listen_from) / 1e6 < self._listen_s:
                     return  # still listening for another controller
+            if self._last_utime is not None:
+                if utime <= self._last_utime:
+                    return  # a repeated or older status
+                if utime - self._last_utime > self._max_gap_us:
+                    self.refused_statuses += 1
+                    self._Fault(f"refused a status of utime {utime}: "
+                                f"{(utime - self._last_utime) / 1e6:.3f} s after the last "
+                                f"({self._last_utime}), beyond hardware.max_status_gap_s")
+                    return
+            self._inner.Publish(self.scenario.hardware.status_channel, data)
+            self._inner.HandleSubscriptions(0)  # the station's subscribers latch it
             self._Tick(utime)
-        except Exception as e:  # noqa: BLE001 (an LCM handler must not throw)
-            self.failure = f"{type(e).__name__}: {str(e).splitlines()[0]}"
-            self._Stop()
+        except (Exception, SystemExit) as e:  # noqa: BLE001 (an LCM handler must not throw,
+            # nor end the process: pydrake's receivers exit on some malformed messages)
+            self._Fault(f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
+
+    def _Fault(self, reason: str) -> None:
+        """Stops early with ``reason``; asks the bridge for a hold if it has commanded."""
+        if self.done:
+            return
+        self.failure = reason
+        if self.commands and self._hold_utime is None:
+            self._hold_utime = self._last_utime if self._last_utime is not None else 0
+            self.hold_requests += 1
+            self._bus.Publish(self.scenario.hardware.command_channel,
+                              MakeHoldRequest(self._hold_utime).encode())
+        self._Stop()
 
     def _Stop(self) -> None:
         if not self.done:
@@ -180,14 +256,16 @@ class LcmControllerLoop:
 
     def _OnCommand(self, data: bytes) -> None:
         try:
-            utime = int(lcmt_iiwa_command.decode(data).utime)
+            msg = lcmt_iiwa_command.decode(data)
         except Exception:  # noqa: BLE001 (not ours either way)
-            utime = None
-        if utime is not None:
-            ours = next((u for u in self._own if abs(u - utime) <= 1), None)
-            if ours is not None:  # our own, heard back (each is heard once)
-                self._own.remove(ours)
+            msg = None
+        if msg is not None:
+            if IsHoldRequest(msg) and msg.utime == self._hold_utime:
+                return  # our own hold request, heard back
+            if msg.utime in self._own:  # our own, heard back (each is heard once)
+                self._own.remove(msg.utime)
                 return
+        utime = None if msg is None else msg.utime
         self.foreign_commands += 1
         if self.done:
             return
@@ -196,10 +274,17 @@ class LcmControllerLoop:
             self.refused = (f"another controller is commanding on {channel} (heard a command "
                             f"of utime {utime}); stop it before starting this one")
             self.failure = self.refused
-        else:
-            self.failure = (f"another controller's command heard on {channel} at controller "
-                            f"time {self.time_s:.3f} s; stopped commanding")
-        self._Stop()
+            self._Stop()
+            return
+        self._Fault(f"another controller's command heard on {channel} at controller time "
+                    f"{self.time_s:.3f} s; stopped commanding and asked the bridge to hold")
+
+    def _OnStationCommand(self, data: bytes) -> None:
+        """The station's command, out on the bus with the utime of the status it answers."""
+        utime = self._status_utime
+        self._own.append(utime)
+        self.commands += 1
+        self._bus.Publish(self.scenario.hardware.command_channel, WithUtime(data, utime))
 
     def _Tick(self, utime: int) -> None:
         start, start_cpu = time.perf_counter(), time.thread_time()
@@ -209,15 +294,13 @@ class LcmControllerLoop:
             t = 0.0
         else:
             t = (utime - self._utime0) / 1e6
-            if t <= self.time_s:
-                return  # a repeated or older status
             status = self.simulator.AdvanceTo(t)
+        self._last_utime = self._status_utime = utime
         self.simulator.AdvancePendingEvents()
         ticks = t / self._period
         if abs(ticks - round(ticks)) < 1e-6:
             self._publisher.ForcedPublish(self._publisher_context)
-            self._own.append(int(t * 1e6))  # the utime IiwaCommandSender stamps
-            self.commands += 1
+            self._inner.HandleSubscriptions(0)  # out on the bus (_OnStationCommand)
         self.tick.Add(time.perf_counter() - start)
         self.tick_cpu.Add(time.thread_time() - start_cpu)
         self.statuses += 1

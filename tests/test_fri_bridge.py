@@ -4,6 +4,7 @@ The core is driven packet by packet on an in-process bus (memq) with a fake
 clock and a scripted controller; the UDP tests use 127.0.0.1 only.
 """
 
+import dataclasses
 import math
 import socket
 import threading
@@ -37,7 +38,9 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def config(scenario):
-    return BridgeConfig.FromScenario(scenario)
+    # In one process with its controller the bridge does not wait for a command: the
+    # controller answers while the bus is handled, or never (the fake clocks stand still).
+    return dataclasses.replace(BridgeConfig.FromScenario(scenario), command_wait_s=0.0)
 
 
 class Clock:

@@ -10,6 +10,7 @@ scenario loader on arbitrary YAML and ``--set`` strings.
   ``grinding-sim`` exits 2 with one stderr line, or reaches the run.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -36,7 +37,9 @@ Q0 = np.radians([6.49, -23.81, 0.0, 85.11, 19.33, 19.96, -108.24])
 
 @pytest.fixture(scope="module")
 def config():
-    return BridgeConfig.FromScenario(LoadScenario(name="Short"))
+    # In one process with its controller: no wait for a command (the fake clock stands still).
+    return dataclasses.replace(BridgeConfig.FromScenario(LoadScenario(name="Short")),
+                               command_wait_s=0.0)
 
 
 class PythonBus:

@@ -547,12 +547,19 @@ class HardwareConfig:
     # in the packet's KRL reals 1-6: fx fy fz tx ty tz) or "lcm" (an F/T
     # driver publishes ft_channel itself; the bridge only checks it).
     ft_source: str = "krl"
-    # How long the bridge waits for the command answering a measurement
-    # before it replies with the latest one, as a fraction of the FRI cycle.
-    command_wait_fraction: float = 0.5
+    # The bridge's deadline, as a fraction of the FRI cycle after a
+    # measurement arrives: it waits that long at most for a command that
+    # answers the previous status (a controller in another process had a
+    # cycle for it) before it replies with the freshest it has (a stale
+    # answer); in one process with the controller it never waits.
+    command_wait_fraction: float = 0.2
     # Safety: the bridge holds (measured position, zero additive torque)
     # after this many FRI cycles without a fresh command or measurement.
     max_missed_cycles: int = 5
+    # The controller stops (and asks the bridge for a hold) at a status more
+    # than this after the last one [s]: a forged or corrupt utime, which it
+    # would otherwise spend ticks catching up with.
+    max_status_gap_s: float = 0.1
     # Largest F/T force magnitude allowed [N]; margin inside the joint
     # position limits [deg]; largest additive torques, joints 1..7 [N.m].
     max_contact_force_N: float = 200.0

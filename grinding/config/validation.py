@@ -486,6 +486,10 @@ def _validate_hardware(s: Scenario) -> None:
         "hardware.command_wait_fraction", f"must be in [0, 1), got {h.command_wait_fraction}",
     )
     _require(h.max_missed_cycles >= 1, "hardware.max_missed_cycles", "must be >= 1")
+    _require(math.isfinite(h.max_status_gap_s) and h.fri_cycle_s <= h.max_status_gap_s <= 1.0,
+             "hardware.max_status_gap_s",
+             f"must be between one FRI cycle ({h.fri_cycle_s} s) and 1 s, got "
+             f"{h.max_status_gap_s}")
     _require(h.max_missed_cycles * h.fri_cycle_s <= 1.0, "hardware.max_missed_cycles",
              f"{h.max_missed_cycles} cycles of {h.fri_cycle_s} s is more than 1 s without "
              "fresh data before the bridge holds")

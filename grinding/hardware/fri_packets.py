@@ -20,9 +20,19 @@ sizes are the header's. Facts used:
 
 Blocks (sizes in bytes): header 8, KRL data 132, interface state 40 (with
 statistics 20), robot state 36, robot data 700, robot command 236.
+
+Two ways to the bytes. The numpy records (:func:`NewMeasurement`,
+:func:`DecodeMeasurement`, ...) hold every field, for the simulated KRC and the
+tests. The bridge's cycle reads and writes only the fields it uses, with
+``struct`` formats generated from the same dtypes (:func:`ReadMeasurement`,
+:class:`CommandWriter`): a few microseconds a packet, as Python numbers.
 """
 
 from __future__ import annotations
+
+import enum
+import struct
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,11 +44,30 @@ CART_SIZE = 6  # a Cartesian vector
 DATAGRAM_ID_MSR = 0x2006
 DATAGRAM_ID_CMD = 0x1005
 
-# Interface states.
-STATE_OFF, STATE_MON, STATE_CMD = 0, 1, 2
-# Communication quality: commanding is allowed from BAD up.
-QUALITY_UNACCEPTABLE, QUALITY_BAD, QUALITY_OK, QUALITY_PERFECT = 0, 1, 2, 3
-QUALITY_NAMES = {0: "UNACCEPTABLE", 1: "BAD", 2: "OK", 3: "PERFECT"}
+
+
+class FriState(enum.IntEnum):
+    """The interface's state (FRI_STATE)."""
+
+    OFF = 0  # no active interface
+    MON = 1  # monitor mode: the KRC executes its own (KRL's) setpoints
+    CMD = 2  # command mode: the KRC executes the remote's commands
+
+
+class Quality(enum.IntEnum):
+    """The KRC's rating of the link (FRI_QUALITY): commanding is allowed from BAD up."""
+
+    UNACCEPTABLE = 0
+    BAD = 1
+    OK = 2
+    PERFECT = 3
+
+
+STATE_OFF, STATE_MON, STATE_CMD = FriState.OFF, FriState.MON, FriState.CMD
+QUALITY_UNACCEPTABLE, QUALITY_BAD, QUALITY_OK, QUALITY_PERFECT = (
+    Quality.UNACCEPTABLE, Quality.BAD, Quality.OK, Quality.PERFECT)
+QUALITY_NAMES = {int(q): q.name for q in Quality}
+STATE_NAMES = {int(s): s.name for s in FriState}
 # Active controller of the KRC.
 CTRL_OTHER, CTRL_POSITION, CTRL_CART_IMP, CTRL_JNT_IMP = 0, 1, 2, 3
 # Command flags: which fields of the command block the KRC reads.
@@ -213,3 +242,138 @@ def SequenceDelta(new: int, old: int) -> int:
     repeated or older one.
     """
     return ((int(new) - int(old) + 0x8000) & 0xFFFF) - 0x8000
+
+
+# ---------------------------------------------------------------------------
+# The bridge's cycle: the fields it reads and writes, by struct formats
+# generated from the dtypes above (one layout, two readers).
+
+_STRUCT_CODES = {"<f4": "f", "<u2": "H", "<u4": "I", "<i4": "i"}
+
+
+def _Field(dtype: np.dtype, path: str) -> tuple[int, str, int]:
+    """(byte offset, struct code, count) of a dotted field of a packed dtype."""
+    offset = 0
+    for name in path.split("."):
+        dtype, at = dtype.fields[name][:2]
+        offset += at
+    count = 1
+    if dtype.subdtype is not None:
+        dtype, shape = dtype.subdtype
+        count = int(np.prod(shape))
+    return offset, _STRUCT_CODES[dtype.str], count
+
+
+def _Format(dtype: np.dtype, fields: tuple[tuple[str, int], ...]) -> tuple[struct.Struct, list]:
+    """One little-endian struct over ``fields`` ((dotted path, elements read), in
+    offset order), the bytes between them skipped; and each field's slice of
+    the unpacked tuple."""
+    fmt, at, slices, start = "<", 0, [], 0
+    for path, count in fields:
+        offset, code, size = _Field(dtype, path)
+        if offset < at or count > size:
+            raise ValueError(f"fri_packets: field {path} out of order or too short")
+        fmt += "x" * (offset - at) + code * count
+        at = offset + count * struct.calcsize("<" + code)
+        slices.append(slice(start, start + count))
+        start += count
+    return struct.Struct(fmt), slices
+
+
+class Measurement(NamedTuple):
+    """The fields of a measurement packet the bridge reads, as Python numbers.
+
+    The joint vectors are tuples of 7 floats; ``krl_ft`` the KRL reals 1-6
+    (fx fy fz tx ty tz when the KRC forwards the F/T wrench); ``statistics``
+    the KRC's own (answer rate, latency [s], jitter [s], miss rate, miss counter).
+    """
+
+    send_seq: int
+    krl_ft: tuple[float, ...]
+    timestamp_s: float
+    state: int
+    quality: int
+    statistics: tuple[float, ...]
+    power: int
+    control: int
+    error: int
+    q_msr: tuple[float, ...]
+    q_cmd: tuple[float, ...]
+    q_cmd_fri_offset: tuple[float, ...]
+    tau_msr: tuple[float, ...]
+    tau_ext: tuple[float, ...]
+
+
+STATISTICS_NAMES = STATISTICS_DTYPE.names
+_FT_COUNT = len(range(*KRL_FT_SLICE.indices(KRL_SIZE)))
+_MSR_STRUCT, _MSR_SLICES = _Format(MSR_DTYPE, (
+    ("head.send_seq", 1), ("head.packet_size", 1), ("head.datagram_id", 1),
+    ("krl.real", _FT_COUNT), ("intf.timestamp_s", 1), ("intf.state", 1), ("intf.quality", 1),
+    *((f"intf.stat.{name}", 1) for name in STATISTICS_NAMES),
+    ("robot.power", 1), ("robot.control", 1), ("robot.error", 1),
+    ("data.q_msr", NUM_JOINTS), ("data.q_cmd", NUM_JOINTS),
+    ("data.q_cmd_fri_offset", NUM_JOINTS), ("data.tau_msr", NUM_JOINTS),
+    ("data.tau_ext", NUM_JOINTS)))
+_SEQ, _SIZE, _ID = (s.start for s in _MSR_SLICES[:3])
+_FT = _MSR_SLICES[3]
+_TIME, _STATE, _QUALITY = (s.start for s in _MSR_SLICES[4:7])
+_STAT = slice(_MSR_SLICES[7].start, _MSR_SLICES[6 + len(STATISTICS_NAMES)].stop)
+_POWER, _CONTROL, _ERROR = (s.start for s in _MSR_SLICES[-8:-5])
+_Q, _QCMD, _QOFF, _TAU, _TAUEXT = _MSR_SLICES[-5:]
+
+
+def ReadMeasurement(data: bytes) -> Measurement:
+    """The bridge's fields of a measurement packet (KRC -> remote).
+
+    Checks what :func:`DecodeMeasurement` checks (size, header size, datagram
+    id) and reads the same bytes.
+
+    Raises:
+        FriPacketError: If its size, header size or datagram id is wrong.
+    """
+    if len(data) != MSR_SIZE:
+        raise FriPacketError(f"measurement packet of {len(data)} bytes, expected {MSR_SIZE}")
+    v = _MSR_STRUCT.unpack_from(data)
+    if v[_ID] != DATAGRAM_ID_MSR:
+        raise FriPacketError(f"measurement packet with datagram id 0x{v[_ID]:04x}, expected "
+                             f"0x{DATAGRAM_ID_MSR:04x}")
+    if v[_SIZE] != MSR_SIZE:
+        raise FriPacketError(f"measurement packet whose header says {v[_SIZE]} bytes, not "
+                             f"{MSR_SIZE}")
+    return Measurement(v[_SEQ], v[_FT], v[_TIME], v[_STATE], v[_QUALITY], v[_STAT], v[_POWER],
+                       v[_CONTROL], v[_ERROR], v[_Q], v[_QCMD], v[_QOFF], v[_TAU], v[_TAUEXT])
+
+
+class CommandWriter:
+    """Joint-impedance command packets (remote -> KRC), written into one buffer.
+
+    The buffer starts as :func:`NewCommand` with the joint-impedance flags;
+    :meth:`Write` fills the header's two counters, KRL int 1 and the KRL
+    bools, and the four joint vectors, and returns the packet's bytes.
+    """
+
+    _VECTORS = ("q", "tau_add", "stiffness", "damping")
+
+    def __init__(self):
+        packet = NewCommand()
+        packet["cmd"]["flags"] = CMD_JOINT_IMPEDANCE
+        self._buffer = bytearray(Encode(packet))
+        self._fields = []
+        for path in ("head.send_seq", "head.refl_seq", "krl.int", "krl.bool",
+                     *(f"cmd.{name}" for name in self._VECTORS)):
+            offset, code, count = _Field(CMD_DTYPE, path)
+            count = 1 if path == "krl.int" else count  # KRL int 1 alone
+            self._fields.append((offset, struct.Struct("<" + code * count)))
+
+    def Write(self, send_seq: int, refl_seq: int, krl_int: int, krl_bool: int, q, tau_add,
+              stiffness, damping) -> bytes:
+        """The packet's bytes (the vectors, 7 numbers each, as float32 on the wire)."""
+        b = self._buffer
+        values = (send_seq & 0xFFFF, refl_seq & 0xFFFF, krl_int, krl_bool & 0xFFFF)
+        fields = self._fields
+        for (offset, fmt), value in zip(fields[:4], values, strict=True):
+            fmt.pack_into(b, offset, value)
+        for (offset, fmt), vector in zip(fields[4:], (q, tau_add, stiffness, damping),
+                                         strict=True):
+            fmt.pack_into(b, offset, *vector)
+        return bytes(b)

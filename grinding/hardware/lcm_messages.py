@@ -9,13 +9,22 @@ are; any sign or order change for the LWR lives here or in the bridge):
   simulated sensor's meaning, ``grinding.cell.ft_sensor``); the station's
   ``ft_wrench_S`` orders it [tx ty tz fx fy fz] (Drake's spatial force).
 - ``lcmt_iiwa_command.utime`` is the ``utime`` of the status it answers (the
-  controller is clocked by the status messages); the bridge measures a
-  command's age with it.
+  controller is clocked by the status messages): the bridge obeys only a
+  command that names a status it has just published (the answer chain) and
+  measures the command's age with it. A command with no joints and no
+  torques is a hold request (:func:`MakeHoldRequest`): a controller that
+  must stop asks the bridge to hold at once.
+- The bridge's cycle encodes its status and wrench messages with
+  :func:`EncodeStatus` and :func:`EncodeWrench`: the bytes of
+  ``MakeStatus(...).encode()`` and ``WrenchToLcm(...).encode()``, from one
+  precompiled struct each.
 - ``lcmt_image``: uncompressed 8-bit RGB, RGBA or grey, or PNG/JPEG
   compressed (decoded with OpenCV).
 """
 
 from __future__ import annotations
+
+import struct
 
 import numpy as np
 from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status, lcmt_image
@@ -61,6 +70,76 @@ def MakeCommand(utime: int, q: np.ndarray, tau: np.ndarray) -> lcmt_iiwa_command
     msg.num_torques = len(tau)
     msg.joint_torque = [float(x) for x in tau]
     return msg
+
+
+def MakeHoldRequest(utime: int) -> lcmt_iiwa_command:
+    """A hold request: a command with no joints and no torques (``utime``: the last
+    status heard). The bridge latches its safe hold on it, whatever its state."""
+    msg = lcmt_iiwa_command()
+    msg.utime = int(utime)
+    msg.num_joints = msg.num_torques = 0
+    msg.joint_position = []
+    msg.joint_torque = []
+    return msg
+
+
+def IsHoldRequest(msg: lcmt_iiwa_command) -> bool:
+    """Whether a command is a hold request (:func:`MakeHoldRequest`)."""
+    return msg.num_joints == 0 and msg.num_torques == 0
+
+
+# LCM's encoding: the type's 8-byte fingerprint, then the fields big-endian in
+# the order of the .lcm file (utime int64, num_joints int32, then the seven
+# double arrays of lcmt_iiwa_status; timestamp int64 and six doubles of
+# lcmt_force_torque).
+_STATUS = struct.Struct(">8sqi49d")
+_STATUS_FINGERPRINT = lcmt_iiwa_status._get_packed_fingerprint()
+_WRENCH = struct.Struct(">8sq6d")
+_WRENCH_FINGERPRINT = lcmt_force_torque._get_packed_fingerprint()
+
+
+STATUS_SIZE = _STATUS.size  # an encoded lcmt_iiwa_status of 7 joints [bytes]
+_STATUS_HEAD = struct.Struct(">8sqi")
+_WRENCH_SIZE = _WRENCH.size
+
+
+def WithUtime(encoded: bytes, utime: int) -> bytes:
+    """An encoded ``lcmt_iiwa_command`` or ``lcmt_iiwa_status`` with its ``utime``
+    replaced (the first field, after the 8-byte fingerprint)."""
+    return encoded[:8] + struct.pack(">q", int(utime)) + encoded[16:]
+
+
+def StatusProblem(data: bytes) -> tuple[int | None, str | None]:
+    """(utime, None) for an encoded ``lcmt_iiwa_status`` of 7 joints, else (utime or
+    None, why not): the controller lets no other status reach its diagram."""
+    if len(data) < _STATUS_HEAD.size:
+        return None, f"{len(data)} bytes, too short for an lcmt_iiwa_status"
+    fingerprint, utime, joints = _STATUS_HEAD.unpack_from(data)
+    if fingerprint != _STATUS_FINGERPRINT:
+        return None, "not an lcmt_iiwa_status (its fingerprint differs)"
+    if joints != 7:
+        return utime, f"a status of {joints} joints, expected 7"
+    if len(data) != STATUS_SIZE:
+        return utime, f"a status of {len(data)} bytes, expected {STATUS_SIZE} for 7 joints"
+    return utime, None
+
+
+def WrenchIsWellFormed(data: bytes) -> bool:
+    """Whether ``data`` is an encoded ``lcmt_force_torque``."""
+    return len(data) == _WRENCH_SIZE and data[:8] == _WRENCH_FINGERPRINT
+
+
+def EncodeStatus(utime: int, q, v, q_commanded, q_ipo, tau_measured, tau_commanded,
+                 tau_external) -> bytes:
+    """The bytes of ``MakeStatus(...).encode()`` (7 joints; sequences of 7 numbers)."""
+    return _STATUS.pack(_STATUS_FINGERPRINT, utime, 7, *q, *v, *q_commanded, *q_ipo,
+                        *tau_measured, *tau_commanded, *tau_external)
+
+
+def EncodeWrench(wrench_S, utime: int) -> bytes:
+    """The bytes of ``WrenchToLcm(wrench_S, utime).encode()`` ([tx ty tz fx fy fz] in S)."""
+    tx, ty, tz, fx, fy, fz = wrench_S
+    return _WRENCH.pack(_WRENCH_FINGERPRINT, utime, fx, fy, fz, tx, ty, tz)
 
 
 # lcmt_image constants (drake/lcmtypes/lcmt_image.lcm).
