@@ -645,3 +645,230 @@ def test_the_bridge_refuses_bad_addresses_in_one_line(capsys, argv, message):
     assert main(["--scenario-name", "Short", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+# ---------------------------------------------------------------------------
+# The review's attacks, and the answer by a deadline.
+
+
+def _hold_q(reply):
+    return reply["cmd"]["q"].astype(float)
+
+
+def test_the_hold_follows_a_move_in_monitor_mode_and_holds_where_it_ended(config):
+    # Bridge up, friOpen, a KRL move in monitor mode, friStart: the hold is where
+    # the arm is at friStart, not where it was at friOpen.
+    rig = Rig(config)
+    rig.controller.enabled = False  # no controller yet
+    q = Q0.copy()
+    rig.cycle(q=q, state=fri.STATE_MON)
+    for _ in range(334):  # joint 1 from 0.11 to 1.11 rad at 1.5 rad/s (its limit 1.92)
+        q = q + np.array([0.003, 0, 0, 0, 0, 0, 0])
+        rig.cycle(q=q, state=fri.STATE_MON)
+    assert q[0] == pytest.approx(Q0[0] + 1.002)
+    reply = rig.cycle(q=q)  # friStart: command mode
+    assert rig.core.state == BridgeState.WAITING and rig.core.stats.refused == 0
+    assert IsHold(reply, config, np.float32(q))
+    # While waiting it follows every measurement.
+    q2 = q + np.array([0, 0.002, 0, 0, 0, 0, 0])
+    assert IsHold(rig.cycle(q=q2), config, np.float32(q2))
+
+
+def test_a_latched_hold_freezes_in_command_mode_and_follows_the_arm_outside_it(config):
+    rig, _ = _run_fault(config, "controller stops publishing")
+    held = _hold_q(rig.replies[-1])
+    drifted = Q0 + np.array([0.004, 0, 0, 0, 0, 0, 0])  # pushed: the hold does not follow
+    assert IsHold(rig.cycle(q=drifted), config, held)
+    # The KRC leaves command mode (FRI stopped), KRL moves the arm, FRI starts again:
+    # the hold is where the arm is then, not where it latched.
+    q = drifted.copy()
+    for _ in range(100):
+        q = q + np.array([0, 0, 0, 0.003, 0, 0, 0])
+        rig.cycle(q=q, state=fri.STATE_MON)
+    reply = rig.cycle(q=q)
+    assert rig.core.state == BridgeState.HOLD and IsHold(reply, config, np.float32(q))
+
+
+def test_the_hold_pose_is_clipped_to_the_soft_limits(config):
+    rig = Rig(config)
+    rig.controller.enabled = False
+    q = Q0.copy()
+    q[1] = config.q_max[1] + math.radians(4.0)  # 4 deg past the hard limit, still believed
+    reply = rig.cycle(q=q)
+    assert rig.core.state == BridgeState.WAITING and len(rig.controller.statuses) == 1
+    expected = q.copy()
+    expected[1] = config.q_upper[1]
+    assert IsHold(reply, config, np.float32(expected))
+
+
+@pytest.mark.parametrize("quality", [fri.QUALITY_BAD, fri.QUALITY_PERFECT])
+def test_a_forged_jump_is_refused_and_never_becomes_the_hold(config, quality):
+    rig = Rig(config)
+    for _ in range(10):
+        rig.cycle()
+    statuses = len(rig.controller.statuses)
+    forged = Q0 + np.array([0, 0.2, 0, 0, 0, 0, 0])  # 11 deg in one 2 ms cycle
+    reply = rig.cycle(q=forged, quality=quality)
+    assert rig.core.state == BridgeState.HOLD and rig.core.stats.refused == 1
+    assert len(rig.controller.statuses) == statuses  # not published
+    assert IsHold(reply, config, np.float32(Q0))  # at the last plausible pose
+    if quality == fri.QUALITY_PERFECT:
+        assert "joint 2 jumped +11.46 deg in 2 ms" in rig.core.hold_reason
+    for _ in range(5):  # the genuine packets after it are believed, the hold stays
+        assert IsHold(rig.cycle(), config, np.float32(Q0))
+    assert rig.core.stats.refused == 1 and len(rig.controller.statuses) == statuses + 5
+
+
+def test_the_allowed_jump_grows_with_the_time_since_the_last_usable_packet(config):
+    rig = Rig(config)
+    rig.controller.enabled = False
+    rig.cycle()
+    moved = Q0 + np.array([0.05, 0, 0, 0, 0, 0, 0])  # 0.05 rad: 26 ms at the velocity limit
+    rig.cycle(q=moved, seq_step=20, dt=20 * CYCLE)  # 19 packets lost, 40 ms
+    assert rig.core.stats.refused == 0
+    rig.cycle(q=moved + np.array([0.05, 0, 0, 0, 0, 0, 0]))  # the same in 2 ms: refused
+    assert rig.core.stats.refused == 1
+
+
+def test_a_stranger_answering_with_utime_plus_one_is_dropped_and_holds(config):
+    rig = Rig(config)
+    for _ in range(5):
+        rig.cycle()
+    assert rig.core.state == BridgeState.ARMED
+    last = rig.controller.statuses[-1].utime
+    rig.lcm.Publish(config.command_channel,
+                    MakeCommand(last + 1, Q0 + 0.3, np.full(7, 20.0)).encode())
+    reply = rig.cycle()
+    assert rig.core.state == BridgeState.HOLD
+    assert f"a command of utime {last + 1} on LWR_COMMAND names no status" in \
+        rig.core.hold_reason
+    assert rig.core.stats.unanswered_commands == 1
+    assert IsHold(reply, config, np.float32(Q0))  # never the stranger's setpoint
+
+
+def test_before_arming_a_stranger_is_dropped_and_never_arms_the_bridge(config):
+    rig = Rig(config)
+    rig.controller.enabled = False
+    for k in range(3):
+        rig.lcm.Publish(config.command_channel,
+                        MakeCommand(2000 * k + 1, Q0, np.zeros(7)).encode())
+        rig.cycle()
+    assert rig.core.state == BridgeState.WAITING
+    assert rig.core.stats.unanswered_commands == 3 and rig.core.stats.holds == 0
+
+
+def test_a_hold_request_latches_the_hold_at_once(config):
+    from grinding.hardware.lcm_messages import MakeHoldRequest
+
+    rig = Rig(config)
+    for _ in range(5):
+        rig.cycle()
+    rig.lcm.Publish(config.command_channel, MakeHoldRequest(8000).encode())
+    reply = rig.cycle()
+    assert rig.core.state == BridgeState.HOLD and "asked for a hold" in rig.core.hold_reason
+    assert rig.core.stats.hold_requests == 1 and IsHold(reply, config, np.float32(Q0))
+
+
+def test_malformed_packets_from_the_krc_are_logged_sparingly(config, caplog):
+    core = FriBridgeCore(config, DrakeLcm("memq://"))
+    with caplog.at_level("WARNING", logger="grinding.hardware.fri_bridge"):
+        for _ in range(300):
+            assert core.OnMeasurement(b"\x01" * 30) is None
+    lines = [r.message for r in caplog.records if "ignored a packet" in r.message]
+    assert len(lines) == 3 and "(100 of these so far)" in lines[-1]
+    assert core.stats.malformed == 300
+
+
+class DelayedBus:
+    """An in-process bus whose controller answers each status ``latency_s`` after it
+    (on the core's clock): a controller in another process."""
+
+    def __init__(self, config, latency_s, clock):
+        self.config, self.latency_s, self.clock = config, latency_s, clock
+        self._handlers, self._pending = {}, []
+
+    def Subscribe(self, channel, handler):
+        self._handlers.setdefault(channel, []).append(handler)
+
+    def Publish(self, channel, data):
+        if channel == self.config.status_channel and self.latency_s is not None:
+            msg = lcmt_iiwa_status.decode(data)
+            cmd = MakeCommand(msg.utime, np.array(msg.joint_position_measured), np.zeros(7))
+            self._pending.append((self.clock.t + self.latency_s, cmd.encode()))
+
+    def HandleSubscriptions(self, timeout_millis):
+        due = [d for t, d in self._pending if t <= self.clock.t]
+        self._pending = [(t, d) for t, d in self._pending if t > self.clock.t]
+        for data in due:
+            for handler in self._handlers.get(self.config.command_channel, []):
+                handler(data)
+        return len(due)
+
+
+class TickingClock:
+    """A clock that advances ``step`` seconds at each reading (a core that polls)."""
+
+    def __init__(self, step):
+        self.t, self.step = 0.0, step
+
+    def __call__(self):
+        self.t += self.step
+        return self.t
+
+
+def test_the_bridge_waits_for_the_command_until_its_deadline_and_never_past_it(scenario):
+    config = BridgeConfig.FromScenario(scenario)  # the deadline: 0.2 cycles (0.4 ms)
+    assert config.command_wait_s == pytest.approx(0.2 * CYCLE)
+    clock = TickingClock(20e-6)
+    # Each answer 0.1 ms after the next packet: within the deadline of 0.4 ms.
+    bus = DelayedBus(config, latency_s=CYCLE + 1e-4, clock=clock)
+    core = FriBridgeCore(config, bus, clock=clock)
+    for seq in range(1, 6):
+        clock.t = t_rx = (seq - 1) * CYCLE
+        assert core.OnMeasurement(Measurement(seq)) is not None
+        assert clock.t - t_rx < config.command_wait_s + 1e-4
+    assert core.state == BridgeState.ARMED and core.stats.stale == 0
+    assert core.stats.waited == 5  # each answer came during its wait, by the deadline
+    # A controller that stops answering (after its answer to status 5): each reply
+    # at the deadline, from the freshest command (stale), until that command is
+    # max_missed_cycles cycles old: a hold.
+    bus.latency_s = None
+    stale, states = [], []
+    for seq in range(6, 6 + N):
+        clock.t = t_rx = (seq - 1) * CYCLE
+        reply = fri.DecodeCommand(core.OnMeasurement(Measurement(seq)))
+        waited = clock.t - t_rx
+        assert waited < config.command_wait_s + 1e-4  # never past the deadline
+        assert seq == 6 or waited >= config.command_wait_s  # (status 5's answer came)
+        stale.append(core.stats.stale)
+        states.append(core.state)
+        if core.state == BridgeState.ARMED:  # the last answered status's setpoint
+            np.testing.assert_allclose(reply["cmd"]["q"], np.float32(Q0), atol=1e-6)
+    assert stale == [0, 1, 2, 3, 3] and states[-1] == BridgeState.HOLD
+    assert "no fresh command for 5 cycles" in core.hold_reason
+
+
+def test_a_controller_one_cycle_behind_is_fresh_two_behind_is_stale(config):
+    lcm = DrakeLcm("memq://")
+    clock = Clock()
+    core = FriBridgeCore(config, lcm, clock=clock)
+    backlog: list = []
+
+    def answer_later(data, lag):
+        backlog.append(lcmt_iiwa_status.decode(data))
+        if len(backlog) > lag:
+            msg = backlog.pop(0)
+            lcm.Publish(config.command_channel, MakeCommand(
+                msg.utime, np.array(msg.joint_position_measured), np.zeros(7)).encode())
+
+    lag = {"cycles": 1}
+    lcm.Subscribe(config.status_channel, lambda d: answer_later(d, lag["cycles"]))
+    for seq in range(1, 30):
+        clock.t += CYCLE
+        core.OnMeasurement(Measurement(seq))
+    assert core.state == BridgeState.ARMED and core.stats.stale == 0
+    lag["cycles"] = 2  # from now on each command answers a status two cycles old
+    for seq in range(30, 40):
+        clock.t += CYCLE
+        core.OnMeasurement(Measurement(seq))
+    assert core.state == BridgeState.ARMED and core.stats.stale >= 8

@@ -325,3 +325,159 @@ def test_grinding_sim_exits_2_when_another_controller_is_on_the_channel(monkeypa
     assert "hardware.command_channel" in err[0] and "another controller" in err[0]
     assert not (out / "metrics.json").exists()
     assert (out / "lcm.log").is_file()  # what was heard
+
+
+# ---------------------------------------------------------------------------
+# A controller never dies from a message.
+
+
+def _six_joint_status(utime: int) -> bytes:
+    from drake import lcmt_iiwa_status
+
+    msg = lcmt_iiwa_status()
+    msg.utime, msg.num_joints = utime, 6
+    for name in ("joint_position_measured", "joint_velocity_estimated",
+                 "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
+                 "joint_torque_commanded", "joint_torque_external"):
+        setattr(msg, name, [0.0] * 6)
+    return msg.encode()
+
+
+def _commands_on(lcm, s):
+    got = []
+    lcm.Subscribe(s.hardware.command_channel, lambda d: got.append(lcmt_iiwa_command.decode(d)))
+    return got
+
+
+def test_a_six_joint_status_would_end_the_process_unchecked():
+    """pydrake's IiwaStatusReceiver exits (SystemExit passes ``except Exception``)."""
+    s = quiet_scenario(name="Short")
+    lcm = DrakeLcm("memq://")
+    station, simulator, context = _fixed_station(s, lcm)
+    _, k, d = JointImpedanceCommands(s)
+    station.GetInputPort("joint_stiffness").FixValue(context, k)
+    lcm.Publish(s.hardware.status_channel, _six_joint_status(0))
+    lcm.HandleSubscriptions(0)
+    simulator.Initialize()
+    with pytest.raises(SystemExit):
+        station.GetOutputPort("joint_position_measured").Eval(context)
+
+
+def test_a_six_joint_status_stops_the_controller_cleanly_and_asks_for_a_hold():
+    s = quiet_scenario(name="Short")
+    lcm = DrakeLcm("memq://")
+    loop = LcmControllerLoop(s, lcm)
+    got = _commands_on(lcm, s)
+    for k in range(3):
+        lcm.Publish(s.hardware.status_channel, _status(2000 * k))
+        lcm.HandleSubscriptions(0)
+    lcm.Publish(s.hardware.status_channel, _six_joint_status(6000))
+    lcm.HandleSubscriptions(0)
+    assert loop.done and loop.refused_statuses == 1
+    assert loop.failure == "refused a status on LWR_STATUS: a status of 6 joints, expected 7"
+    assert [m.num_joints for m in got] == [7, 7, 7, 0]  # then a hold request
+    assert got[-1].utime == 4000 and loop.hold_requests == 1 and loop.foreign_commands == 0
+    lcm.Publish(s.hardware.status_channel, _status(8000))
+    lcm.HandleSubscriptions(0)
+    assert loop.commands == 3 and len(got) == 4  # stopped commanding
+
+
+def test_a_status_far_ahead_is_refused_not_caught_up_with():
+    s = quiet_scenario(name="Short")
+    lcm = DrakeLcm("memq://")
+    loop = LcmControllerLoop(s, lcm)
+    got = _commands_on(lcm, s)
+    for k in range(3):
+        lcm.Publish(s.hardware.status_channel, _status(2000 * k))
+        lcm.HandleSubscriptions(0)
+    lcm.Publish(s.hardware.status_channel, _status(4000 + 1_500_000))  # 1.5 s ahead
+    lcm.HandleSubscriptions(0)
+    assert loop.done and "1.500 s after the last (4000)" in loop.failure
+    assert "hardware.max_status_gap_s" in loop.failure
+    assert loop.statuses == 3 and loop.time_s == pytest.approx(0.004)  # no ticks caught up
+    assert got[-1].num_joints == 0  # the hold request
+    # Within the bound (lost packets), statuses are followed.
+    other = LcmControllerLoop(s, DrakeLcm("memq://"))
+    bus = other._bus
+    for utime in (0, 2000, 2000 + round(s.hardware.max_status_gap_s * 1e6)):
+        bus.Publish(s.hardware.status_channel, _status(utime))
+        bus.HandleSubscriptions(0)
+    assert other.failure is None and other.statuses == 3
+
+
+def test_a_non_finite_status_reaches_the_supervisor_which_holds():
+    from grinding.control.safety import Mode, Reason
+
+    s = quiet_scenario(name="Short")
+    s.hardware.interface = "lcm"  # the supervisor holds at the bridge's impedance
+    lcm = DrakeLcm("memq://")
+    loop = LcmControllerLoop(s, lcm)
+    for k in range(6):
+        q = Q0.copy()
+        if k >= 3:
+            q[2] = np.nan
+        lcm.Publish(s.hardware.status_channel, MakeStatus(
+            2000 * k, q, np.zeros(7), q, q, np.zeros(7), np.zeros(7), np.zeros(7)).encode())
+        lcm.HandleSubscriptions(0)
+    context = loop.loop.controller.GetMyContextFromRoot(loop.simulator.get_context())
+    status = loop.loop.controller.GetOutputPort("safety_status").Eval(context)
+    assert Mode(int(status[0])) == Mode.HOLD and Reason(int(status[1])) == Reason.NON_FINITE
+    assert loop.failure is None and loop.commands == 6  # commanding the hold
+
+
+def test_an_undecodable_wrench_becomes_a_nan_the_supervisor_holds_on():
+    from grinding.control.safety import Mode, Reason
+
+    s = quiet_scenario(name="Short")
+    s.hardware.interface = "lcm"  # the supervisor holds at the bridge's impedance
+    lcm = DrakeLcm("memq://")
+    loop = LcmControllerLoop(s, lcm)
+    for k in range(4):
+        lcm.Publish(s.hardware.ft_channel, b"\x00" * 7 if k == 2 else
+                    WrenchToLcm(np.zeros(6), 2000 * k).encode())
+        lcm.Publish(s.hardware.status_channel, _status(2000 * k))
+        lcm.HandleSubscriptions(0)
+    context = loop.loop.controller.GetMyContextFromRoot(loop.simulator.get_context())
+    status = loop.loop.controller.GetOutputPort("safety_status").Eval(context)
+    assert Mode(int(status[0])) == Mode.HOLD and Reason(int(status[1])) == Reason.NON_FINITE
+
+
+def test_a_controller_that_hears_another_commands_a_hold():
+    s = quiet_scenario(name="Short")
+    lcm = DrakeLcm("memq://")
+    loop = LcmControllerLoop(s, lcm)
+    got = _commands_on(lcm, s)
+    for k in range(5):
+        lcm.Publish(s.hardware.status_channel, _status(2000 * k))
+        lcm.HandleSubscriptions(0)
+    lcm.Publish(s.hardware.command_channel, _foreign(8001))  # a stranger: utime + 1
+    lcm.HandleSubscriptions(0)
+    assert loop.done and "asked the bridge to hold" in loop.failure
+    assert got[-1].num_joints == 0 and got[-1].num_torques == 0 and got[-1].utime == 8000
+    assert loop.foreign_commands == 1  # its own hold request, heard back, is its own
+
+
+def test_run_on_lcm_writes_its_outputs_after_a_malformed_status(tmp_path):
+    import json
+
+    from grinding.evaluation.hardware_runs import RunOnLcm
+
+    class BridgeThatSendsSixJoints(DrakeLcm):
+        def __init__(self):
+            super().__init__("memq://")
+            self.k = 0
+
+        def HandleSubscriptions(self, timeout_millis):
+            self.Publish("LWR_STATUS", _six_joint_status(2000 * self.k) if self.k == 40
+                         else _status(2000 * self.k))
+            self.k += 1
+            return super().HandleSubscriptions(0)
+
+    s = quiet_scenario(name="Short")
+    s.hardware.interface = "lcm"
+    m, log = RunOnLcm(s, tmp_path, lcm=BridgeThatSendsSixJoints(), figures=False,
+                      progress=False, listen_s=0.0)
+    assert not m["completed"] and "a status of 6 joints" in m["failure"]
+    written = json.loads((tmp_path / "metrics.json").read_text())
+    assert written["failure"] == m["failure"] and (tmp_path / "log.npz").is_file()
+    assert (tmp_path / "lcm.log").is_file()
