@@ -1,30 +1,39 @@
-"""Soak run: the Paper path ground back and forth for half an hour through the hardware chain.
+"""Soak run: the Paper path ground back and forth for half an hour against a free-running KRC.
 
-    python3 benchmarks/soak.py [--minutes 30] [--window-minutes 5] [--out DIR]
-    python3 benchmarks/soak.py --render benchmarks/soak.json   # the report again
+    .venv/bin/python benchmarks/soak.py          # 30 min (in real time): rewrites soak.md, .json
+    .venv/bin/python benchmarks/soak.py --minutes 2 --window-minutes 0.5   # a short measurement
+    .venv/bin/python benchmarks/soak.py --smoke  # a few seconds (CI): into a temporary folder
+    .venv/bin/python benchmarks/soak.py --render benchmarks/soak.json   # the report again
 
-The lockstep loopback (``grinding.diagrams.hardware_loopback``: controller ->
-LCM memq -> bridge -> FRI UDP 127.0.0.1 -> simulated KRC) runs the ``Paper``
-scenario (camera off, sensor noise on) with its path repeated back and forth
-(``grinding.config.RepeatPath``, as ``grinding-sim --repeat N``) until it
-lasts ``--minutes`` of simulated time. Every LCM message is recorded to
+The free-running chain (``grinding.diagrams.free_running``: the controller in
+this process, the FRI bridge and the simulated KRC in processes of their
+own; the KRC cycles on the wall clock, so the run lasts as long as it
+simulates) runs the ``Paper`` scenario (camera off, sensor noise on) with its
+path repeated back and forth (``grinding.config.RepeatPath``, as
+``grinding-sim --repeat N``) until it lasts ``--minutes`` of simulated time.
+Every LCM message the controller's bus carries is recorded to
 ``DIR/lcm.log``; the controller's and the KRC's signal logs are spooled to
 ``DIR/.signals`` as the run goes (``grinding.hardware.signal_spool``); the
-garbage collector is frozen around the run (``FrozenGc``).
+garbage collector is frozen around each process's loop (``FrozenGc``).
 
-Measured, per window of ``--window-minutes`` simulated minutes: the
-process's resident memory and tracked Python objects and open file
-descriptors at the window's end, the controller tick's, the bridge reply's
-and the KRC round trip's p50 / p99 / max, the garbage collector's pauses,
-and, from the spooled logs after the run, the force error (filtered normal
-force - F_d while grinding) and the in-plane path error. Per simulated
-minute: the LCM log's size. At the end: the messages published on each
-channel (the bridge's statuses and wrenches, the controller's commands)
-against those the recorder handled and those in lcm.log, and the bridge's
-statistics. Flat means within 10 % ((max - min) / median over the windows).
+Measured, per window of ``--window-minutes`` simulated minutes: each
+process's resident memory, the controller's tracked Python objects and open
+file descriptors at the window's end, the controller tick's, the bridge
+reply's and the KRC round trip's p50 / p99 / max, the KRC's misses and
+overruns (cycles it started late itself), the bridge's stale answers, the
+controller's garbage-collector pauses, and, from the spooled logs after the
+run, the force error (filtered normal force - F_d while grinding) and the
+in-plane path error. Per simulated minute: the LCM log's size. At the end:
+the messages on each channel (the bridge's statuses and wrenches, the
+controller's commands) as published, as the recorder handled them and as in
+lcm.log, and the bridge's statistics. Flat means within 10 % ((max - min) /
+median over the windows). The children report every second, so a window's
+edges are within a second of its nominal ones.
 
 Writes ``benchmarks/soak.json`` (every number) and ``benchmarks/soak.md``
-(the report) unless told otherwise. Asserts nothing.
+(the report) unless told otherwise (``--smoke``: a temporary folder). Asserts
+nothing. The regeneration (the first command) takes the 30 minutes it
+simulates, plus a few for the analysis, on a quiet machine.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ import math
 import os
 import platform
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -43,22 +53,14 @@ import numpy as np
 
 from grinding.config import LoadScenario, RepeatPath
 from grinding.control.trajectory import MakePath
-from grinding.diagrams.hardware_loopback import HardwareLoopback
+from grinding.diagrams.free_running import FreeRunningLoopback, RssMb
 from grinding.evaluation.metrics import ComputeMetrics, StrictJson
 from grinding.evaluation.run import MakeLog
 from grinding.hardware.lcm_log import ReadLcmLog, StartRunRecording
-from grinding.hardware.timing import FrozenGc, GcPauses, LatencyHistogram
+from grinding.hardware.timing import GcPauses, LatencyHistogram
 
 HERE = Path(__file__).resolve().parent
-
-
-def RssMb() -> float:
-    """The process's resident memory [MB] (Linux /proc)."""
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return math.nan
+REGENERATE = ".venv/bin/python benchmarks/soak.py"
 
 
 def OpenFiles() -> int:
@@ -74,76 +76,98 @@ def _Summary(h: LatencyHistogram) -> dict:
     return {"count": s["count"], "p50_s": s["p50_s"], "p99_s": s["p99_s"], "max_s": s["max_s"]}
 
 
+def _Latest(reports: list[dict], key: str, default=None):
+    return reports[-1][key] if reports else default
+
+
+def _Since(now: LatencyHistogram | None, then: LatencyHistogram | None) -> dict:
+    if now is None:
+        return _Summary(LatencyHistogram())
+    return _Summary(now if then is None else now.Since(then))
+
+
 def Run(minutes: float, window_minutes: float, out: Path) -> dict:
     """Runs the soak; returns every figure."""
     base = LoadScenario(name="Paper", overrides=["camera.enabled=false"])
     first = MakePath(base).duration
     one_pass = MakePath(RepeatPath(base, 2)).duration - first  # each way as long
     passes = max(1, 1 + math.ceil((60.0 * minutes - first) / one_pass))
-    scenario = RepeatPath(base, passes)
+    scenario = RepeatPath(base, passes) if passes > 1 else base
     out.mkdir(parents=True, exist_ok=True)
-    chain = HardwareLoopback(scenario, None, spool_dir=out / ".signals")
+    chain = FreeRunningLoopback(scenario, duration_s=60.0 * minutes, spool_dir=out / ".signals")
     recorder = StartRunRecording(chain.lcm, out, chain.scenario)
-    cycle = chain.scenario.hardware.fri_cycle_s
-    cycles_per_minute = round(60.0 / cycle)
-    cycles_per_window = round(60.0 * window_minutes / cycle)
     gc_pauses = GcPauses()
     windows: list[dict] = []
     minutes_log: list[dict] = []
-    state = {"tick": chain.runner.tick.Copy(), "reply": chain.core.stats.latency.Copy(),
-             "trip": chain.krc.round_trip.Copy(), "wall": time.perf_counter(),
-             "log_bytes": 0}
+    runner = chain.runner
+    state = {"tick": runner.tick.Copy(), "reply": None, "trip": None, "wall": None,
+             "log_bytes": 0, "minute": 1, "window": 1, "misses": 0, "overruns": 0,
+             "stale": 0}
 
-    def on_cycle(k: int) -> None:
-        done = k + 1
-        if done % cycles_per_minute == 0:
+    def on_tick(chain) -> None:
+        t = runner.time_s
+        if state["wall"] is None:
+            state["wall"] = time.perf_counter()
+            gc_pauses.Take()  # from the run's start on: not the set-up's
+        if t >= 60.0 * state["minute"]:
             size = recorder.path.stat().st_size
-            minutes_log.append({"minute": done // cycles_per_minute,
-                                "log_bytes": size - state["log_bytes"],
+            minutes_log.append({"minute": state["minute"], "log_bytes": size - state["log_bytes"],
                                 "messages": recorder.count})
             state["log_bytes"] = size
-        if done % cycles_per_window:
+            state["minute"] += 1
+        if t < 60.0 * window_minutes * state["window"]:
             return
         now = time.perf_counter()
-        runner, core, krc = chain.runner, chain.core, chain.krc
+        krc, bridge = chain.krc.stats, chain.bridge.stats
+        reply, trip = _Latest(bridge, "latency"), _Latest(krc, "round_trip")
+        summary = _Latest(bridge, "summary", {})
+        misses, overruns = _Latest(krc, "misses", 0), _Latest(krc, "overruns", 0)
+        stale = summary.get("stale", 0)
         windows.append({
-            "window": len(windows) + 1, "end_s": done * cycle,
-            "wall_s": now - state["wall"], "rss_mb": RssMb(),
+            "window": state["window"], "end_s": t, "wall_s": now - state["wall"],
+            "rss_mb": {"controller": RssMb(), "bridge": _Latest(bridge, "rss_mb", math.nan),
+                       "krc": _Latest(krc, "rss_mb", math.nan)},
             "python_objects": len(gc.get_objects()) + gc.get_freeze_count(),
             "open_files": OpenFiles(),
             "tick": _Summary(runner.tick.Since(state["tick"])),
-            "bridge_reply": _Summary(core.stats.latency.Since(state["reply"])),
-            "krc_round_trip": _Summary(krc.round_trip.Since(state["trip"])),
-            "gc": gc_pauses.Take(), "bridge_state": core.state.name,
-            "load_average": os.getloadavg()[0],
-            "bridge_holds": core.stats.holds,
+            "bridge_reply": _Since(reply, state["reply"]),
+            "krc_round_trip": _Since(trip, state["trip"]),
+            "krc_misses": misses - state["misses"], "krc_overruns": overruns - state["overruns"],
+            "bridge_stale": stale - state["stale"],
+            "gc": gc_pauses.Take(), "bridge_state": _Latest(bridge, "state", "?"),
+            "load_average": os.getloadavg()[0], "bridge_holds": summary.get("holds", 0),
         })
-        state.update(tick=runner.tick.Copy(), reply=core.stats.latency.Copy(),
-                     trip=krc.round_trip.Copy(), wall=now)
-        print(f"window {len(windows)}: {done * cycle / 60:.1f} min simulated, "
-              f"{windows[-1]['wall_s']:.0f} s wall, RSS {windows[-1]['rss_mb']:.0f} MB, tick "
-              f"p99 {windows[-1]['tick']['p99_s'] * 1e3:.2f} ms", file=sys.stderr, flush=True)
+        state.update(tick=runner.tick.Copy(), reply=reply, trip=trip, wall=now, misses=misses,
+                     overruns=overruns, stale=stale, window=state["window"] + 1)
+        w = windows[-1]
+        print(f"window {w['window']}: {t / 60:.1f} min simulated, RSS "
+              f"{w['rss_mb']['controller']:.0f} MB, tick p99 {w['tick']['p99_s'] * 1e3:.2f} ms, "
+              f"misses {w['krc_misses']}, stale {w['bridge_stale']}", file=sys.stderr, flush=True)
 
     wall_start = time.perf_counter()
-    with FrozenGc():
-        gc_pauses.Take()  # the freeze's own collection
-        failure, wall = chain.Run(progress=False, on_cycle=on_cycle)
-    gc_pauses.Close()
-    recorder.Close()
-    rss_end_of_run = RssMb()
-    # The force and path errors per window, from the spooled logs (a window at a time).
-    truth, t_krc = chain.krc.Log(mmap=True)
-    signals, t_ctrl = chain.runner.Log(mmap=True)
-    path = chain.runner.loop.path
+    try:
+        failure, wall = chain.Run(on_tick)
+        gc_pauses.Close()
+        recorder.Close()
+        rss_end_of_run = RssMb()
+        truth, t_krc, _ = chain.KrcLog()
+        signals, t_ctrl = runner.Log(mmap=True)
+    finally:
+        chain.Close()
+    # The force and path errors per window, from the logs (a window at a time).
+    path = runner.loop.path
     grinding_start = path.segment_start_times[1]
+    offset = (runner.start_utime or 0) / 1e6
+    keep = t_krc >= (t_ctrl[0] + offset - 1e-9 if t_ctrl.size else 0.0)
+    truth, t_krc = {k: v[keep] for k, v in truth.items()}, t_krc[keep]
     n = min(t_krc.size, t_ctrl.size)
-    aligned = bool(n) and np.allclose(t_krc[:n:997], t_ctrl[:n:997], atol=1e-9)
+    aligned = bool(n) and np.allclose(t_krc[:n:997], t_ctrl[:n:997] + offset, atol=1e-9)
     for w in windows:
-        i0 = int(np.searchsorted(t_krc[:n], w["end_s"] - 60.0 * window_minutes - 1e-9))
-        i1 = int(np.searchsorted(t_krc[:n], w["end_s"] - 1e-9))
+        i0 = int(np.searchsorted(t_ctrl[:n], w["end_s"] - 60.0 * window_minutes - 1e-9))
+        i1 = int(np.searchsorted(t_ctrl[:n], w["end_s"] - 1e-9))
         raw = {k: np.array(v[i0:i1]) for k, v in signals.items()}
         raw.update({k: np.array(v[i0:i1]) for k, v in truth.items()})
-        log = MakeLog(raw, np.array(t_krc[i0:i1]), chain.scenario)
+        log = MakeLog(raw, np.array(t_ctrl[i0:i1]), chain.scenario)
         m = ComputeMetrics(log, chain.scenario.task.ramp_time_s, grinding_start, path.duration,
                            chain.scenario.transition.D_initial_m)
         w.update({key: m[key] for key in ("grinding_samples", "force_error_rms_N",
@@ -152,37 +176,44 @@ def Run(minutes: float, window_minutes: float, out: Path) -> dict:
         del raw, log
     # Every message accounted for: published, handled by the recorder, in the file.
     h = chain.scenario.hardware
-    published = {**chain.core.stats.published, h.command_channel: chain.runner.commands}
+    bridge, krc = chain.bridge.final, chain.krc.final
+    stats = bridge["summary"]
+    published = {**stats["published"], h.command_channel: runner.commands}
     in_file: dict[str, int] = {}
     for _, channel, _ in ReadLcmLog(recorder.path):
         in_file[channel] = in_file.get(channel, 0) + 1
     channels = sorted(set(published) | set(recorder.counts) | set(in_file))
     accounting = {c: {"published": published.get(c, 0), "recorded": recorder.counts.get(c, 0),
                       "in_lcm_log": in_file.get(c, 0)} for c in channels}
-    core = chain.core
+    spool = out / ".signals"
     return {
         "scenario": "Paper", "passes": passes, "path_duration_s": path.duration,
-        "sim_time_s": chain.krc.time_s, "wall_time_s": time.perf_counter() - wall_start,
-        "chain_wall_time_s": wall, "realtime_factor": chain.krc.time_s / wall,
-        "fri_cycle_s": cycle, "control_rate_hz": chain.scenario.control.rate_hz,
+        "sim_time_s": krc["time_s"], "wall_time_s": time.perf_counter() - wall_start,
+        "chain_wall_time_s": wall, "realtime_factor": krc["time_s"] / wall,
+        "fri_cycle_s": h.fri_cycle_s, "control_rate_hz": chain.scenario.control.rate_hz,
         "window_minutes": window_minutes, "failure": failure,
-        "path_completed": failure is None and chain.runner.time_s >= path.duration,
+        "path_completed": failure is None and runner.time_s >= path.duration - 1e-6,
         "logs_aligned": aligned, "rss_end_of_run_mb": rss_end_of_run,
         "rss_after_analysis_mb": RssMb(),
         "lcm_log_bytes": recorder.path.stat().st_size,
-        "signal_spool_bytes": sum(f.stat().st_size for f in (out / ".signals").iterdir()),
+        "signal_spool_bytes": sum(f.stat().st_size for f in spool.iterdir() if f.is_file())
+        if spool.is_dir() else 0,
         "windows": windows, "minutes": minutes_log, "lcm_accounting": accounting,
         "lcm_all_accounted": all(v["published"] == v["recorded"] == v["in_lcm_log"]
                                  for v in accounting.values()),
-        "bridge_statistics": core.stats.Summary(), "bridge_final_state": core.state.name,
-        "bridge_events": [list(e) for e in core.events],
-        "controller": {"statuses": chain.runner.statuses, "commands": chain.runner.commands,
-                       "foreign_commands": chain.runner.foreign_commands,
-                       "tick": _Summary(chain.runner.tick)},
-        "krc": {"cycles": chain.krc.cycles, "misses": chain.krc.misses,
-                "late_answers": chain.krc.late, "round_trip": _Summary(chain.krc.round_trip)},
+        "bridge_statistics": stats, "bridge_final_state": bridge["state"],
+        "bridge_events": [list(e) for e in bridge["events"]],
+        "controller": {"statuses": runner.statuses, "commands": runner.commands,
+                       "foreign_commands": runner.foreign_commands,
+                       "tick": _Summary(runner.tick)},
+        "krc": {"cycles": krc["cycles"], "misses": krc["misses"], "late_answers": krc["late"],
+                "overruns": krc["overruns"], "overrun_max_s": krc["overrun_max_s"],
+                "quality": krc["quality"], "round_trip": _Summary(krc["round_trip"])},
+        "priorities": {"bridge": chain.bridge.ready.get("priority"),
+                       "krc": chain.krc.ready.get("priority")},
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "load_average_end": os.getloadavg()},
+        "command": REGENERATE,
     }
 
 
@@ -205,55 +236,66 @@ def _num(x, fmt="{:.2f}") -> str:
 def Render(r: dict) -> str:
     """The report (Markdown) from the figures."""
     w = r["windows"]
-    loads = any("load_average" in x for x in w)
+    k = r["krc"]
     lines = [
-        "# Soak run: the Paper path back and forth through the hardware chain",
+        "# Soak run: the Paper path back and forth against a free-running KRC",
         "",
-        "Generated by `benchmarks/soak.py` (every number in `soak.json`). The lockstep loopback "
-        "(controller -> LCM memq -> FRI bridge -> UDP 127.0.0.1 -> simulated KRC) on `Paper` "
-        "(camera off, sensor noise on), its path repeated back and forth "
-        f"(`grinding-sim --repeat {r['passes']}`), {r['control_rate_hz']:.0f} Hz control, "
-        f"{1e3 * r['fri_cycle_s']:g} ms FRI cycle. Signal logs spooled to disk, GC frozen "
-        "around the run. Timing on a shared 2-core machine (other jobs running): the "
-        "latencies are upper bounds, to be measured again on a quiet machine.",
+        "Generated by `benchmarks/soak.py` (every number in `soak.json`; regenerate with "
+        f"`{r.get('command', REGENERATE)}`). The free-running chain: the controller, the FRI "
+        "bridge and the simulated KRC in three processes; the KRC cycles on the wall clock "
+        "and counts an answer later than one cycle, or none, as a miss; the bridge answers "
+        "each measurement by its deadline from the freshest command (stale: the controller's "
+        "answer to the previous status had not come). `Paper` (camera off, sensor noise on), "
+        f"its path repeated back and forth (`grinding-sim --repeat {r['passes']}`), "
+        f"{r['control_rate_hz']:.0f} Hz control, {1e3 * r['fri_cycle_s']:g} ms FRI cycle. "
+        "Signal logs spooled to disk, GC frozen around each process's loop. Timing on a "
+        f"machine of {r['machine']['cpus']} cores (load average per window below): on a "
+        "shared one the figures are upper bounds.",
         "",
         f"- simulated {r['sim_time_s'] / 60:.1f} min ({r['passes']} passes, path "
-        f"{r['path_duration_s']:.0f} s) in {r['chain_wall_time_s'] / 60:.1f} min of wall time "
-        f"({r['realtime_factor']:.2f}x real time)",
+        f"{r['path_duration_s']:.0f} s) in {r['chain_wall_time_s'] / 60:.1f} min of wall time; "
+        f"the KRC started {k['overruns']} of its {k['cycles']} cycles late itself (the latest "
+        f"by {1e3 * k['overrun_max_s']:.1f} ms)",
+        f"- KRC misses {k['misses']} ({100 * k['misses'] / max(1, k['cycles']):.3f} %), late "
+        f"answers {k['late_answers']}; bridge stale answers "
+        f"{r['bridge_statistics']['stale']} "
+        f"({100 * r['bridge_statistics']['stale'] / max(1, r['bridge_statistics']['replies']):.3f}"
+        " %)",
         f"- path completed: {'yes' if r['path_completed'] else 'no'}; failure: "
         f"{r['failure'] or 'none'}; bridge final state {r['bridge_final_state']}, holds "
         f"{r['bridge_statistics']['holds']}",
         f"- every LCM message accounted for (published = recorded = in lcm.log): "
         f"{'yes' if r['lcm_all_accounted'] else 'NO'}",
-        f"- resident memory: {_num(w[0]['rss_mb'], '{:.0f}') if w else '-'} MB after the "
-        f"first window, {_num(r['rss_end_of_run_mb'], '{:.0f}')} MB at the run's end "
+        f"- resident memory of the controller's process: "
+        f"{_num(w[0]['rss_mb']['controller'], '{:.0f}') if w else '-'} MB after the first "
+        f"window, {_num(r['rss_end_of_run_mb'], '{:.0f}')} MB at the run's end "
         f"({_num(r['rss_after_analysis_mb'], '{:.0f}')} MB after this report's analysis: it "
         "reads the spooled logs through a memory map, whose pages count as resident until "
         "the kernel reclaims them)",
         "",
         f"## Per {r['window_minutes']:g}-minute window",
         "",
-        "| window | end [min] | RSS [MB] | tracked Python objects | open files | tick p50 / p99 "
-        "/ max [ms] | bridge reply p99 [ms] | KRC round trip p99 [ms] | GC pauses (gen 0/1/2), "
-        "longest [ms] | force error rms / max [N] | path error rms [mm] | real time |"
-        + (" load average |" if loads else ""),
-        "|---" * (13 if loads else 12) + "|",
+        "| window | end [min] | RSS controller / bridge / KRC [MB] | tracked Python objects | "
+        "open files | tick p50 / p99 / max [ms] | bridge reply p99 [ms] | KRC round trip p99 "
+        "[ms] | KRC misses / overruns | stale answers | GC pauses (gen 0/1/2), longest [ms] | "
+        "force error rms / max [N] | path error rms [mm] | load average |",
+        "|---" * 14 + "|",
     ]
     for x in w:
         gcs = x["gc"]
         counts = "/".join(str(gcs[f"gen{g}"]["count"]) for g in range(3))
         longest = max(gcs[f"gen{g}"]["max_s"] for g in range(3))
-        rt = 60.0 * r["window_minutes"] / x["wall_s"] if x["wall_s"] > 0 else math.nan
+        rss = " / ".join(_num(x["rss_mb"][p], "{:.0f}") for p in ("controller", "bridge", "krc"))
         lines.append(
-            f"| {x['window']} | {x['end_s'] / 60:.0f} | {x['rss_mb']:.0f} | "
-            f"{x['python_objects']} | {x['open_files']} | {_ms(x['tick']['p50_s'])} / "
-            f"{_ms(x['tick']['p99_s'])} / {_ms(x['tick']['max_s'])} | "
-            f"{_ms(x['bridge_reply']['p99_s'])} | {_ms(x['krc_round_trip']['p99_s'])} | "
-            f"{counts}, {_ms(longest)} | {_num(x.get('force_error_rms_N'))} / "
-            f"{_num(x.get('force_error_max_N'))} | {_num(x.get('path_error_rms_mm'))} | "
-            f"{rt:.2f}x |" + (f" {_num(x.get('load_average'), '{:.1f}')} |" if loads else ""))
+            f"| {x['window']} | {x['end_s'] / 60:.1f} | {rss} | {x['python_objects']} | "
+            f"{x['open_files']} | {_ms(x['tick']['p50_s'])} / {_ms(x['tick']['p99_s'])} / "
+            f"{_ms(x['tick']['max_s'])} | {_ms(x['bridge_reply']['p99_s'])} | "
+            f"{_ms(x['krc_round_trip']['p99_s'])} | {x['krc_misses']} / {x['krc_overruns']} | "
+            f"{x['bridge_stale']} | {counts}, {_ms(longest)} | "
+            f"{_num(x.get('force_error_rms_N'))} / {_num(x.get('force_error_max_N'))} | "
+            f"{_num(x.get('path_error_rms_mm'))} | {_num(x.get('load_average'), '{:.1f}')} |")
     spreads = {
-        "resident memory": _Spread([x["rss_mb"] for x in w]),
+        "resident memory": _Spread([x["rss_mb"]["controller"] for x in w]),
         "tick p50": _Spread([x["tick"]["p50_s"] for x in w]),
         "tick p99": _Spread([x["tick"]["p99_s"] for x in w]),
         "tick max": _Spread([x["tick"]["max_s"] for x in w]),
@@ -287,25 +329,29 @@ def Render(r: dict) -> str:
         lines.append(f"| {channel} | {c['published']} | {c['recorded']} | {c['in_lcm_log']} |")
     b = r["bridge_statistics"]
     lat = b["reply_latency"]
-    k = r["krc"]
     lines += [
         "", "## The bridge's statistics at the end", "",
         f"- packets {b['packets']}, replies {b['replies']}, lost {b['lost']}, old "
         f"{b['ignored_old']}, malformed {b['malformed']}, counter restarts {b['resyncs']}, "
-        f"clipped {b['clipped']}, out-of-order commands {b['out_of_order_commands']}",
+        f"refused {b['refused']}, clipped {b['clipped']}, stale {b['stale']}, waited "
+        f"{b['waited']}, out-of-order commands {b['out_of_order_commands']}, commands naming "
+        f"no status {b['unanswered_commands']}",
         f"- holds {b['holds']}, times armed {b['arms']}, strangers dropped {b['strangers']}",
         "- FRI quality: " + ", ".join(f"{q} {n}" for q, n in b["quality"].items()),
         f"- reply latency p50 / p99 / max {_ms(lat['p50_s'])} / {_ms(lat['p99_s'])} / "
         f"{_ms(lat['max_s'])} ms",
-        f"- the KRC: {k['cycles']} cycles, {k['misses']} misses, {k['late_answers']} answers "
-        f"later than one cycle; round trip p50 / p99 / max {_ms(k['round_trip']['p50_s'])} / "
-        f"{_ms(k['round_trip']['p99_s'])} / {_ms(k['round_trip']['max_s'])} ms",
+        f"- the KRC: {k['cycles']} cycles, {k['misses']} misses, {k['late_answers']} late "
+        f"answers, {k['overruns']} overruns; round trip p50 / p99 / max "
+        f"{_ms(k['round_trip']['p50_s'])} / {_ms(k['round_trip']['p99_s'])} / "
+        f"{_ms(k['round_trip']['max_s'])} ms; quality " + ", ".join(
+            f"{q} {n}" for q, n in k["quality"].items()),
         f"- the controller: {r['controller']['statuses']} statuses, "
         f"{r['controller']['commands']} commands, "
         f"{r['controller']['foreign_commands']} foreign commands heard; tick p50 / p99 / max "
         f"{_ms(r['controller']['tick']['p50_s'])} / {_ms(r['controller']['tick']['p99_s'])} / "
         f"{_ms(r['controller']['tick']['max_s'])} ms",
-        f"- events: {'; '.join(f'{u / 1e6:.3f} s {e}' for u, e in r['bridge_events'])}",
+        f"- priorities: the bridge {r['priorities']['bridge']}, the KRC {r['priorities']['krc']}",
+        f"- events: {'; '.join(f'{u / 1e6:.3f} s {e}' for u, e in r['bridge_events']) or 'none'}",
         "",
     ]
     return "\n".join(lines)
@@ -316,20 +362,32 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--minutes", type=float, default=30.0, help="simulated minutes (at least)")
     p.add_argument("--window-minutes", type=float, default=5.0, help="minutes per window")
-    p.add_argument("--out", type=Path, default=Path("runs/soak"),
+    p.add_argument("--out", type=Path, default=None,
                    help="folder for lcm.log and the spooled signals (default: runs/soak)")
-    p.add_argument("--json", type=Path, default=HERE / "soak.json")
-    p.add_argument("--md", type=Path, default=HERE / "soak.md")
+    p.add_argument("--json", type=Path, default=None, help="default benchmarks/soak.json")
+    p.add_argument("--md", type=Path, default=None, help="default beside the json")
+    p.add_argument("--smoke", action="store_true",
+                   help="a few seconds, written into a temporary folder (the CI's check that "
+                   "the script runs)")
     p.add_argument("--render", type=Path, default=None,
                    help="only render the report from this soak.json")
     args = p.parse_args(argv)
+    if args.smoke:
+        args.minutes, args.window_minutes = 0.05, 0.025
+        folder = Path(tempfile.mkdtemp(prefix="soak-smoke-"))
+        args.out = args.out or folder / "run"
+        args.json = args.json or folder / "soak.json"
+    json_path = args.json or HERE / "soak.json"
+    md_path = args.md or json_path.with_suffix(".md")
     if args.render is not None:
         results = json.loads(args.render.read_text())
     else:
-        results = StrictJson(Run(args.minutes, args.window_minutes, args.out))
-        args.json.write_text(json.dumps(results, indent=1) + "\n")
-    args.md.write_text(Render(results))
-    print(f"wrote {args.md}" + ("" if args.render else f" and {args.json}"))
+        results = StrictJson(Run(args.minutes, args.window_minutes,
+                                 args.out or Path("runs/soak")))
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(results, indent=1) + "\n")
+    md_path.write_text(Render(results))
+    print(f"wrote {md_path}" + ("" if args.render else f" and {json_path}"))
     return 0
 
 

@@ -200,6 +200,11 @@ class LcmControllerLoop:
         """The controller's time [s]."""
         return self.simulator.get_context().get_time()
 
+    @property
+    def start_utime(self) -> int | None:
+        """The utime of the status its time starts at (None before the first)."""
+        return self._utime0
+
     def _OnWrench(self, data: bytes) -> None:
         channel = self.scenario.hardware.ft_channel
         self._inner.Publish(channel, data if WrenchIsWellFormed(data)

@@ -1,10 +1,13 @@
-"""Runs on the hardware path, and what they write: a real arm, a replay, the loopback.
+"""Runs on the hardware path, and what they write: a real arm, a replay, the loopbacks.
 
 ``RunOnLcm`` commands a real arm through a bridge over LCM; ``ReplayLog``
-feeds a recorded LCM log through the controller offline; and
-``RunHardwareLoopback`` runs the whole chain against a simulated KRC
-(``grinding.diagrams.hardware_loopback``). Each writes what a direct
-simulation writes (``grinding.evaluation.run``), from what the LCM side sees.
+feeds a recorded LCM log through the controller offline;
+``RunHardwareLoopback`` runs the whole chain in one process against a
+lockstep simulated KRC (``grinding.diagrams.hardware_loopback``: deterministic);
+``RunFreeRunningLoopback`` runs it in three processes against a free-running
+one (``grinding.diagrams.free_running``: the deadlines of a real KRC). Each
+writes what a direct simulation writes (``grinding.evaluation.run``), from
+what the LCM side sees.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from pydrake.geometry import Meshcat
 from pydrake.lcm import DrakeLcm
 
 from grinding.config import Scenario, ScenarioError
+from grinding.diagrams.free_running import FreeRunningLoopback
 from grinding.diagrams.hardware_loopback import HardwareLoopback
 from grinding.diagrams.lcm_loop import LcmControllerLoop
 from grinding.diagrams.meshcat_view import LocalMeshcat, SaveReplay, StartReplayRecording
@@ -162,7 +166,8 @@ def RunOnLcm(scenario: Scenario, out_dir: Path | None, lcm=None,
             was heard, are written).
     """
     url = scenario.hardware.lcm_url
-    if lcm is None and url.startswith("memq"):
+    if lcm is None and url.startswith("memq"):  # (the loader refused any URL off this machine
+        # unless hardware.allow_network_lcm)
         raise ScenarioError(
             f"scenario field 'hardware.lcm_url': {url} stays inside this process, where no "
             "bridge runs; use a URL the bridge uses too (e.g. udpm://...)")
@@ -412,4 +417,131 @@ def ChainMetrics(chain: HardwareLoopback) -> dict:
     h = chain.scenario.hardware
     out["lcm_messages_published"] = {**stats.published, h.command_channel: runner.commands}
     out["bridge_statistics"] = stats.Summary()
+    return out
+
+
+def _AlignedLogs(truth: dict, t_krc: np.ndarray, signals: dict, t_ctrl: np.ndarray,
+                 offset_s: float = 0.0) -> tuple[dict, np.ndarray]:
+    """The KRC's truth and the controller's signals on the controller's samples.
+
+    The controller's time starts at its first status, ``offset_s`` of the KRC's
+    time; its log starts at its first tick. Raises RuntimeError if the two
+    logs' times do not agree.
+    """
+    if t_ctrl.size:
+        keep = t_krc >= t_ctrl[0] + offset_s - 1e-9
+        truth, t_krc = {k: v[keep] for k, v in truth.items()}, t_krc[keep]
+    n = min(t_krc.size, t_ctrl.size)
+    if n and not np.allclose(t_krc[:n], t_ctrl[:n] + offset_s, atol=1e-9):
+        raise RuntimeError("loopback: the KRC's and the controller's logs are not aligned")
+    raw = {k: v[:n] for k, v in signals.items()}
+    raw.update({k: v[:n] for k, v in truth.items()})
+    return raw, t_ctrl[:n]
+
+
+def RunFreeRunningLoopback(
+    scenario: Scenario,
+    out_dir: Path | None = None,
+    *,
+    figures: bool = True,
+    progress: bool = True,
+    duration_s: float | None = None,
+    controller: str = "smooth",
+    link: dict | None = None,
+    on_tick: Callable[[FreeRunningLoopback], None] | None = None,
+    freeze_gc: bool = True,
+    scenario_name: str = "run",
+) -> tuple[dict, dict]:
+    """Runs the scenario through the hardware chain against a free-running KRC.
+
+    The controller here, the bridge and the simulated KRC in processes of
+    their own (``FreeRunningLoopback``). Args as ``RunHardwareLoopback``, and
+        link: ``LinkImpairment`` arguments for the KRC's packets.
+        on_tick: Called with the chain after each round of the controller's bus.
+
+    Outputs: as ``RunHardwareLoopback`` (no ``replay.html``: the cell is in
+    another process); ``metrics.json`` adds the chain's figures
+    (``FreeRunningChainMetrics``).
+
+    Returns:
+        (metrics, log).
+    """
+    out_dir = Path(out_dir) if out_dir is not None else None
+    spool = _SpoolDir(out_dir)
+    chain = FreeRunningLoopback(scenario, duration_s, controller, link=link,
+                                spool_dir=spool.path, progress=progress, freeze_gc=freeze_gc,
+                                finish=StationRemoval)
+    scenario = chain.scenario
+    recorder = StartRunRecording(chain.lcm, out_dir, scenario, scenario_name)
+    try:
+        failure, wall = chain.Run(on_tick)
+        runner = chain.runner
+        truth, t_krc, removal = chain.KrcLog()
+        signals, t_ctrl = runner.Log()
+    finally:
+        if recorder is not None:
+            recorder.Close()
+        chain.Close()
+    krc = chain.krc.final
+    offset = (runner.start_utime or 0) / 1e6
+    raw, t = _AlignedLogs(truth, t_krc, signals, t_ctrl, offset)
+    if t.size:
+        raw.update(removal)
+        log = MakeLog(raw, t, scenario)
+        metrics = RunMetrics(log, scenario, runner.loop.path, krc["time_s"], wall, failure)
+    else:
+        log = {}
+        metrics = {"sim_time_s": krc["time_s"], "wall_time_s": wall, "completed": False,
+                   "failure": failure or "nothing was logged"}
+    metrics.update(FreeRunningChainMetrics(chain))
+    metrics["lcm_messages_logged"] = recorder.count if recorder is not None else 0
+    metrics.update({"scenario_name": scenario_name, "controller": controller})
+    if out_dir is not None and not log:
+        WriteMetrics(out_dir, metrics)
+    elif out_dir is not None:
+        WriteRunOutputs(out_dir, metrics, log, figures)
+    spool.Remove()
+    return metrics, log
+
+
+def FreeRunningChainMetrics(chain: FreeRunningLoopback) -> dict:
+    """The free-running chain's figures, for metrics.json.
+
+    Those of ``ChainMetrics`` (the KRC's and the bridge's from their
+    processes' last reports), and: the bridge's stale answers and their
+    share of its armed replies, the KRC's misses as a share of its cycles,
+    its overruns (cycles it started late itself) and its cycles by FRI
+    quality, and the priorities the children got.
+    """
+    runner = chain.runner
+    krc, bridge = chain.krc.final, chain.bridge.final
+    stats = bridge["summary"]
+    cycles = max(1, krc["cycles"])
+    out = {
+        "hardware_loopback": True, "free_running": True,
+        "fri_cycle_s": chain.scenario.hardware.fri_cycle_s,
+        "bridge_replies": stats["replies"], "bridge_lost_packets": stats["lost"],
+        "bridge_holds": stats["holds"], "bridge_arms": stats["arms"],
+        "bridge_strangers": stats["strangers"], "bridge_final_state": bridge["state"],
+        "bridge_stale_answers": stats["stale"],
+        "bridge_stale_fraction": stats["stale"] / max(1, stats["replies"]),
+        "bridge_unanswered_commands": stats["unanswered_commands"],
+        "krc_cycles": krc["cycles"], "krc_misses": krc["misses"],
+        "krc_miss_fraction": krc["misses"] / cycles, "krc_late_answers": krc["late"],
+        "krc_overruns": krc["overruns"], "krc_overrun_max_s": krc["overrun_max_s"],
+        "krc_quality": dict(krc["quality"]), "krc_link_dropped": krc["dropped"],
+        "krc_link_delay": None if krc["delay"] is None else krc["delay"].Summary(),
+        "controller_commands": runner.commands, "controller_statuses": runner.statuses,
+        "controller_foreign_commands": runner.foreign_commands,
+        "priorities": {"bridge": chain.bridge.ready.get("priority"),
+                       "krc": chain.krc.ready.get("priority")},
+    }
+    out.update(LatencyMetrics((("bridge_reply_latency", bridge["latency"]),
+                               ("controller_tick", runner.tick),
+                               ("controller_tick_cpu", runner.tick_cpu),
+                               ("krc_round_trip", krc["round_trip"]))))
+    h = chain.scenario.hardware
+    out["lcm_messages_published"] = {**stats["published"], h.command_channel: runner.commands}
+    out["bridge_statistics"] = stats
+    out["bridge_events"] = [list(e) for e in bridge["events"]]
     return out

@@ -491,6 +491,7 @@ class FriBridgeCore:
         self.hold_reason: str | None = None
         # (status utime, what happened), the last MAX_EVENTS.
         self.events: deque[tuple[int, str]] = deque(maxlen=MAX_EVENTS)
+        self.event_count = 0  # events in all (the deque keeps the last MAX_EVENTS)
         self.stats = BridgeStats()
         self.warnings = RateLimitedLog(LOG)
         self._writer = fri.CommandWriter()
@@ -734,7 +735,7 @@ class FriBridgeCore:
             self._command = None  # follow the next command stream from its start
             self._last_heard_utime = None
             self._latch = None
-            self.events.append((utime, "re-armed: waiting for fresh data"))
+            self._Event((utime, "re-armed: waiting for fresh data"))
             LOG.warning("FRI bridge: re-armed at status utime %d", utime)
 
     def Check(self, m: fri.Measurement, steps: int, now: float) -> list[Problem]:
@@ -813,7 +814,9 @@ class FriBridgeCore:
 
     def AwaitCommand(self, t_rx: float, wait: bool) -> None:
         """Step 5: handles the commands that have arrived; if ``wait`` and none is
-        fresh, waits for one until ``t_rx + command_wait_s`` on the clock, never longer."""
+        fresh, waits for one until ``t_rx + command_wait_s`` on the clock, never longer
+        (blocked on the bus's socket if it can wait less than a millisecond, ``UdpLcm``;
+        else polling it)."""
         lcm = self._lcm
         while lcm.HandleSubscriptions(0):
             pass
@@ -821,8 +824,15 @@ class FriBridgeCore:
             return
         deadline = t_rx + self.config.command_wait_s
         self.stats.waited += 1
-        while not self._Fresh() and self._clock() < deadline:
-            if not lcm.HandleSubscriptions(0):
+        wait = getattr(lcm, "WaitForMessage", None)  # a bus that can wait < 1 ms (UdpLcm)
+        while not self._Fresh():
+            remaining = deadline - self._clock()
+            if remaining <= 0:
+                return
+            if wait is not None:
+                if wait(remaining):
+                    lcm.HandleSubscriptions(0)
+            elif not lcm.HandleSubscriptions(0):
                 time.sleep(20e-6)
 
     def CommandProblems(self) -> list[Problem]:
@@ -859,13 +869,17 @@ class FriBridgeCore:
         elif self.state == BridgeState.WAITING and not problems:
             self.state = BridgeState.ARMED
             self.stats.arms += 1
-            self.events.append((utime, "armed"))
+            self._Event((utime, "armed"))
             LOG.info("FRI bridge: armed at status utime %d", utime)
+
+    def _Event(self, event: tuple[int, str]) -> None:
+        self.events.append(event)
+        self.event_count += 1
 
     def _Hold(self, utime: int, reason: str) -> None:
         if self.state != BridgeState.HOLD:
             LOG.warning("FRI bridge: safe hold at status utime %d: %s", utime, reason)
-            self.events.append((utime, "hold: " + reason))
+            self._Event((utime, "hold: " + reason))
             self.stats.holds += 1
         self.state = BridgeState.HOLD
         self.hold_reason = reason
@@ -955,14 +969,18 @@ class FriBridgeUdp:
         self.send_errors = 0
         self._stopwatch = stopwatch
 
-    def Serve(self, stop: threading.Event) -> None:
-        """Answers packets until ``stop`` is set."""
+    def Serve(self, stop: threading.Event, after_packet: Callable[[], None] | None = None
+              ) -> None:
+        """Answers packets until ``stop`` is set; ``after_packet`` is called after
+        each datagram's answer (or silence), out of the reply's time."""
         latency, stopwatch = self.core.stats.latency, self._stopwatch
         while not stop.is_set():
             try:
                 data, source = self.sock.recvfrom(4096)
             except TimeoutError:
                 self.core.OnSilence()
+                if after_packet is not None:
+                    after_packet()
                 continue
             except OSError:
                 if stop.is_set():
@@ -970,14 +988,15 @@ class FriBridgeUdp:
                 raise
             t_rx = stopwatch()
             reply = self.core.OnMeasurement(data, source)
-            if reply is None:
-                continue
-            try:
-                self.sock.sendto(reply, source)
-            except OSError as e:  # e.g. no route to the KRC for a moment
-                self.send_errors += 1
-                self.core.warnings.Warn("unsent", "reply to %s:%d not sent: %s", *source, e)
-            latency.Add(stopwatch() - t_rx)
+            if reply is not None:
+                try:
+                    self.sock.sendto(reply, source)
+                except OSError as e:  # e.g. no route to the KRC for a moment
+                    self.send_errors += 1
+                    self.core.warnings.Warn("unsent", "reply to %s:%d not sent: %s", *source, e)
+                latency.Add(stopwatch() - t_rx)
+            if after_packet is not None:
+                after_packet()
 
     def Close(self) -> None:
         """Closes the socket."""
