@@ -636,6 +636,8 @@ def test_the_check_without_the_krc_exits_1(capsys):
     (["--krc-address", "0.0.0.0"], "--krc-address: must name one host"),
     (["--krc-address", "192.168.0.20", "--lcm-url", "memq://"],
      "192.168.0.20 cannot reach a bridge listening on 127.0.0.1"),
+    (["--lcm-url", "udpm://239.255.76.67:7667?ttl=1"],
+     "'hardware.lcm_url': multicast TTL 1 puts the bus"),
     (["--check", "-1"], "--check must be a time > 0"),
     (["--check", "nan"], "--check must be a time > 0"),
 ])
@@ -872,3 +874,111 @@ def test_a_controller_one_cycle_behind_is_fresh_two_behind_is_stale(config):
         clock.t += CYCLE
         core.OnMeasurement(Measurement(seq))
     assert core.state == BridgeState.ARMED and core.stats.stale >= 8
+
+
+# ---------------------------------------------------------------------------
+# The free-running KRC's link rating and deadlines.
+
+
+def test_the_quality_model_rates_the_miss_rate_of_the_last_100_cycles():
+    from grinding.hardware.simulated_krc import QualityFromMissRate
+
+    assert QualityFromMissRate(0.0) == fri.QUALITY_PERFECT
+    assert QualityFromMissRate(0.01) == QualityFromMissRate(0.10) == fri.QUALITY_OK
+    assert QualityFromMissRate(0.11) == QualityFromMissRate(0.20) == fri.QUALITY_BAD
+    assert QualityFromMissRate(0.21) == fri.QUALITY_UNACCEPTABLE
+    # 1 % of the packets lost at random: a window of 100 cycles holds more than 10
+    # misses in about one window of 10^8, so the link stays OK (the bridge commands).
+    rng = np.random.default_rng(5)
+    lost = rng.random(200_000) < 0.01
+    windows = np.lib.stride_tricks.sliding_window_view(lost, 100).sum(axis=1)
+    assert windows.max() <= 10 and QualityFromMissRate(windows.max() / 100) == fri.QUALITY_OK
+
+
+class _Responder:
+    """A remote on 127.0.0.1 that answers the KRC's packets: at once, except those it
+    skips (no answer) and those it holds back until after the next packet (late)."""
+
+    def __init__(self, skip, late):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.5)
+        self.address = self.sock.getsockname()
+        self.skip, self.late = skip, late
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._Serve, daemon=True)
+        self.thread.start()
+
+    def _Serve(self):
+        held = None
+        while not self.stop.is_set():
+            try:
+                data, source = self.sock.recvfrom(4096)
+            except TimeoutError:
+                continue
+            seq = int(fri.DecodeMeasurement(data)["head"]["send_seq"])
+            reply = fri.NewCommand()
+            reply["head"]["refl_seq"] = seq
+            reply["cmd"]["flags"] = fri.CMD_JOINT_IMPEDANCE
+            reply["cmd"]["q"] = Q0
+            reply["cmd"]["stiffness"] = 1000.0
+            if held is not None:
+                self.sock.sendto(held, source)  # the previous answer, a cycle late
+                held = None
+            if seq in self.skip:
+                continue
+            if seq in self.late:
+                held = fri.Encode(reply)
+                continue
+            self.sock.sendto(fri.Encode(reply), source)
+
+    def Close(self):
+        self.stop.set()
+        self.thread.join(timeout=2)
+        self.sock.close()
+
+
+def test_the_free_running_krc_counts_a_missing_or_late_answer_as_a_miss(scenario):
+    # Counts, not times: the KRC's own deadline is one cycle after each send; an
+    # answer held back until the next packet arrives after it. (A machine too
+    # busy to answer in time can only add misses.)
+    skip, late = set(range(20, 25)), {50, 70}
+    remote = _Responder(skip, late)
+    krc = SimulatedKrc(scenario, remote.address, MakeGrindingStation(scenario),
+                       lambda st, c: InitializeContext(st, c, scenario))
+    try:
+        krc.RunFree(0.2)  # 100 cycles
+    finally:
+        krc.Close()
+        remote.Close()
+    assert krc.cycles == 100
+    assert krc.misses >= len(skip) + len(late) and krc.late >= len(late)
+    assert krc.round_trip.count >= krc.cycles - krc.misses  # every answer in time is timed
+    assert krc.quality_counts["OK"] + krc.quality_counts["BAD"] > 0  # rated on the misses
+    assert sum(krc.quality_counts.values()) == krc.cycles
+
+
+def test_the_bridges_help_gives_the_start_order_with_the_hold_at_each_step(capsys):
+    from grinding.apps.fri_bridge import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    steps = ["friOpen", "start pose", "friStart", "start the controller", "SIGUSR1", "friStop"]
+    positions = [out.index(step) for step in steps]
+    assert positions == sorted(positions)  # in the order a commissioning engineer follows
+    assert "hold pose follows" in out and "$FRI_FRM_INT[1]" in out and "frozen" in out
+
+
+def test_the_commissioning_check_holds_where_the_arm_is_as_it_moves(config):
+    """--check's core: no controller, no wait; the hold pose follows every measurement."""
+    rig = Rig(config)
+    rig.controller.enabled = False
+    q = Q0.copy()
+    for _ in range(50):
+        q = q + np.array([0, 0, 0, 0, 0.002, 0, 0])
+        reply = rig.cycle(q=q)
+        assert IsHold(reply, config, np.float32(q))
+    assert rig.core.state == BridgeState.WAITING and rig.core.hold_pose == \
+        pytest.approx(np.float32(q).astype(float).tolist())

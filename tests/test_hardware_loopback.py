@@ -163,3 +163,72 @@ def test_a_controller_whose_impedance_the_bridge_does_not_send_fails_safe(tmp_pa
     assert m["failure"].startswith("ImpedanceMismatchError") and "joint_stiffness" in m["failure"]
     assert m["bridge_final_state"] == "WAITING"  # never armed: the arm was held
     assert json.loads((tmp_path / "metrics.json").read_text())["failure"] == m["failure"]
+
+
+# ---------------------------------------------------------------------------
+# The review's attacks on the whole chain, and the free-running KRC.
+
+
+def test_a_stranger_answering_with_utime_plus_one_holds_the_arm_and_stops_the_controller(
+        tmp_path):
+    from grinding.hardware.lcm_messages import MakeCommand
+
+    s = quiet_scenario(name="Short")
+    sent = {}
+
+    def stranger(chain, k):
+        if k == 200:  # armed by then: a publisher that uses the last status's utime + 1
+            utime = 2000 * k + 1
+            sent["q"] = np.full(7, 0.3)
+            chain.lcm.Publish(s.hardware.command_channel,
+                              MakeCommand(utime, sent["q"], np.full(7, 30.0)).encode())
+
+    m, _ = RunHardwareLoopback(s, tmp_path, replay=False, figures=False, progress=False,
+                               duration_s=0.6, on_cycle=stranger)
+    assert m["bridge_final_state"] == "HOLD"
+    assert "names no status published" in m["failure"] or "another controller" in m["failure"]
+    stats = m["bridge_statistics"]
+    assert stats["unanswered_commands"] == 1 and stats["holds"] == 1
+    assert m["controller_foreign_commands"] == 1
+    # The controller asked for the hold too, at once (not merely falling silent).
+    assert stats["hold_requests"] == 1
+    # The arm never got the stranger's setpoint: every commanded position logged is
+    # the controller's or the hold's (the KRC's commanded q stays near the start pose).
+    log = np.load(tmp_path / "log.npz")
+    assert np.max(np.abs(log["q_cmd"] - sent["q"])) > 0.2
+
+
+@pytest.mark.slow
+def test_single_lost_packets_at_1_percent_random_loss_do_not_stop_the_grinding():
+    from grinding.hardware.simulated_krc import LinkImpairment
+
+    s = quiet_scenario(name="Short")
+    link = LinkImpairment(loss=0.01, seed=1)
+    m, _ = RunHardwareLoopback(s, None, replay=False, figures=False, progress=False,
+                               inject=link)
+    assert link.dropped > 0.005 * m["krc_cycles"]  # about 1 % of the cycles (48 here)
+    assert m["completed"] and m["failure"] is None
+    assert m["bridge_holds"] == 0 and m["krc_misses"] == link.dropped
+    assert m["grinding_samples"] > 500 and m["bridge_statistics"]["lost"] == link.dropped
+
+
+def test_the_free_running_chain_runs_in_three_processes(tmp_path):
+    """Counts and files, not times: the figures are the benchmarks' (timing on a
+    shared machine is theirs to report)."""
+    from grinding.evaluation.hardware_runs import RunFreeRunningLoopback
+
+    s = quiet_scenario(name="Short")
+    m, log = RunFreeRunningLoopback(s, tmp_path, figures=False, progress=False,
+                                    duration_s=0.5)
+    assert m["free_running"] and m["krc_cycles"] >= 250  # 0.5 s of 2 ms cycles, and more
+    stats = m["bridge_statistics"]
+    assert stats["packets"] == m["krc_cycles"] - m["krc_link_dropped"] - stats["lost"]
+    assert stats["replies"] <= stats["packets"]
+    assert m["controller_statuses"] > 0 and m["controller_commands"] > 0
+    assert sum(m["krc_quality"].values()) == m["krc_cycles"]
+    assert 0 <= m["bridge_stale_fraction"] <= 1 and 0 <= m["krc_miss_fraction"] <= 1
+    assert m["priorities"]["bridge"] in ("fifo", "nice -10", "none")
+    for name in ("metrics.json", "log.npz", "lcm.log", "scenario.yaml"):
+        assert (tmp_path / name).is_file(), name
+    assert not (tmp_path / ".signals").exists()
+    assert log["t"].size > 0 and log["t"][0] >= 0.0

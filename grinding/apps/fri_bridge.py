@@ -3,9 +3,10 @@
 It listens on ``--host`` (default ``hardware.bridge_host``, 127.0.0.1: this
 machine only) and hears the KRC at ``--krc-address`` alone (default
 ``hardware.krc_address``). ``--check S`` is the commissioning check: no LCM,
-every packet of the KRC answered with a hold (its measured position, zero
-additive torque) for S seconds, then the link's statistics; exit 0 if the
-KRC was heard, 1 if not.
+every packet of the KRC answered with a hold where the arm is (the hold pose
+follows the measurements; zero additive torque) for S seconds, then the
+link's statistics; exit 0 if the KRC was heard, 1 if not. ``--help`` gives
+the start order on the cell (KRL side included) and the hold at each step.
 """
 
 import dataclasses
@@ -25,13 +26,36 @@ from grinding.hardware.fri_bridge import (
 )
 from grinding.hardware.timing import FrozenGc
 
-EPILOG = """examples (next to the KRC at 192.168.0.20, this PC at 192.168.0.100; the controller
+EPILOG = """start order on the cell (the bridge's hold at each step):
+  1. KRL: the FRI configuration names this PC (its address, UDP port hardware.fri_port,
+     49938) and the cycle (hardware.fri_cycle_s).
+  2. start the bridge (first --check 10: below). It listens; nothing is sent yet.
+  3. KRL: friOpen. Monitor mode: the bridge mirrors the KRC's own setpoint, as FRI
+     requires, and its hold pose follows the arm.
+  4. KRL: move to the start pose (robot.initial_q_deg) in monitor mode: the hold
+     pose follows the move.
+  5. KRL: joint-impedance control, friStart (command mode). The bridge, still
+     waiting, holds where the arm is (the hold stiffness; the pose follows every
+     measurement). $FRI_FRM_INT[1] tells KRL its state: 0 waiting, 1 armed, 2 hold.
+  6. start the controller (grinding-sim --set hardware.interface=lcm, the same LCM
+     URL). The bridge arms at its first fresh command with the link healthy.
+  7. the path's end, a fault or a hold request latches the hold: frozen at the last
+     measured pose while in command mode; it follows the arm again outside it.
+  8. after a hold: remove its cause, SIGUSR1 (re-arm): the bridge waits again and
+     arms at the next controller's fresh commands.
+  9. KRL: friStop (monitor mode: mirrored again), friClose; then stop the bridge.
+
+examples (next to the KRC at 192.168.0.20, this PC at 192.168.0.100; the controller
 runs grinding-sim with the same LCM URL):
   grinding-fri-bridge --host 192.168.0.100 --krc-address 192.168.0.20 --check 10
   grinding-fri-bridge --host 192.168.0.100 --krc-address 192.168.0.20 \\
       --lcm-url "udpm://239.255.76.67:7667?ttl=0"
 
-SIGUSR1 re-arms the bridge after a safe hold; SIGTERM or Ctrl-C stops it.
+Only commands that answer a status it published in the last max_missed_cycles
+cycles are obeyed (a controller stamps each with that status's utime); a stranger's,
+or a second controller's, holds the arm. A multicast TTL above 0 is refused unless
+hardware.allow_network_lcm is true. SIGUSR1 re-arms the bridge after a safe hold;
+SIGTERM or Ctrl-C stops it.
 
 exit codes:
   0    stopped (SIGTERM or Ctrl-C), or --check heard the KRC
@@ -60,9 +84,9 @@ def _parser() -> OneLineParser:
     p.add_argument("--port", type=int, default=None, help="UDP port (default: hardware.fri_port)")
     p.add_argument("--log", default=None, help="record every LCM message to this LCM log")
     p.add_argument("--check", type=float, default=None, metavar="S",
-                   help="commissioning check without LCM: answer the KRC with a hold (its "
-                   "measured position, zero additive torque) for S seconds, then print the "
-                   "link's statistics (exit 1 if the KRC was not heard)")
+                   help="commissioning check without LCM: answer the KRC with a hold where "
+                   "the arm is (the pose follows the measurements; zero additive torque) for S "
+                   "seconds, then print the link's statistics (exit 1 if the KRC was not heard)")
     return p
 
 
@@ -84,10 +108,12 @@ def main(argv=None) -> int:
                 if problem is not None:
                     raise ScenarioError(f"{option}: {problem}")
                 setattr(h, field, value.strip())
+        if args.lcm_url is not None:  # checked as the scenario's (e.g. its multicast TTL)
+            h.lcm_url = args.lcm_url
         ValidateScenario(scenario)
         if args.check is not None and not (math.isfinite(args.check) and args.check > 0):
             raise ScenarioError(f"--check must be a time > 0 [s], got {args.check}")
-        url = args.lcm_url or h.lcm_url
+        url = h.lcm_url
         if args.check is None and url.startswith("memq"):
             raise ScenarioError(f"LCM URL '{url}' stays inside this process; pass --lcm-url "
                                 "(e.g. a udpm:// URL the controller uses too)")

@@ -45,7 +45,7 @@ the cycles before the first count as answered):
 PERFECT without a miss, OK up to 10 % missed, BAD up to 20 %, UNACCEPTABLE
 beyond, where the KRC leaves command mode for monitor mode and holds the
 arm itself (at the position measured then) for the rest of the run. So a
-lone lost packet (1 % random loss leaves at most 6 of 100 missed in 99.95 %
+lone lost packet (1 % random loss leaves at most 6 of 100 missed in 99.99 %
 of the windows) keeps the link OK, and 5 % random loss sometimes makes it
 BAD (the bridge then holds: it commands only from OK up).
 
