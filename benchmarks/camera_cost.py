@@ -10,6 +10,7 @@ the wall's normal (what the controller uses) and with the marker's own
 measured normal (why it does not).
 
     python3 benchmarks/camera_cost.py [--frames N] [--quick]
+    python3 benchmarks/camera_cost.py --smoke     # one setting, two frames (the CI's check)
 
 Timings are medians on this machine (2 shared cores, software EGL rendering).
 """
@@ -87,12 +88,16 @@ def Measure(overrides: list[str], refinement: str, n_frames: int) -> dict:
             "lost": lost, "frames": len(render)}
 
 
-def main() -> None:
+def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=21, help="distances per tilt (default 21)")
     p.add_argument("--quick", action="store_true", help="640x480 settings only")
-    args = p.parse_args()
+    p.add_argument("--smoke", action="store_true",
+                   help="the first setting, two frames: the CI's check that the script runs")
+    args = p.parse_args(argv)
     settings = [x for x in SETTINGS if not args.quick or x[0].startswith("640")]
+    if args.smoke:
+        settings, args.frames = settings[:1], 2
     print(f"{'setting':28s} {'refine':7s} {'render':>8s} {'optics':>7s} {'detect':>7s} "
           f"{'D_wall rms/max [mm]':>20s} {'own normal rms/max':>19s} {'lost':>7s}")
     for label, overrides, refinement in settings:

@@ -2,6 +2,8 @@
 
     grinding-sweep benchmarks/process.yaml --out runs/process --workers 2
     python benchmarks/process_report.py runs/process     # writes into benchmarks/
+    python benchmarks/process_report.py --smoke          # a made-up study of two points, into
+                                                         # a temporary folder (the CI's check)
 
 Reads the study's ``results.csv`` (every point's metrics) and each point's
 ``log.npz`` (its removal map), and writes ``process.md`` (the table of
@@ -138,11 +140,54 @@ def RemovalRatePlot(rows: list[dict], path: Path, model_mm3_per_s_per_N: float) 
     fig.savefig(path)
 
 
+def SmokeStudy(folder: Path) -> Path:
+    """A made-up study of two points (the paper's force and speed, step-overs of a
+    quarter and half a diameter), each with an even map of 1 um over its patch:
+    what ``--smoke`` reports on. Returns its folder."""
+    from grinding.cell.removal import RemovalGridFor
+    from grinding.config import WriteScenario
+    from grinding.evaluation.sweep import WriteResultsCsv
+
+    spec = LoadSweepSpec(SPEC)
+    base = LoadScenario(name=spec.scenario_name, overrides=spec.set)
+    rows = []
+    for k, fraction in enumerate((0.25, 0.5)):
+        step = fraction * base.tool.disc_diameter_m
+        s = LoadScenario(name=spec.scenario_name, overrides=[*spec.set, f"{STEP}={step}"])
+        point = folder / f"point{k}"
+        point.mkdir(parents=True)
+        WriteScenario(point / "scenario.yaml", s, spec.scenario_name)
+        grid = RemovalGridFor(s)
+        x, y = grid.Centres()
+        depth = np.full((y.size, x.size), 1e-6)
+        t = np.linspace(0.0, 10.0, 11)
+        np.savez(point / "log.npz", removal_depth_m=depth, **grid.Arrays(), t=t,
+                 process_power_W=np.ones(t.size), F_contact=np.full(t.size, 80.0),
+                 removal_outside_m3=np.array(0.0), removal_estimated=np.array(False))
+        rows.append({"point": point.name, FORCE: s.task.force_N, SPEED: s.task.v_max_m_per_s,
+                     STEP: step, "exit_code": 0, "completed": True, "force_error_rms_N": 1.0,
+                     "path_error_max_mm": 1.0, "removal_rate_mm3_per_s": 1.0})
+    WriteResultsCsv(folder / "results.csv", rows)
+    return folder
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="Write benchmarks/process.md from a study's runs.")
-    p.add_argument("runs", type=Path, help="the study's folder (grinding-sweep --out)")
-    p.add_argument("--out", type=Path, default=HERE, help="where to write (default benchmarks/)")
+    p.add_argument("runs", type=Path, nargs="?", default=None,
+                   help="the study's folder (grinding-sweep --out)")
+    p.add_argument("--out", type=Path, default=None, help="where to write (default benchmarks/)")
+    p.add_argument("--smoke", action="store_true",
+                   help="a made-up study of two points, reported into a temporary folder: the "
+                   "CI's check that the script runs")
     args = p.parse_args(argv)
+    if args.smoke:
+        import tempfile
+
+        folder = Path(tempfile.mkdtemp(prefix="process-report-smoke-"))
+        args.runs, args.out = SmokeStudy(folder / "runs"), args.out or folder / "report"
+    if args.runs is None:
+        p.error("the study's folder is needed (or --smoke)")
+    args.out = args.out or HERE
     spec = LoadSweepSpec(SPEC)
     rows = ReadResultsCsv(args.runs / "results.csv")
     s = LoadScenario(name=spec.scenario_name, overrides=spec.set)

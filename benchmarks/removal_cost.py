@@ -2,6 +2,7 @@
 
     python benchmarks/removal_cost.py                  # the Paper run, twice each way
     python benchmarks/removal_cost.py --scenario-name Short --repeats 1 --duration 8
+    python benchmarks/removal_cost.py --smoke          # Short for 0.5 s, once each (CI)
 
 Two measurements of the default scenario's closed loop as ``grinding-sim``
 runs it (camera off, RunScenario without figures or replay):
@@ -53,12 +54,16 @@ def _Run(scenario, duration_s):
         removal_module.MaterialRemoval._update = original
 
 
-def main() -> None:
+def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario-name", default="Paper")
     p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
     p.add_argument("--repeats", type=int, default=2, help="runs of each kind (A/B)")
-    args = p.parse_args()
+    p.add_argument("--smoke", action="store_true",
+                   help="Short for 0.5 s, once each: the CI's check that the script runs")
+    args = p.parse_args(argv)
+    if args.smoke:
+        args.scenario_name, args.duration, args.repeats = "Short", 0.5, 1
     on = LoadScenario(name=args.scenario_name, overrides=["camera.enabled=false"])
     off = LoadScenario(name=args.scenario_name,
                        overrides=["camera.enabled=false", "removal.enabled=false"])
