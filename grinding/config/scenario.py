@@ -560,8 +560,14 @@ class HardwareConfig:
     # "simulation" (the simulated cell) or "lcm" (a real arm, through LCM).
     interface: str = "simulation"
     # LCM URL shared by the controller and the bridge; memq://null keeps
-    # every message in the process (tests, loopback).
+    # every message in the process (tests, loopback). Between processes on
+    # one machine: udpm://239.255.76.67:7667?ttl=0 (TTL 0: the multicast
+    # never leaves the machine). A TTL above 0, or another provider, puts
+    # the arm's commands on the network: refused unless allow_network_lcm.
     lcm_url: str = "memq://null"
+    # true: allow an LCM URL that reaches beyond this machine (a controller
+    # on another computer than the bridge, on a network of its own).
+    allow_network_lcm: bool = False
     # Channels: joint commands (lcmt_iiwa_command), status (lcmt_iiwa_status),
     # the F/T wrench (lcmt_force_torque) and camera images (lcmt_image).
     command_channel: str = "LWR_COMMAND"
@@ -583,12 +589,19 @@ class HardwareConfig:
     # in the packet's KRL reals 1-6: fx fy fz tx ty tz) or "lcm" (an F/T
     # driver publishes ft_channel itself; the bridge only checks it).
     ft_source: str = "krl"
-    # How long the bridge waits for the command answering a measurement
-    # before it replies with the latest one, as a fraction of the FRI cycle.
-    command_wait_fraction: float = 0.5
+    # The bridge's deadline, as a fraction of the FRI cycle after a
+    # measurement arrives: it waits that long at most for a command that
+    # answers the previous status (a controller in another process had a
+    # cycle for it) before it replies with the freshest it has (a stale
+    # answer); in one process with the controller it never waits.
+    command_wait_fraction: float = 0.2
     # Safety: the bridge holds (measured position, zero additive torque)
     # after this many FRI cycles without a fresh command or measurement.
     max_missed_cycles: int = 5
+    # The controller stops (and asks the bridge for a hold) at a status more
+    # than this after the last one [s]: a forged or corrupt utime, which it
+    # would otherwise spend ticks catching up with.
+    max_status_gap_s: float = 0.1
     # Largest F/T force magnitude allowed [N]; margin inside the joint
     # position limits [deg]; largest additive torques, joints 1..7 [N.m].
     max_contact_force_N: float = 200.0
