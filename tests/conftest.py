@@ -1,6 +1,7 @@
 """Shared fixtures: scenarios for tests (short, quiet, camera off unless asked)."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -64,6 +65,35 @@ def MeasurementPacket(seq, q, quality=fri.QUALITY_PERFECT, state=fri.STATE_CMD, 
     p["data"]["tau_ext"] = -np.arange(7.0)
     p["krl"]["real"][:6] = [1.0, 2.0, -60.0, 0.1, 0.2, 0.3] if ft is None else ft
     return p
+
+
+def WaitFor(condition, what: str, timeout_s: float = 600.0, poll_s: float = 0.05):
+    """Polls ``condition()`` until it is true (and returns its value); fails after ``timeout_s``.
+
+    For tests that watch other processes: the bound is generous and only
+    ends a test that would hang; no test asserts how long anything took.
+    """
+    deadline = time.monotonic() + timeout_s
+    while not (value := condition()):
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(poll_s)
+    return value
+
+
+def Alive(pid: int) -> bool:
+    """Whether the process runs (a zombie, ended but not yet reaped, counts as ended)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def ParentPid(pid: int) -> int:
+    """The parent's process id of a running process (from /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        return int(f.read().rsplit(")", 1)[1].split()[1])
 
 
 @pytest.fixture
