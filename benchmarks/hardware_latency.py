@@ -53,6 +53,7 @@ from drake import lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 
 from grinding.config import LoadScenario
+from grinding.config.outputs import WriteText
 from grinding.evaluation.hardware_runs import RunHardwareLoopback
 from grinding.evaluation.metrics import StrictJson
 from grinding.hardware import fri_packets as fri
@@ -326,8 +327,8 @@ def main(argv=None) -> int:
                          else f"{args.duration:g} s simulated"),
             "rearm_after_s": args.rearm_after, "loopback": loopback,
             "bridge_alone": BridgeAlone(args.packets), "load_average": os.getloadavg()})
-        args.json.write_text(json.dumps(results, indent=1) + "\n")
-    args.md.write_text(Render(results))
+        WriteText(args.json, json.dumps(results, indent=1) + "\n")
+    WriteText(args.md, Render(results))
     print(f"wrote {args.md}" + ("" if args.render else f" and {args.json}"))
     return 0
 

@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 
 from grinding.cell.removal import RemovalGrid
 from grinding.config import LoadScenario
+from grinding.config.outputs import AtomicPath, WriteText
 from grinding.evaluation.removal_map import COVERAGE_SHARE, IntendedRegion, RemovalMetrics
 from grinding.evaluation.sweep import Finite, LoadSweepSpec, ReadResultsCsv, ReportMarkdown
 
@@ -153,15 +154,17 @@ def main(argv=None) -> int:
     c, w = s.tool.tangential_force_coefficient, s.tool.spindle_rpm * 2 * math.pi / 60
     model = c * (D / 3) * w / s.wall.specific_grinding_energy_J_per_mm3  # mm^3/s per N
     args.out.mkdir(parents=True, exist_ok=True)
-    UniformityPlot(rows, args.out / "process_uniformity.png")
-    RemovalRatePlot(rows, args.out / "process_removal_rate.png", model)
+    with AtomicPath(args.out / "process_uniformity.png") as tmp:
+        UniformityPlot(rows, tmp)
+    with AtomicPath(args.out / "process_removal_rate.png") as tmp:
+        RemovalRatePlot(rows, tmp, model)
     command = ("grinding-sweep benchmarks/process.yaml --out runs/process --workers 2; "
                "python benchmarks/process_report.py runs/process")
     table = ReportMarkdown(spec, rows, command, [*spec.columns, *COLUMNS])
     text = [table, "![uniformity against step-over](process_uniformity.png)", "",
             "![removal rate against force and speed](process_removal_rate.png)", "",
             *Findings(rows, model, spec, s)]
-    (args.out / "process.md").write_text("\n".join(text) + "\n")
+    WriteText(args.out / "process.md", "\n".join(text) + "\n")
     print(f"wrote {args.out / 'process.md'} and its two plots ({len(rows)} points)")
     return 0
 

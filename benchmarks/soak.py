@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from grinding.config import LoadScenario, RepeatPath
+from grinding.config.outputs import WriteText
 from grinding.control.trajectory import MakePath
 from grinding.diagrams.hardware_loopback import HardwareLoopback
 from grinding.evaluation.metrics import ComputeMetrics, StrictJson
@@ -327,8 +328,8 @@ def main(argv=None) -> int:
         results = json.loads(args.render.read_text())
     else:
         results = StrictJson(Run(args.minutes, args.window_minutes, args.out))
-        args.json.write_text(json.dumps(results, indent=1) + "\n")
-    args.md.write_text(Render(results))
+        WriteText(args.json, json.dumps(results, indent=1) + "\n")
+    WriteText(args.md, Render(results))
     print(f"wrote {args.md}" + ("" if args.render else f" and {args.json}"))
     return 0
 

@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
 from grinding.config import PathWaypoints, Scenario
+from grinding.config.outputs import WriteText
 from grinding.model.cell_model import WallFacePose
 
 # Where the camera looks from, in the wall's frame, relative to the disc's first
@@ -83,9 +84,10 @@ def SaveReplay(meshcat: Meshcat, path: Path | None) -> None:
     """Stops the recording, publishes it to the live view and writes it to ``path``.
 
     The file (``replay.html``) is the scene and its animation in one HTML page
-    that opens offline; None only publishes.
+    that opens offline, written atomically (grinding.config.outputs); None only
+    publishes.
     """
     meshcat.StopRecording()
     meshcat.PublishRecording()
     if path is not None:
-        Path(path).write_text(meshcat.StaticHtml())
+        WriteText(path, meshcat.StaticHtml())

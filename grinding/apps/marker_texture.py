@@ -4,6 +4,7 @@
 import cv2
 
 from grinding.config import MarkerConfig, ResolveModelPath
+from grinding.config.outputs import AtomicPath
 from grinding.model.aruco_marker import MakeMarkerImage
 
 
@@ -12,7 +13,9 @@ def main() -> None:
     marker = MarkerConfig()
     path = ResolveModelPath(marker.texture_file)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), MakeMarkerImage(marker))
+    with AtomicPath(path) as tmp:  # the temporary keeps the .png that imwrite reads
+        if not cv2.imwrite(str(tmp), MakeMarkerImage(marker)):
+            raise OSError(f"cannot write {path}")
     print(path)
 
 

@@ -16,6 +16,7 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from grinding.config.outputs import WriteText
 from grinding.config.scenario import (
     DEFAULT_SCENARIO_FILE,
     DEFAULT_SCENARIO_NAME,
@@ -250,15 +251,15 @@ def WriteScenario(path: str | Path, scenario: Scenario, name: str) -> None:
 
     :func:`LoadScenario` (``grinding-sim --scenario PATH``) reads it back to
     an equal scenario, without a name: every run writes its own
-    ``scenario.yaml`` so.
+    ``scenario.yaml`` so. Written atomically (grinding.config.outputs).
     """
     fields = yaml.safe_load(yaml_dump_typed(scenario))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(
-        "# A scenario, every field (grinding/config/scenario.py documents them): rerun it\n"
-        f"# with grinding-sim --scenario {path.name}\n"
-        + yaml.safe_dump({name: fields}, sort_keys=False, default_flow_style=None))
+    WriteText(path,
+              "# A scenario, every field (grinding/config/scenario.py documents them): rerun it\n"
+              f"# with grinding-sim --scenario {path.name}\n"
+              + yaml.safe_dump({name: fields}, sort_keys=False, default_flow_style=None))
 
 
 def ScenarioNames(filename: str | Path | None = None) -> list[str]:

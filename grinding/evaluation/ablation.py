@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from grinding.config import LoadScenario
+from grinding.config.outputs import WriteText
 from grinding.evaluation.metrics import WriteStrictJson
 from grinding.evaluation.sweep import Finite, RunPoints, SweepPoint
 
@@ -302,8 +303,8 @@ def AblationMarkdown(results: dict, command: str) -> str:
 
 
 def WriteAblation(results: dict, out_dir: Path, command: str) -> None:
-    """Writes ablation.md and ablation.json into ``out_dir``."""
+    """Writes ablation.md and ablation.json into ``out_dir``, each atomically."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     WriteStrictJson(out_dir / "ablation.json", results)
-    (out_dir / "ablation.md").write_text(AblationMarkdown(results, command))
+    WriteText(out_dir / "ablation.md", AblationMarkdown(results, command))

@@ -78,6 +78,7 @@ import numpy as np
 from pydrake.systems.framework import EventStatus
 
 from grinding.config import LoadScenario, ModelsDir, Scenario
+from grinding.config.outputs import AtomicPath, WriteText
 from grinding.control.baselines import CONTROLLER_NAMES
 from grinding.evaluation.contact_quality import (
     CONTACT_N,
@@ -993,9 +994,10 @@ def Markdown(results: dict) -> str:
 
 
 def WriteResults(results: dict, out_dir: Path) -> None:
-    """results.json, results.md and impact_vs_speed.png into ``out_dir``."""
+    """results.json, results.md and impact_vs_speed.png into ``out_dir``, each atomically."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     WriteStrictJson(out_dir / "results.json", results, indent=1)
-    ImpactPlot(results["quality"], out_dir / "impact_vs_speed.png")
-    (out_dir / "results.md").write_text(Markdown(results))
+    with AtomicPath(out_dir / "impact_vs_speed.png") as tmp:
+        ImpactPlot(results["quality"], tmp)
+    WriteText(out_dir / "results.md", Markdown(results))

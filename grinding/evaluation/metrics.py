@@ -27,8 +27,10 @@ def StrictJson(value):
 
 
 def WriteStrictJson(path: Path, value, indent: int = 2) -> None:
-    """Writes ``StrictJson(value)`` to ``path`` (json.dumps with allow_nan=False)."""
-    Path(path).write_text(json.dumps(StrictJson(value), indent=indent, allow_nan=False) + "\n")
+    """Writes ``StrictJson(value)`` to ``path`` atomically (json.dumps with allow_nan=False)."""
+    from grinding.config.outputs import WriteText  # the one atomic writer (grinding.config)
+
+    WriteText(path, json.dumps(StrictJson(value), indent=indent, allow_nan=False) + "\n")
 
 
 def _nan_max(x) -> float:

@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 
 from grinding.config import CameraSpec, ScenarioError
+from grinding.config.outputs import AtomicPath
 
 # Lengths of a distortion vector that OpenCV's models accept.
 DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
@@ -111,18 +112,19 @@ def UndistortPoints(points_px: np.ndarray, K: np.ndarray, dist: np.ndarray,
 
 
 def WriteCalibration(path: str | Path, calibration: CameraCalibration) -> Path:
-    """Writes ``calibration`` with cv2.FileStorage (YAML, or XML for a .xml name)."""
+    """Writes ``calibration`` with cv2.FileStorage (YAML, or XML for a .xml name), atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-    if not fs.isOpened():
-        raise ScenarioError(f"cannot write the camera calibration file {path}")
-    fs.write("image_width", int(calibration.image_width))
-    fs.write("image_height", int(calibration.image_height))
-    fs.write("camera_matrix", np.asarray(calibration.camera_matrix, float))
-    fs.write("distortion_coefficients",
-             np.asarray(calibration.distortion_coefficients, float).reshape(1, -1))
-    fs.release()
+    with AtomicPath(path) as tmp:  # the temporary keeps the suffix FileStorage reads
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        if not fs.isOpened():
+            raise ScenarioError(f"cannot write the camera calibration file {path}")
+        fs.write("image_width", int(calibration.image_width))
+        fs.write("image_height", int(calibration.image_height))
+        fs.write("camera_matrix", np.asarray(calibration.camera_matrix, float))
+        fs.write("distortion_coefficients",
+                 np.asarray(calibration.distortion_coefficients, float).reshape(1, -1))
+        fs.release()
     return path
 
 
