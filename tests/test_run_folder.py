@@ -13,7 +13,13 @@ near the wall) and the figures, tested in test_figures.py, are skipped
 
 import json
 import math
+import os
 import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +27,7 @@ import pytest
 from pydrake.lcm import DrakeLcm
 
 import grinding.evaluation.figures as figures
+from conftest import WaitFor
 from grinding.apps import bench as bench_app
 from grinding.apps import camera_calibration as calibration_app
 from grinding.apps import faults as faults_app
@@ -29,10 +36,14 @@ from grinding.apps import replay as replay_app
 from grinding.apps import sim as sim_app
 from grinding.apps.common import DescribeFiles
 from grinding.config import LoadScenario, ScenarioError, ScenarioNames
+from grinding.config.outputs import Holder, HolderPid
 from grinding.evaluation.hardware_runs import RunOnLcm
 from grinding.evaluation.run import IncompleteReason
 
 TINY = ["--scenario-name", "Short", "--quiet", "--no-replay", "--duration", "0.3"]
+# grinding-sim in its own process; a run long enough to be stopped while it runs.
+SIM = [sys.executable, "-m", "grinding"]
+LONG = ["--scenario-name", "Short", "--quiet", "--no-replay", "--no-figures", "--duration", "100"]
 
 
 @pytest.fixture
@@ -121,7 +132,7 @@ def test_every_way_not_to_complete_has_a_reason(changes, finite, sim_time, reaso
 
 
 def test_the_wrote_line_lists_what_was_written(tmp_path, capsys, monkeypatch):
-    # A folder with an earlier run's replay and figure in it.
+    # A folder with an earlier run's replay and figure in it, replaced.
     (tmp_path / "replay.html").write_text("an earlier run's")
     (tmp_path / "fig03_position.png").write_bytes(b"an earlier run's")
 
@@ -129,7 +140,9 @@ def test_the_wrote_line_lists_what_was_written(tmp_path, capsys, monkeypatch):
         raise RuntimeError("no display")
 
     monkeypatch.setattr(figures, "MakeFigures", failing)
-    assert sim_app.main(TINY + ["--out", str(tmp_path)]) == 1
+    assert sim_app.main(TINY + ["--out", str(tmp_path), "--overwrite"]) == 1
+    assert not (tmp_path / "replay.html").exists()
+    assert not (tmp_path / "fig03_position.png").exists()
     lines = capsys.readouterr().out.splitlines()
     assert lines[-1] == f"wrote {tmp_path}/: scenario.yaml, metrics.json, log.npz"
     assert "  figures not written: RuntimeError: no display" in lines
@@ -181,7 +194,7 @@ def test_bench_writes_into_a_new_run_folder_by_default(tmp_path, monkeypatch, ca
     monkeypatch.setattr(bench_app, "RunBench", lambda *args, **kwargs: {"targets": []})
 
     def write(results, out):
-        out.mkdir(parents=True)
+        assert out.is_dir()  # made and held before anything ran
         (out / "results.md").write_text("")
         written.append(out)
 
@@ -236,3 +249,251 @@ def test_sim_help_names_the_scenarios_and_shows_set(capsys):
     assert re.search(r"^  grinding-sim .*--set task\.force_N=60", text, re.M)
     for code in ("0", "1", "2", "130"):
         assert re.search(rf"^  {code} ", text, re.M), code
+
+
+# ---------------------------------------------------------------------------
+# One run per folder, and every file whole or absent, however the run ends.
+
+
+def _WholeOrAbsent(folder: Path) -> list[str]:
+    """The folder's files under their own names, each checked readable in full; hidden
+    temporaries of a killed writer may remain beside them."""
+    names = sorted(p.name for p in folder.iterdir() if not p.name.startswith("."))
+    for name in names:
+        path = folder / name
+        if name == "scenario.yaml":
+            LoadScenario(path)
+        elif name == "metrics.json":
+            json.loads(path.read_text())
+        elif name == "log.npz":
+            with np.load(path) as log:
+                for key in log.files:
+                    log[key]  # every member decompresses
+    return names
+
+
+def _Interrupted(process: subprocess.Popen, sig: int) -> tuple[int, str]:
+    process.send_signal(sig)
+    _, err = process.communicate(timeout=600)
+    return process.returncode, err
+
+
+def test_a_second_run_into_a_held_folder_is_refused_at_once(tmp_path, capsys):
+    """Two runs into one --out used to mix their files, each exiting 0."""
+    out = tmp_path / "run"
+    first = subprocess.Popen([*SIM, *LONG, "--set", "task.force_N=60", "--out", str(out)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        WaitFor(lambda: HolderPid(out) == first.pid or first.poll() is not None,
+                "the first run to hold its folder")
+        assert first.poll() is None  # the premise: it is running
+        code = sim_app.main(["--scenario-name", "Short", "--quiet", "--no-replay", "--duration",
+                             "0.3", "--set", "task.force_N=100", "--out", str(out)])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1, err
+        assert err[0].startswith(f"grinding-sim: error: --out {out}: another run is writing "
+                                 f"into it (pid {first.pid}: ")
+    finally:
+        code, _ = _Interrupted(first, signal.SIGINT)
+    assert code == 130
+    # The folder is the first run's alone.
+    assert LoadScenario(out / "scenario.yaml").task.force_N == 60.0
+    metrics = _Metrics(out)
+    assert metrics["ended"] == "SIGINT" and metrics["failure"] == "interrupted (SIGINT)"
+    with np.load(out / "log.npz") as log:
+        assert np.all(log["F_d"] <= 60.0)
+    assert Holder(out) is None
+
+
+def test_a_rerun_into_an_old_folder_is_refused_and_overwrite_replaces_only_its_files(
+        tmp_path, capsys, no_figures):
+    out = tmp_path / "run"
+    assert sim_app.main(TINY + ["--set", "task.force_N=80", "--out", str(out)]) == 1
+    for name in ("fig03_position.png", "replay.html"):  # the old run's figures and replay
+        (out / name).write_bytes(b"an earlier run's")
+    (out / "notes.txt").write_text("the user's own")
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    capsys.readouterr()
+    assert sim_app.main(TINY + ["--set", "task.force_N=60", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds an earlier run's files" in err[0]
+    assert "--overwrite" in err[0] and "fig03_position.png" in err[0]
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert sim_app.main(TINY + ["--set", "task.force_N=60", "--out", str(out),
+                                "--overwrite"]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[-1] == f"wrote {out}/: scenario.yaml, metrics.json, log.npz"
+    assert _WholeOrAbsent(out) == ["log.npz", "metrics.json", "notes.txt", "scenario.yaml"]
+    assert (out / "notes.txt").read_text() == "the user's own"
+    assert LoadScenario(out / "scenario.yaml").task.force_N == 60.0
+
+
+def test_a_second_ctrl_c_while_the_outputs_are_written_leaves_whole_files_or_none(
+        tmp_path, monkeypatch):
+    """The first Ctrl-C stops the run; a second one, a real SIGINT, comes while log.npz is
+    being written (half of it on disk): it used to leave log.npz unreadable."""
+    import grinding.evaluation.run as run
+
+    class InterruptedSimulator(run.Simulator):
+        """The first Ctrl-C, inside the run's one AdvanceTo, once past 0.25 s."""
+
+        def set_monitor(self, monitor):
+            def interrupted(context):
+                if context.get_time() > 0.25:
+                    raise KeyboardInterrupt
+                return monitor(context)
+            super().set_monitor(interrupted)
+
+    savez = np.savez_compressed
+
+    def second_ctrl_c(file, **arrays):
+        with open(file, "wb") as f:  # half an archive, then the signal
+            f.write(b"PK\x03\x04" + bytes(4096))
+            f.flush()
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(600)  # the KeyboardInterrupt ends it
+        savez(file, **arrays)  # pragma: no cover
+
+    monkeypatch.setattr(run, "Simulator", InterruptedSimulator)
+    monkeypatch.setattr(np, "savez_compressed", second_ctrl_c)
+    s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        run.RunScenario(s, out_dir=out, replay=False, figures=False, progress=False,
+                        duration_s=1.0)
+    assert _WholeOrAbsent(out) == ["scenario.yaml"]  # log.npz (and what follows) not written
+    assert [p.name for p in out.iterdir() if ".tmp-" in p.name] == []  # nor left half
+    assert Holder(out) is None
+
+
+# A grinding-sim whose log.npz write stops halfway, until the test kills it.
+_HALF_WRITTEN = textwrap.dedent("""
+    import io, os, sys, time
+    import numpy as np
+
+    savez = np.savez_compressed
+
+    def half_written(file, **arrays):
+        buffer = io.BytesIO()
+        savez(buffer, **arrays)
+        data = buffer.getvalue()
+        with open(file, "wb") as f:
+            f.write(data[: len(data) // 2])
+            f.flush()
+            open(os.environ["HALF_WRITTEN"], "w").write(str(file))
+            time.sleep(600)
+
+    np.savez_compressed = half_written
+    from grinding.apps.sim import main
+    sys.exit(main(sys.argv[1:]))
+""")
+
+
+def test_sigkill_while_writing_leaves_no_file_half_written(tmp_path, capsys, no_figures):
+    """SIGKILL halfway through log.npz used to leave a truncated log.npz under its name."""
+    out, mark = tmp_path / "run", tmp_path / "half_written"
+    run = subprocess.Popen([sys.executable, "-c", _HALF_WRITTEN, *TINY, "--out", str(out)],
+                           env={**os.environ, "HALF_WRITTEN": str(mark)},
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        WaitFor(lambda: mark.is_file() or run.poll() is not None, "the write to begin")
+    finally:
+        run.kill()
+        run.wait(timeout=600)
+    assert run.returncode == -signal.SIGKILL
+    written_to = Path(mark.read_text())
+    assert written_to.parent == out and written_to.name != "log.npz"  # a temporary
+    assert _WholeOrAbsent(out) == ["scenario.yaml"]
+    assert Holder(out) is None  # the kernel released the folder
+    # The next run replaces the killed one's files, its temporary too.
+    assert sim_app.main(TINY + ["--out", str(out)]) == 2
+    assert written_to.name in capsys.readouterr().err
+    assert sim_app.main(TINY + ["--out", str(out), "--overwrite"]) == 1
+    assert sorted(p.name for p in out.iterdir()) == [".grinding.lock", "log.npz",
+                                                     "metrics.json", "scenario.yaml"]
+
+
+def test_sigterm_is_handled_as_ctrl_c(tmp_path):
+    """SIGTERM used to kill a run with only scenario.yaml written."""
+    out = tmp_path / "run"
+    run = subprocess.Popen([*SIM, *LONG, "--out", str(out)], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        WaitFor(lambda: (out / "scenario.yaml").is_file() or run.poll() is not None,
+                "the run to start")
+    finally:
+        code, err = _Interrupted(run, signal.SIGTERM)
+    assert code == 143, err
+    assert err.strip().splitlines()[-1] == (f"grinding-sim: interrupted (SIGTERM); wrote {out}/:"
+                                            " scenario.yaml, metrics.json, log.npz")
+    assert _WholeOrAbsent(out) == ["log.npz", "metrics.json", "scenario.yaml"]
+    metrics = _Metrics(out)
+    assert metrics["ended"] == "SIGTERM" and metrics["failure"] == "interrupted (SIGTERM)"
+    assert metrics["completed"] is False
+
+
+@pytest.mark.parametrize("where", ["/proc/grinding-nowhere", "/sys/kernel", "read-only"])
+def test_an_unwritable_out_is_one_line_before_anything_is_simulated(tmp_path, capsys,
+                                                                    monkeypatch, where):
+    """A read-only folder (for root too: /sys/kernel) or /proc/foo used to give exit 1 and a
+    traceback."""
+    import grinding.evaluation.run as run
+
+    if where == "read-only":
+        if os.geteuid() == 0:
+            pytest.skip("root writes into a read-only folder (/sys/kernel covers it)")
+        out = tmp_path / "ro"
+        out.mkdir()
+        out.chmod(0o555)
+    else:
+        out = Path(where)
+
+    def simulated(*args, **kwargs):
+        raise AssertionError("simulated before --out was checked")
+
+    monkeypatch.setattr(run, "RunScenario", simulated)
+    try:
+        code = sim_app.main(TINY + ["--out", str(out)])
+    finally:
+        if where == "read-only":
+            out.chmod(0o755)
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and captured.out == ""
+    assert lines[0].startswith(f"grinding-sim: error: --out {out}: cannot ")
+
+
+def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere(tmp_path, capsys, no_figures):
+    """The bar's carriage returns used to fill log files."""
+    assert sim_app.main(["--scenario-name", "Short", "--no-replay", "--duration", "0.3",
+                         "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    assert err.splitlines() == ["ended at 0.30/0.30 s sim in the approach (its end), "
+                                + err.splitlines()[0].rsplit(", ", 1)[1]]
+    # On a terminal: the bar, redrawn in place.
+    from pydrake.systems.analysis import Simulator
+
+    from grinding.diagrams.closed_loop import BuildClosedLoop, RunMonitor
+
+    class Terminal:
+        text = ""
+
+        def isatty(self):
+            return True
+
+        def write(self, text):
+            self.text += text
+
+        def flush(self):
+            pass
+
+    s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
+    loop = BuildClosedLoop(s)
+    simulator = Simulator(loop.diagram)
+    terminal = Terminal()
+    monitor = RunMonitor(loop.controller, simulator.get_mutable_context(), s, 1.0,
+                         stream=terminal)
+    monitor(simulator.get_context())
+    monitor.Finish()
+    assert terminal.text.startswith("\r[") and terminal.text.endswith("\n")

@@ -1,25 +1,41 @@
 """grinding-bench: the controllers compared, and the loop's cost measured."""
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
 
-from grinding.apps.common import DescribeFiles, FileTimes, NewRunFolder, OneLineParser, WrittenSince
+from grinding.apps.common import (
+    DescribeFiles,
+    FileTimes,
+    HoldFolder,
+    NewRunFolder,
+    OneLineParser,
+    WrittenSince,
+)
 from grinding.config import ScenarioError
+from grinding.config.interrupts import ExitCode, SignalName, TerminateAsInterrupt
 from grinding.control.baselines import CONTROLLER_NAMES
 from grinding.evaluation.bench import RunBench, WriteResults, _fmt
 from grinding.evaluation.contact_quality import SPEEDS_MM_S
+from grinding.evaluation.folders import ABLATION_OUTPUTS, BENCH_OUTPUTS
 
 EPILOG = """examples:
   grinding-bench --jobs 2                  # ~7 min on 2 cores, into runs/bench-<date>-<time>/
-  grinding-bench --jobs 2 --out benchmarks # regenerate the repository's committed results
+  grinding-bench --jobs 2 --out benchmarks --overwrite  # regenerate the committed results
   grinding-bench --quick --out /tmp/bench  # tiny durations (for the tests: not the figures)
-  grinding-bench --ablation --jobs 2 --out benchmarks  # the paper as printed vs each addition
+  grinding-bench --ablation --jobs 2 --out benchmarks --overwrite  # the paper as printed
+                                                                   # vs each addition
+
+--out is held while the bench runs; a folder that holds an earlier bench's files (or with
+--ablation, an earlier ablation's) is refused unless --overwrite, which removes those only.
 
 exit codes:
   0    the results were written (the targets met or not: see results.md)
-  2    bad input: one line on stderr naming the option"""
+  2    bad input: one line on stderr naming the option (or a folder it cannot have)
+  130  interrupted (Ctrl-C): the runs are stopped, the results are not written
+  143  terminated (SIGTERM): the same"""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -46,23 +62,35 @@ def _parser() -> argparse.ArgumentParser:
                    help="instead: the paper's law as printed, each addition alone, all, and "
                    "all less each, on Paper and Short (and UnknownTilt); the runs go under "
                    "runs/ablation/")
+    p.add_argument("--overwrite", action="store_true",
+                   help="--out holds earlier results: remove them (only the files the bench "
+                   "writes) first")
     return p
 
 
 def main(argv=None) -> int:
     """Entry point of ``grinding-bench`` (exit codes: EPILOG)."""
     args = _parser().parse_args(argv)
+    with TerminateAsInterrupt(), contextlib.ExitStack() as hold:
+        try:
+            return _Main(args, hold)
+        except KeyboardInterrupt as e:  # the runs were stopped (grinding.evaluation.sweep)
+            print(f"grinding-bench: interrupted ({SignalName(e)})", file=sys.stderr)
+            return ExitCode(e)
+
+
+def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     if args.jobs < 1:
         print(f"grinding-bench: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
         return 2
     if not all(v > 0 and math.isfinite(v) for v in args.speeds):
         print(f"grinding-bench: error: --speeds must be > 0, got {args.speeds}", file=sys.stderr)
         return 2
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        print(f"grinding-bench: error: --out {args.out}: exists and is not a folder",
-              file=sys.stderr)
+    out = HoldFolder("grinding-bench", hold, args.out or NewRunFolder("bench-"),
+                     ABLATION_OUTPUTS if args.ablation else BENCH_OUTPUTS,
+                     existing="remove" if args.overwrite else "refuse")
+    if out is None:
         return 2
-    out = args.out or NewRunFolder("bench-")
     before = FileTimes(out)
     if args.ablation:
         from grinding.evaluation.ablation import RunAblation, WriteAblation

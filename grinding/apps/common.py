@@ -1,6 +1,9 @@
 """What the console scripts share: one-line argument errors, plain help, the files a run wrote."""
 
 import argparse
+import contextlib
+import itertools
+import sys
 import time
 from pathlib import Path
 
@@ -25,8 +28,43 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def NewRunFolder(prefix: str = "") -> Path:
-    """``runs/PREFIX<date>-<time>`` under the working directory: a script's default ``--out``."""
-    return Path("runs") / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
+    """A new folder ``runs/PREFIX<date>-<time>`` under the working directory: a script's default.
+
+    Made at once (``-2``, ``-3``, ... appended if the name is taken, by a run
+    started in the same second), so two scripts never share one. If it
+    cannot be made the path is returned as it is, for the folder's hold
+    (grinding.config.outputs.RunFolder) to say why in one line.
+    """
+    base = Path("runs") / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
+    for n in itertools.count(1):
+        path = base if n == 1 else base.with_name(f"{base.name}-{n}")
+        try:
+            path.mkdir(parents=True)
+        except FileExistsError:
+            continue
+        except OSError:
+            return path
+        return path
+    raise AssertionError("unreachable")
+
+
+def HoldFolder(prog: str, hold: contextlib.ExitStack, path: Path, outputs, *,
+               existing: str = "refuse", option: str = "--out") -> Path | None:
+    """Holds ``path`` for the script until ``hold`` closes; None after printing why it cannot.
+
+    The one line (``PROG: error: ...``) is grinding.config.outputs.RunFolder's
+    refusal: a folder that cannot be made or written, that another run holds,
+    or that holds the script's earlier outputs (``outputs``) and ``existing``
+    is "refuse".
+    """
+    from grinding.config.outputs import OutputFolderError, RunFolder
+
+    try:
+        return hold.enter_context(RunFolder(path, outputs, existing=existing,
+                                            option=option)).path
+    except OutputFolderError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return None
 
 
 def FileTimes(folder: Path) -> dict[str, int]:

@@ -1,18 +1,23 @@
 """grinding-replay: a recorded LCM log fed through the controller offline."""
 
 import argparse
+import contextlib
 import json
 import math
 import sys
 from pathlib import Path
 
-from grinding.apps.common import DescribeFiles, FileTimes, OneLineParser, WrittenSince
+from grinding.apps.common import DescribeFiles, FileTimes, HoldFolder, OneLineParser, WrittenSince
+from grinding.config.interrupts import ExitCode, SignalName, TerminateAsInterrupt
 from grinding.control.baselines import CONTROLLER_NAMES
 
 EXIT_CODES = """exit codes:
   0    replayed: the controller sent the recorded commands again
   1    replayed, but the commands differ (or the controller failed)
-  2    bad input: no log, no scenario, no controller name, or no status in the log"""
+  2    bad input: no log, no scenario, no controller name, or no status in the log; or an
+       --out that cannot be written, that another run holds, or that holds an earlier
+       replay without --overwrite
+  130  interrupted (Ctrl-C); 143 terminated (SIGTERM): nothing more is written"""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -32,6 +37,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: replay/ beside the log)")
     p.add_argument("--no-figures", action="store_true", help="metrics and log.npz only")
+    p.add_argument("--overwrite", action="store_true",
+                   help="--out holds an earlier replay: remove its files (only those a replay "
+                   "writes) first")
     return p
 
 
@@ -73,16 +81,25 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         print(f"grinding-replay: error: {e}", file=sys.stderr)
         return 2
+    from grinding.evaluation.folders import REPLAY_OUTPUTS
     from grinding.evaluation.hardware_runs import ReplayLog
 
-    out = args.out or args.log.parent / "replay"
-    before = FileTimes(out)
-    try:
-        metrics, _ = ReplayLog(scenario, args.log, out, figures=not args.no_figures,
-                               controller=controller)
-    except ValueError as e:
-        print(f"grinding-replay: error: {e}", file=sys.stderr)
-        return 2
+    with TerminateAsInterrupt(), contextlib.ExitStack() as hold:
+        out = HoldFolder("grinding-replay", hold, args.out or args.log.parent / "replay",
+                         REPLAY_OUTPUTS, existing="remove" if args.overwrite else "refuse")
+        if out is None:
+            return 2
+        before = FileTimes(out)
+        try:
+            metrics, _ = ReplayLog(scenario, args.log, out, figures=not args.no_figures,
+                                   controller=controller)
+        except ValueError as e:
+            print(f"grinding-replay: error: {e}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as e:
+            print(f"grinding-replay: interrupted ({SignalName(e)}); wrote {out}/: "
+                  f"{DescribeFiles(WrittenSince(out, before))}", file=sys.stderr)
+            return ExitCode(e)
     diff = metrics["replay_command_max_diff"]
     print(f"replayed {metrics['replay_statuses']} status messages through {controller}: "
           f"{metrics['replay_commands_compared']} commands compared, max difference {diff:.3g}")

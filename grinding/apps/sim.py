@@ -1,6 +1,7 @@
 """grinding-sim: run a grinding scenario (simulated, or an arm over LCM) and write its results."""
 
 import argparse
+import contextlib
 import math
 import signal
 import sys
@@ -10,6 +11,7 @@ from pathlib import Path
 from grinding.apps.common import (
     DescribeFiles,
     FileTimes,
+    HoldFolder,
     NewRunFolder,
     OneLineParser,
     WrittenSince,
@@ -24,6 +26,7 @@ from grinding.config import (
     ScenarioError,
     ScenarioNames,
 )
+from grinding.config.interrupts import EndWithParent, ExitCode, SignalName, TerminateAsInterrupt
 from grinding.control.baselines import CONTROLLER_NAMES
 
 # The console's summary, window by window (grinding.evaluation.metrics):
@@ -57,7 +60,10 @@ EXIT_CODES = """exit codes:
   0    the path was completed
   1    it was not: the reason is printed (failure or safety stop) and in metrics.json
   2    bad input: one line on stderr naming the field or option; nothing run or written
-  130  interrupted (Ctrl-C): what was logged is written first"""
+       (an --out that cannot be made or written, that another run holds, or that holds
+       an earlier run without --overwrite, too)
+  130  interrupted (Ctrl-C): what was logged is written first
+  143  terminated (SIGTERM): the same"""
 
 
 def _epilog() -> str:
@@ -71,8 +77,10 @@ examples:
   grinding-sim --scenario-name Short --meshcat          # watch it live, then Ctrl-C
 
 Every run writes into --out: scenario.yaml (the scenario after --set), metrics.json,
-log.npz, the figures fig03..fig11 and replay.html (a Meshcat recording that opens
-offline); the last line lists what was written.
+log.npz, the figures fig03..fig12 and replay.html (a Meshcat recording that opens
+offline); the last line lists what was written. A folder holds one run: each file is
+written whole or not at all, the folder is locked while the run writes, and a folder
+that holds an earlier run is refused unless --overwrite.
 
 {EXIT_CODES}"""
 
@@ -91,7 +99,10 @@ def _parser() -> argparse.ArgumentParser:
                    metavar="dotted.path=value",
                    help="override a scenario field, e.g. --set task.force_N=60 (repeatable)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output folder (default: a new folder under runs/)")
+                   help="output folder, one run's alone (default: a new folder under runs/)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="if --out holds an earlier run, remove its files (only those a run "
+                   "writes) first; without it such a folder is refused")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default="smooth",
                    help="contact strategy: the paper's smooth transition (default) or a "
                    "baseline (see grinding.control.baselines)")
@@ -122,8 +133,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of ``grinding-sim`` and ``python -m grinding`` (exit codes: EXIT_CODES)."""
-    args = _parser().parse_args(argv)
+    """Entry point of ``grinding-sim`` and ``python -m grinding`` (exit codes: EXIT_CODES).
+
+    SIGTERM is handled as Ctrl-C; a run started by a sweep's worker ends with
+    it (grinding.config.interrupts); the --out folder is held for the run.
+    """
+    EndWithParent()
+    with TerminateAsInterrupt(), contextlib.ExitStack() as hold:
+        return _Main(_parser().parse_args(argv), hold)
+
+
+def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
+    """main's job; ``hold`` keeps the output folder until main returns."""
     try:
         overrides = list(args.overrides)
         if args.distance == "geometric":
@@ -156,6 +177,8 @@ def main(argv=None) -> int:
                                 "(hardware.interface: lcm) has none")
         if args.out is not None and args.out.exists() and not args.out.is_dir():
             raise ScenarioError(f"--out {args.out}: exists and is not a folder")
+        if args.overwrite and args.out is None:
+            raise ScenarioError("--overwrite replaces an earlier run in --out: name the folder")
         from grinding.cell.faults import CheckFaults, ParseFault
         from grinding.model.aruco_marker import EnsureMarkerTexture
 
@@ -167,15 +190,21 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         print(f"grinding-sim: error: {e}", file=sys.stderr)
         return 2
-    out = args.out or NewRunFolder()
-    before = FileTimes(out)
-    from grinding.diagrams.meshcat_view import LocalMeshcat
+    from grinding.evaluation.folders import RUN_OUTPUTS
     from grinding.evaluation.run import RunScenario
 
-    meshcat = LocalMeshcat() if args.meshcat or args.meshcat_wait is not None else None
-    if meshcat is not None:
-        print(f"Meshcat: {meshcat.web_url()} (the run, live)", file=sys.stderr)
+    # Before anything is built: a folder this run cannot have is bad input.
+    out = HoldFolder("grinding-sim", hold, args.out or NewRunFolder(), RUN_OUTPUTS,
+                     existing="remove" if args.overwrite else "refuse")
+    if out is None:
+        return 2
+    before = FileTimes(out)
     try:
+        from grinding.diagrams.meshcat_view import LocalMeshcat
+
+        meshcat = LocalMeshcat() if args.meshcat or args.meshcat_wait is not None else None
+        if meshcat is not None:
+            print(f"Meshcat: {meshcat.web_url()} (the run, live)", file=sys.stderr)
         if args.hardware_loopback:
             from grinding.evaluation.hardware_runs import RunHardwareLoopback
 
@@ -198,10 +227,10 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         print(f"grinding-sim: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"grinding-sim: interrupted; wrote {out}/: "
+    except KeyboardInterrupt as e:
+        print(f"grinding-sim: interrupted ({SignalName(e)}); wrote {out}/: "
               f"{DescribeFiles(WrittenSince(out, before))}", file=sys.stderr)
-        return 130
+        return ExitCode(e)
     print(f"scenario {name}, controller {args.controller}: completed={metrics['completed']}")
     if metrics.get("safety_stop"):
         print(f"  safety stop: {metrics['safety_stop']} at "
@@ -220,15 +249,12 @@ def main(argv=None) -> int:
     return 0 if metrics["completed"] else 1
 
 
-def _Interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
-
-
 def _Serve(meshcat, wait_s: float | None, replayed: bool) -> None:
     """Keeps the Meshcat server (and this process) up for ``wait_s`` seconds, or until Ctrl-C.
 
-    SIGTERM ends it the same way (a process started in the background of a
-    script inherits SIGINT ignored, and Ctrl-C cannot reach it).
+    SIGTERM ends it the same way (main's TerminateAsInterrupt: a process
+    started in the background of a script inherits SIGINT ignored, and
+    Ctrl-C cannot reach it).
     """
     how = "until Ctrl-C" if wait_s is None else f"for {wait_s:g} s (or until Ctrl-C)"
     if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
@@ -237,14 +263,11 @@ def _Serve(meshcat, wait_s: float | None, replayed: bool) -> None:
     print(f"Meshcat: serving the run at {meshcat.web_url()} {how}{replay}", file=sys.stderr,
           flush=True)
     deadline = math.inf if wait_s is None else time.monotonic() + wait_s
-    previous = signal.signal(signal.SIGTERM, _Interrupt)
     try:
         while (left := deadline - time.monotonic()) > 0:
             time.sleep(min(left, 0.5))
     except KeyboardInterrupt:
         pass
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

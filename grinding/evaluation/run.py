@@ -4,12 +4,18 @@
 and writes ``scenario.yaml`` (first), ``metrics.json``, ``log.npz``, the
 figures and ``replay.html`` into the output folder in every case: a safety
 trip (the run then stops ``safety.stop_after_s`` after a trip into hold or
-retract), a simulation that fails, or an interrupt (outputs written, then the
-KeyboardInterrupt goes on). A run that does not complete says why in
-``metrics.json``: ``safety_stop`` or ``failure`` (:func:`IncompleteReason`).
-Faults (grinding.cell.faults) are injected where they would happen: in the
-cell, between the station and the controller, in the controller's model,
-between the controller and the station.
+retract), a simulation that fails, or an interrupt, Ctrl-C or SIGTERM
+(outputs written, then the KeyboardInterrupt goes on). A run that does not
+complete says why in ``metrics.json``: ``safety_stop`` or ``failure``
+(:func:`IncompleteReason`); ``ended`` says how it ended (:data:`ENDINGS`).
+
+The folder is the run's alone (grinding.config.outputs): held for the run,
+refused if it holds an earlier run's files (grinding.evaluation.folders.RUN_OUTPUTS) unless
+``overwrite``, and every file written atomically, so a run cut short at any
+moment (a second Ctrl-C while it writes, SIGKILL) leaves each file whole or
+absent. Faults (grinding.cell.faults) are injected where they would happen:
+in the cell, between the station and the controller, in the controller's
+model, between the controller and the station.
 """
 
 from __future__ import annotations
@@ -23,9 +29,12 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from grinding.config import PathWaypoints, Scenario, WriteScenario
+from grinding.config.interrupts import SignalName
+from grinding.config.outputs import AtomicPath, HeldFolder, MoveInto, TemporaryFolder
 from grinding.diagrams.closed_loop import BuildClosedLoop, ReadLog, RunMonitor
 from grinding.diagrams.meshcat_view import LocalMeshcat, SaveReplay, StartReplayRecording
 from grinding.diagrams.station import InitializeContext
+from grinding.evaluation.folders import RUN_OUTPUTS
 from grinding.evaluation.metrics import (
     CONTACT_THRESHOLD_N,
     CentreOfPressure,
@@ -44,6 +53,11 @@ from grinding.model.cell_model import (
     WristToDiscFace,
 )
 from grinding.perception.camera_calibration import CameraCalibrationFor, WriteCalibration
+
+# metrics.json's ``ended``: the run reached its end (the path's, --duration's,
+# or safety.stop_after_s after a trip), was interrupted (Ctrl-C), terminated
+# (SIGTERM), or its simulation raised (``failure`` says what).
+ENDINGS = ("end", "SIGINT", "SIGTERM", "error")
 
 
 def ToolOrientations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
@@ -139,6 +153,7 @@ def RunScenario(
     distance: str = "geometric",
     faults=(),
     scenario_name: str = "run",
+    overwrite: bool = False,
 ) -> tuple[dict, dict]:
     """Simulates the scenario and writes its outputs: the whole job in one call.
 
@@ -170,13 +185,31 @@ def RunScenario(
             ``camera_calibration.yaml``.
         faults: Faults to inject (grinding.cell.faults.Fault, see :func:`BuildClosedLoop`).
         scenario_name: The name under which ``scenario.yaml`` holds the scenario.
+        overwrite: If ``out_dir`` holds an earlier run's files
+            (``RUN_OUTPUTS``), remove them first (else the run is refused).
 
     Returns:
         (metrics, log): ``metrics.json``'s content (also ``scenario_name``,
-        ``controller`` and ``distance``), and the log (``MakeLog``).
+        ``controller``, ``distance`` and ``ended``), and the log (``MakeLog``).
+
+    Raises:
+        grinding.config.outputs.OutputFolderError: ``out_dir`` cannot be
+            made or written, another process holds it, or it holds an
+            earlier run and not ``overwrite`` (before anything is built).
+        KeyboardInterrupt: After the outputs are written, if the run was
+            interrupted (Ctrl-C; SIGTERM as grinding.config.interrupts.Terminated).
     """
+    with HeldFolder(out_dir, RUN_OUTPUTS, existing="remove" if overwrite else "refuse") as out:
+        return _RunInFolder(scenario, out, meshcat, replay, figures, progress, duration_s,
+                            controller, distance, faults, scenario_name)
+
+
+def _RunInFolder(scenario: Scenario, out_dir: Path | None, meshcat: Meshcat | None,
+                 replay: bool, figures: bool, progress: bool, duration_s: float | None,
+                 controller: str, distance: str, faults, scenario_name: str
+                 ) -> tuple[dict, dict]:
+    """RunScenario in a folder this process holds (or none)."""
     live = meshcat is not None
-    out_dir = Path(out_dir) if out_dir is not None else None
     if replay and meshcat is None and out_dir is not None:
         meshcat = LocalMeshcat()
     loop = BuildClosedLoop(scenario, meshcat=meshcat, controller=controller,
@@ -185,26 +218,34 @@ def RunScenario(
     context = simulator.get_mutable_context()
     InitializeContext(loop.diagram, context, scenario)
     end = loop.path.duration + scenario.settle_time_s if duration_s is None else duration_s
-    if out_dir is not None:  # first: what the run was, whatever happens next
-        WriteScenario(out_dir / "scenario.yaml", scenario, scenario_name)
     # The monitor reports the progress and ends the run after a trip into hold
     # or retract (the safe state recorded); one AdvanceTo runs it all.
     monitor = RunMonitor(loop.controller, context, scenario, end, progress=progress)
-    simulator.set_monitor(monitor)
-    if meshcat is not None and replay:
-        StartReplayRecording(meshcat, live)
     wall_start = time.perf_counter()
     failure = None
     interrupted = None
-    try:
+    ended = "end"
+    written = out_dir is None
+    try:  # from the first write on, an interrupt still leaves the record
+        if out_dir is not None:  # first: what the run was, whatever happens next
+            WriteScenario(out_dir / "scenario.yaml", scenario, scenario_name)
+            written = True
+        simulator.set_monitor(monitor)
+        if meshcat is not None and replay:
+            StartReplayRecording(meshcat, live)
+        wall_start = time.perf_counter()
         simulator.Initialize()
         simulator.AdvanceTo(end)
     except KeyboardInterrupt as e:  # write what was logged, then stop
-        failure, interrupted = "interrupted (KeyboardInterrupt)", e
+        ended = SignalName(e)
+        failure, interrupted = f"interrupted ({ended})", e
     except Exception as e:  # noqa: BLE001 (a diverging simulation: keep what was logged)
+        ended = "error"
         failure = f"{type(e).__name__}: {(str(e).strip().splitlines() or [''])[0]}"
     wall = time.perf_counter() - wall_start
     monitor.Finish()
+    if not written:  # the interrupt came while scenario.yaml was being written
+        WriteScenario(out_dir / "scenario.yaml", scenario, scenario_name)
     sim_time = context.get_time()
     raw, times = ReadLog(loop.logger, context, loop.logged)
     raw.update(StationRemoval(loop.station, loop.station.GetMyContextFromRoot(context)))
@@ -219,7 +260,8 @@ def RunScenario(
         figures = False
     if faults:
         metrics["faults"] = [f.Describe() for f in faults]
-    metrics.update(scenario_name=scenario_name, controller=controller, distance=distance)
+    metrics.update(scenario_name=scenario_name, controller=controller, distance=distance,
+                   ended=ended)
     if out_dir is not None:
         WriteRunOutputs(out_dir, metrics, log, figures)
         if distance == "camera":  # the calibration the run used, in OpenCV's format
@@ -306,19 +348,27 @@ def IncompleteReason(metrics: dict, scenario: Scenario, path, sim_time: float,
 
 
 def WriteRunOutputs(out_dir: Path, metrics: dict, log: dict, figures: bool = True) -> None:
-    """Writes log.npz, metrics.json (strict JSON: NaN as null) and the figures.
+    """Writes log.npz, metrics.json (strict JSON: NaN as null) and the figures, each atomically.
 
-    Figures that fail leave ``figures_failure`` in metrics.json.
+    The figures are drawn into a temporary folder inside ``out_dir`` and
+    renamed into it one by one, so each is whole or absent. Figures that
+    fail leave ``figures_failure`` in metrics.json. An interrupt while
+    writing (a second Ctrl-C) leaves the files already renamed, whole, and
+    no part of the one being written.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out_dir / "log.npz", **log)
+    with AtomicPath(out_dir / "log.npz") as tmp:
+        np.savez_compressed(tmp, **log)
     WriteStrictJson(out_dir / "metrics.json", metrics)  # NaN and inf as null
     if figures:
         from grinding.evaluation.figures import MakeFigures
 
-        try:
-            MakeFigures(log, metrics, out_dir)
-        except Exception as e:  # noqa: BLE001 (the log and the metrics are on disk)
-            metrics["figures_failure"] = f"{type(e).__name__}: {e}"
-            WriteStrictJson(out_dir / "metrics.json", metrics)
+        with TemporaryFolder(out_dir, "figures") as drawn:
+            try:
+                MakeFigures(log, metrics, drawn)
+            except Exception as e:  # noqa: BLE001 (the log and the metrics are on disk)
+                metrics["figures_failure"] = f"{type(e).__name__}: {e}"
+                WriteStrictJson(out_dir / "metrics.json", metrics)
+            else:
+                MoveInto(drawn, out_dir)
