@@ -21,6 +21,7 @@ after building: the seed of every random source and the locked joint.)
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -253,12 +254,16 @@ _NOTHING = EventStatus.DidNothing()  # a monitor's usual answer (immutable, made
 class RunMonitor:
     """A Simulator monitor that ends a run and reports its progress, from one place.
 
-    Called after every step (``simulator.set_monitor(monitor)``): every
-    ``progress_every_s`` of simulated time it prints a progress bar on
-    ``stream`` (with ``progress``), and once the controller's supervisor has
-    tripped into hold or retract (``safety.enabled``), it ends the run
-    ``safety.stop_after_s`` after the trip (the safe state is recorded, then
-    the run stops; a supervisor that only records lets it go on). One
+    Called after every step (``simulator.set_monitor(monitor)``): with
+    ``progress``, every ``progress_every_s`` of simulated time it reports on
+    ``stream``, as a progress bar redrawn in place (``\\r``) if the stream is
+    a terminal, else as one line per finished phase of the path (the
+    approach, each stroke: the controller's ``segment``) and one at the end,
+    so a log file gets a few lines, not a bar per step. Once the controller's
+    supervisor has tripped into hold or retract (``safety.enabled``), it ends
+    the run ``safety.stop_after_s`` after the trip (the safe state is
+    recorded, then the run stops; a supervisor that only records lets it go
+    on). One
     ``simulator.AdvanceTo(end_s)`` then runs the whole run; the simulator
     stops at ``end_s`` or at that stop, whichever comes first.
 
@@ -267,8 +272,8 @@ class RunMonitor:
         root_context: The root context of the diagram holding it.
         scenario: The scenario (``safety``).
         end_s: The run's end [s] (for the progress bar).
-        progress: Print the bar.
-        stream: Where to print it (default: sys.stderr when printing).
+        progress: Report the progress.
+        stream: Where to (default: sys.stderr when reporting).
         label: The bar's prefix.
 
     Attributes:
@@ -280,6 +285,8 @@ class RunMonitor:
                  progress: bool = True, stream=None, label: str = "",
                  progress_every_s: float = 0.25):
         self._status = controller.GetOutputPort("safety_status")
+        self._segment = (controller.GetOutputPort("segment")
+                         if controller.HasOutputPort("segment") else None)
         self._context = controller.GetMyContextFromRoot(root_context)
         self._act = scenario.safety.enabled
         self._stop_after = scenario.safety.stop_after_s
@@ -287,6 +294,9 @@ class RunMonitor:
         self._progress = progress
         self._stream = stream
         self._label = label
+        self._bar = progress and _IsTerminal(stream or sys.stderr)
+        self._phase = 0  # the path's segment reported last (lines, off a terminal)
+        self._phase_start = 0.0
         self._every = progress_every_s
         self._next = 0.0
         self._last_t: float | None = None
@@ -303,24 +313,47 @@ class RunMonitor:
         self._last_t = t
         if self._progress and t >= self._next:
             self._next = t + self._every
-            self._Print(t)
+            self._Report(t)
         if self._act:
             # As Python floats: a numpy float against an IntEnum costs microseconds.
             mode, _, trip_time = self._status.Eval(self._context).tolist()[:3]
             if mode >= _LATCHED and t >= trip_time + self._stop_after - 1e-9:
                 self.stopped_by_safety = True
-                if self._progress:
+                if self._bar:
                     self._Print(t)
                 return EventStatus.ReachedTermination(
                     None, f"safety stop {self._stop_after:g} s after the trip at {trip_time:g} s")
         return _NOTHING
 
     def Finish(self) -> None:
-        """Shows the bar at the run's end and ends its line (call after the run)."""
-        if self._progress:
+        """Reports the run's end: the bar, or the end's line (call after the run)."""
+        stream = self._stream or sys.stderr
+        if self._bar:
             if self._last_t is not None:
                 self._Print(self._last_t)
-            print(file=self._stream or sys.stderr)
+            print(file=stream)
+        elif self._progress:
+            t = self._last_t if self._last_t is not None else 0.0
+            with contextlib.suppress(Exception):  # a phase that ended since the last report
+                self._Report(t)
+            rate = t / self.wall_s if self.wall_s > 0 else 0.0
+            how = (f"the safety stop {self._stop_after:g} s after a trip"
+                   if self.stopped_by_safety else "its end")
+            during = f" in {_PhaseName(self._phase)}" if self._segment is not None else ""
+            print(f"{self._label}ended at {t:.2f}/{self._end:.2f} s sim{during} ({how}), "
+                  f"{rate:.2f}x real time", file=stream, flush=True)
+
+    def _Report(self, t: float) -> None:
+        if self._bar:
+            self._Print(t)
+            return
+        if self._segment is None:
+            return
+        segment = int(self._segment.Eval(self._context)[0])
+        if segment != self._phase:
+            print(f"{self._label}{self._phase_start:.2f}-{t:.2f} s sim: "
+                  f"{_PhaseName(self._phase)} done", file=self._stream or sys.stderr, flush=True)
+            self._phase, self._phase_start = segment, t
 
     def _Print(self, t: float) -> None:
         width, end = 30, self._end
@@ -329,6 +362,20 @@ class RunMonitor:
         rate = t / self.wall_s if self.wall_s > 0 else 0.0
         print(f"\r{self._label}[{bar}] {t:6.2f}/{end:.2f} s sim, {rate:4.2f}x real time",
               end="", file=self._stream or sys.stderr, flush=True)
+
+
+def _PhaseName(segment: int) -> str:
+    """The path's segment k (grinding.control.trajectory.PathTrajectory) in words."""
+    if segment == 0:
+        return "the approach"
+    return f"stroke {segment} (waypoint {segment - 1} to {segment})"
+
+
+def _IsTerminal(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or a closed stream
+        return False
 
 
 def UnpackLog(data: np.ndarray, logged: tuple = LOGGED) -> dict[str, np.ndarray]:
