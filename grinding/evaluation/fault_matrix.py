@@ -38,6 +38,8 @@ import numpy as np
 
 from grinding.cell.faults import FAULT_KINDS, ParseFault
 from grinding.config import LoadScenario
+from grinding.config.outputs import Outputs
+from grinding.evaluation.folders import RUN_OUTPUTS
 from grinding.evaluation.sweep import RunPoints, SweepPoint
 
 # (label, --fault spec or None, simulated duration [s], distance source).
@@ -62,6 +64,9 @@ MATRIX = (
 # F_final for 6 ms against the 5 ms bound (4 ms at a 1 ms step). The
 # transients are measured at 1 ms.
 FAULT_PHYSICS = ("plant.time_step=0.001",)
+# What the matrix writes into --runs: a run folder per row, the engine's rows.
+FAULT_RUNS = Outputs(files=("results.csv",),
+                     folders=tuple((label, RUN_OUTPUTS) for label, *_ in MATRIX))
 TRANSIENT_LIMIT_MS = 5.0
 LATENCY_LIMIT_PERIODS = 2
 
