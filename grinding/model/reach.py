@@ -12,6 +12,7 @@ its tool by the target force, does not let the disc roll over on a soft wall.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -33,6 +34,74 @@ TILT_MARGIN = 0.78
 WALL_TILT_SHARE = 0.15
 # The path is checked at points this far apart [m].
 PATH_STEP_M = 0.005
+# Joint 6 this close to 0 [deg] puts the wrist at its singularity (joints 5
+# and 7 aligned): where the check fails there, that is the reason given.
+WRIST_SINGULARITY_DEG = 10.0
+# The joints (0-based) that swing about the aligned axes there: 5 and 7.
+_WRIST_ROLLS = (4, 6)
+# What CheckPathReachable's singularity error tries (field, change from the
+# scenario's value) to move the path away from the wrist's singularity.
+_SINGULARITY_CHANGES = (
+    ("robot.locked_joint_angle_deg", 20.0), ("robot.locked_joint_angle_deg", -20.0),
+    ("wall.pitch_deg", 2.0), ("wall.pitch_deg", -2.0),
+    ("wall.yaw_deg", 5.0), ("wall.yaw_deg", -5.0),
+    ("wall.lateral_m", 0.1), ("wall.lateral_m", -0.1),
+)
+
+
+def _NearWristSingularity(q: np.ndarray) -> bool:
+    """Whether joint 6 is within WRIST_SINGULARITY_DEG of 0 (joints 5 and 7 aligned)."""
+    return abs(math.degrees(float(q[5]))) < WRIST_SINGULARITY_DEG
+
+
+def _Changed(scenario: Scenario, field_name: str, delta: float) -> tuple[Scenario, float]:
+    """The scenario with ``field_name`` (section.field) moved by ``delta``, and its new value."""
+    section, name = field_name.split(".")
+    part = getattr(scenario, section)
+    value = getattr(part, name) + delta
+    return dataclasses.replace(scenario, **{section: dataclasses.replace(part, **{name: value})}), \
+        value
+
+
+def _ReachableThere(scenario: Scenario, p_P: np.ndarray, q: np.ndarray, model) -> bool:
+    """Whether the disc can face the wall at ``p_P`` with the wrist on either side of its
+    singularity (from q, and from q with the wrist flipped: q5 and q7 half a turn, q6 negated),
+    its roll free."""
+    flipped = q.copy()
+    flipped[4] -= math.copysign(math.pi, flipped[4])
+    flipped[5] = -flipped[5]
+    flipped[6] -= math.copysign(math.pi, flipped[6])
+    return any(SolveToolOnWall(scenario, p_P, guess, model) is not None
+               for guess in (q, flipped))
+
+
+def _WristSingularity(scenario: Scenario, field_name: str, where: str, p_P: np.ndarray,
+                      q: np.ndarray, model, suggest: bool) -> ScenarioError:
+    """The error for a path through the wrist's singularity, with the changes that pass.
+
+    Each change of ``_SINGULARITY_CHANGES`` is checked with the whole path
+    (``CheckPathReachable``); the error names those that pass, and whether
+    the point itself is in reach (:func:`_ReachableThere`).
+    """
+    reach = (", not out of reach (the disc faces the wall there with the wrist flipped)"
+             if _ReachableThere(scenario, p_P, q, model) else "")
+    passing = []
+    if suggest:
+        for name, delta in _SINGULARITY_CHANGES:
+            changed, value = _Changed(scenario, name, delta)
+            try:
+                CheckPathReachable(changed, suggest=False)
+            except ScenarioError:
+                continue
+            passing.append(f"{name}={value:g}")
+    fix = f"; of these, {', '.join(passing)} pass" if passing else ""
+    return ScenarioError(
+        f"scenario field '{field_name}': {where}, the path passes through the wrist's "
+        f"singularity{reach}: joint 6 comes to {math.degrees(float(q[5])):.1f} deg (joints 5 "
+        "and 7 aligned), where keeping the disc on the wall normal flips the wrist, joint 5 "
+        "turning half a turn at once. Change the direction the arm meets the wall from "
+        "(wall.yaw_deg, wall.lateral_m), the locked joint's angle "
+        f"(robot.locked_joint_angle_deg) or the wall's pitch (wall.pitch_deg){fix}")
 
 
 def _Samples(a: np.ndarray, b: np.ndarray, step: float) -> list[np.ndarray]:
@@ -72,7 +141,7 @@ def CheckWristHoldsTheForce(scenario: Scenario) -> None:
             f"{math.ceil(needed)} N.m/rad (or a stiffer wall, a smaller force) holds it")
 
 
-def CheckPathReachable(scenario: Scenario) -> None:
+def CheckPathReachable(scenario: Scenario, suggest: bool = True) -> None:
     """Raises ScenarioError, naming the field, where the nominal path cannot be followed.
 
     The start pose must suit the run (``CheckStartPose``). Along the
@@ -86,6 +155,14 @@ def CheckPathReachable(scenario: Scenario) -> None:
     wall, the additive torques that hold the target force (J^T F, plus the
     tool's gravity if the KUKA controller does not hold it) must stay under
     ``HEADROOM`` x ``safety.torque_limit_fraction`` of the limits.
+
+    Where the inverse kinematics fails, or joint 5 or 7 runs into its limit
+    or its speed limit, with joint 6 within ``WRIST_SINGULARITY_DEG`` of 0,
+    the cause is the wrist's singularity, not the reach: joints 5 and 7 are
+    then nearly aligned, and keeping the disc on the wall normal past it asks
+    joint 5 for half a turn at once (a continuous path cannot flip the
+    wrist). The error says so, names the segment, and (``suggest``) tries
+    the changes that move the path away from it (:func:`_WristSingularity`).
     """
     CheckStartPose(scenario)
     model = ArmModel(scenario)  # its gravity: the part the KUKA controller leaves to us
@@ -124,12 +201,18 @@ def CheckPathReachable(scenario: Scenario) -> None:
         for p_P in points:
             where = f"{what}, at ({p_P[0]:.3f}, {p_P[1]:.3f}) on the wall"
             q_next = SolveToolOnWall(scenario, p_P, q, (plant, handles), roll_q7=roll)
+            if q_next is None and _NearWristSingularity(q):
+                raise _WristSingularity(scenario, path_field if on_wall else field_name,
+                                        where, p_P, q, (plant, handles), suggest)
             if q_next is None:
                 field = path_field if on_wall else field_name
                 raise ScenarioError(
                     f"scenario field '{field}': {where} is out of the arm's reach with the disc "
                     "facing the wall")
             outside = np.flatnonzero((q_next < lower) | (q_next > upper))
+            if outside.size and int(outside[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
+                raise _WristSingularity(scenario, field_name, where, p_P, q, (plant, handles),
+                                        suggest)
             if outside.size:
                 j = int(outside[0])
                 limit = limits["position_upper"][j] if q_next[j] > upper[j] else \
@@ -142,6 +225,9 @@ def CheckPathReachable(scenario: Scenario) -> None:
             if step > 0:
                 qdot = np.abs(q_next - q) / step * speed
                 fast = np.flatnonzero(qdot > v_max)
+                if fast.size and int(fast[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
+                    raise _WristSingularity(scenario, field_name, where, p_P, q,
+                                            (plant, handles), suggest)
                 if fast.size:
                     j = int(fast[0])
                     raise ScenarioError(
