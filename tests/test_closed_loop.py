@@ -174,9 +174,9 @@ def test_one_advance_with_its_progress_from_the_monitor(capsys):
     m, _ = RunScenario(s, out_dir=None, replay=False, figures=False, progress=True,
                        duration_s=0.6)
     err = capsys.readouterr().err
-    assert "0.50/0.60 s sim" in err and "x real time" in err
-    assert err.rstrip("\n").endswith("x real time") and "0.60/0.60 s sim" in err
-    assert err.endswith("\n")
+    assert "\r" not in err  # stderr is no terminal here: a line, not a bar
+    assert err.startswith("ended at 0.60/0.60 s sim in the approach (its end), ")
+    assert err.endswith("x real time\n") and err.count("\n") == 1
     assert m["sim_time_s"] == pytest.approx(0.6)
 
 

@@ -8,6 +8,9 @@ each.
 
 import json
 import math
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
+from conftest import Alive, WaitFor
 from grinding.apps.faults import main as faults_main
 from grinding.cell.faults import (
     FAULT_KINDS,
@@ -33,6 +37,7 @@ from grinding.cell.faults import (
     StationFaultValues,
 )
 from grinding.config import LoadScenario
+from grinding.config.outputs import HolderPid
 from grinding.evaluation.fault_matrix import (
     LongestAbove,
     Markdown,
@@ -374,3 +379,22 @@ def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
     assert 0.25 < metrics["sim_time_s"] <= 0.252  # the step that passed 0.25 s
     log = np.load(out / "log.npz")
     assert log["t"][-1] == pytest.approx(0.25) and log["safety_status"].shape[1] == 6
+
+
+def test_a_killed_fault_matrix_ends_its_running_row(tmp_path):
+    """SIGTERM to grinding-faults used to orphan the row's grinding-sim, which went on."""
+    runs, report = tmp_path / "runs", tmp_path / "report"
+    faults = subprocess.Popen([sys.executable, "-m", "grinding.apps.faults", "--quick", "--only",
+                               "none", "--runs", str(runs), "--out", str(report)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        run = WaitFor(lambda: HolderPid(runs / "none") or faults.poll() is not None,
+                      "the row's run to hold its folder")
+        assert faults.poll() is None
+    finally:
+        faults.send_signal(signal.SIGTERM)
+        _, err = faults.communicate(timeout=600)
+    assert faults.returncode == 143, err
+    assert not Alive(run)  # ended with the matrix, not after it
+    assert err.strip().splitlines()[-1] == "grinding-faults: interrupted (SIGTERM)"
+    assert not (report / "faults.md").exists()

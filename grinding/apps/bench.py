@@ -86,11 +86,13 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     if not all(v > 0 and math.isfinite(v) for v in args.speeds):
         print(f"grinding-bench: error: --speeds must be > 0, got {args.speeds}", file=sys.stderr)
         return 2
-    out = HoldFolder("grinding-bench", hold, args.out or NewRunFolder("bench-"),
-                     ABLATION_OUTPUTS if args.ablation else BENCH_OUTPUTS,
-                     existing="remove" if args.overwrite else "refuse")
-    if out is None:
+    folder = HoldFolder("grinding-bench", hold, args.out or NewRunFolder("bench-"),
+                        ABLATION_OUTPUTS if args.ablation else BENCH_OUTPUTS,
+                        existing="remove" if args.overwrite else "refuse",
+                        fresh=args.out is None)
+    if folder is None:
         return 2
+    out = folder.path
     before = FileTimes(out)
     if args.ablation:
         from grinding.evaluation.ablation import RunAblation, WriteAblation

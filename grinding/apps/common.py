@@ -2,7 +2,6 @@
 
 import argparse
 import contextlib
-import itertools
 import sys
 import time
 from pathlib import Path
@@ -28,40 +27,31 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def NewRunFolder(prefix: str = "") -> Path:
-    """A new folder ``runs/PREFIX<date>-<time>`` under the working directory: a script's default.
+    """``runs/PREFIX<date>-<time>`` under the working directory: a script's default ``--out``.
 
-    Made at once (``-2``, ``-3``, ... appended if the name is taken, by a run
-    started in the same second), so two scripts never share one. If it
-    cannot be made the path is returned as it is, for the folder's hold
-    (grinding.config.outputs.RunFolder) to say why in one line.
+    Held with ``fresh`` (:func:`HoldFolder`): made then, with ``-2``, ``-3``,
+    ... appended if a script started in the same second took the name.
     """
-    base = Path("runs") / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
-    for n in itertools.count(1):
-        path = base if n == 1 else base.with_name(f"{base.name}-{n}")
-        try:
-            path.mkdir(parents=True)
-        except FileExistsError:
-            continue
-        except OSError:
-            return path
-        return path
-    raise AssertionError("unreachable")
+    return Path("runs") / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
 
 
 def HoldFolder(prog: str, hold: contextlib.ExitStack, path: Path, outputs, *,
-               existing: str = "refuse", option: str = "--out") -> Path | None:
+               existing: str = "refuse", option: str = "--out", fresh: bool = False):
     """Holds ``path`` for the script until ``hold`` closes; None after printing why it cannot.
 
     The one line (``PROG: error: ...``) is grinding.config.outputs.RunFolder's
     refusal: a folder that cannot be made or written, that another run holds,
     or that holds the script's earlier outputs (``outputs``) and ``existing``
-    is "refuse".
+    is "refuse". ``fresh``: a new folder (:func:`NewRunFolder`'s).
+
+    Returns:
+        The grinding.config.outputs.RunFolder (its ``path``), or None.
     """
     from grinding.config.outputs import OutputFolderError, RunFolder
 
     try:
-        return hold.enter_context(RunFolder(path, outputs, existing=existing,
-                                            option=option)).path
+        return hold.enter_context(RunFolder(path, outputs, existing=existing, option=option,
+                                            fresh=fresh))
     except OutputFolderError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return None

@@ -97,18 +97,28 @@ def _Main(argv, hold: contextlib.ExitStack) -> int:
         p.error(str(e))
     # The camera rows turn the camera on themselves (grinding-sim --distance camera).
     overrides = [o for o in overrides if not o.startswith("camera.enabled")]
-    default = NewRunFolder("faults-") if args.out is None or args.runs is None else None
-    out = args.out or default
-    runs = args.runs or default
     existing = "remove" if args.overwrite else "refuse"
-    if out.resolve() == runs.resolve():
-        if HoldFolder(p.prog, hold, out, Joined(FAULTS_OUTPUTS, FAULT_RUNS),
+    if args.out is None and args.runs is None:  # one new folder for both
+        held = HoldFolder(p.prog, hold, NewRunFolder("faults-"),
+                          Joined(FAULTS_OUTPUTS, FAULT_RUNS), existing=existing, fresh=True)
+        if held is None:
+            return 2
+        out = runs = held.path
+    elif args.out is not None and args.runs is not None and \
+            args.out.resolve() == args.runs.resolve():
+        if HoldFolder(p.prog, hold, args.out, Joined(FAULTS_OUTPUTS, FAULT_RUNS),
                       existing=existing) is None:
             return 2
-    elif (HoldFolder(p.prog, hold, out, FAULTS_OUTPUTS, existing=existing) is None
-          or HoldFolder(p.prog, hold, runs, FAULT_RUNS, existing=existing,
-                        option="--runs") is None):
-        return 2
+        out = runs = args.out
+    else:
+        report = HoldFolder(p.prog, hold, args.out or NewRunFolder("faults-"), FAULTS_OUTPUTS,
+                            existing=existing, fresh=args.out is None)
+        held = report and HoldFolder(p.prog, hold, args.runs or NewRunFolder("faults-"),
+                                     FAULT_RUNS, existing=existing, option="--runs",
+                                     fresh=args.runs is None)
+        if held is None:
+            return 2
+        out, runs = report.path, held.path
     print(f"grinding-faults: {len(rows)} runs of {name} into {runs}/", file=sys.stderr)
     results = RunMatrix(rows, name, overrides, runs, args.jobs,
                         echo=lambda line: print(line, file=sys.stderr, flush=True))

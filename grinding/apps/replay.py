@@ -85,15 +85,17 @@ def main(argv=None) -> int:
     from grinding.evaluation.hardware_runs import ReplayLog
 
     with TerminateAsInterrupt(), contextlib.ExitStack() as hold:
-        out = HoldFolder("grinding-replay", hold, args.out or args.log.parent / "replay",
-                         REPLAY_OUTPUTS, existing="remove" if args.overwrite else "refuse")
-        if out is None:
+        folder = HoldFolder("grinding-replay", hold, args.out or args.log.parent / "replay",
+                            REPLAY_OUTPUTS, existing="remove" if args.overwrite else "refuse")
+        if folder is None:
             return 2
+        out = folder.path
         before = FileTimes(out)
         try:
             metrics, _ = ReplayLog(scenario, args.log, out, figures=not args.no_figures,
                                    controller=controller)
         except ValueError as e:
+            folder.Release(discard=True)
             print(f"grinding-replay: error: {e}", file=sys.stderr)
             return 2
         except KeyboardInterrupt as e:

@@ -194,10 +194,12 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     from grinding.evaluation.run import RunScenario
 
     # Before anything is built: a folder this run cannot have is bad input.
-    out = HoldFolder("grinding-sim", hold, args.out or NewRunFolder(), RUN_OUTPUTS,
-                     existing="remove" if args.overwrite else "refuse")
-    if out is None:
+    folder = HoldFolder("grinding-sim", hold, args.out or NewRunFolder(), RUN_OUTPUTS,
+                        existing="remove" if args.overwrite else "refuse",
+                        fresh=args.out is None)
+    if folder is None:
         return 2
+    out = folder.path
     before = FileTimes(out)
     try:
         from grinding.diagrams.meshcat_view import LocalMeshcat
@@ -224,7 +226,8 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
                                      progress=not args.quiet, duration_s=args.duration,
                                      controller=args.controller, distance=args.distance,
                                      faults=faults, scenario_name=name)
-    except ScenarioError as e:
+    except ScenarioError as e:  # refused by the run itself (the hardware path's checks)
+        folder.Release(discard=True)
         print(f"grinding-sim: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:

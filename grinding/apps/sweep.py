@@ -112,7 +112,7 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack, command: str) ->
         if not csv.is_file():
             print(f"grinding-sweep: error: --report-only: no {csv}", file=sys.stderr)
             return 2
-        if HoldFolder("grinding-sweep", hold, args.out, SWEEP_OUTPUTS, existing="keep") is None:
+        if not HoldFolder("grinding-sweep", hold, args.out, SWEEP_OUTPUTS, existing="keep"):
             return 2
         rows = ReadResultsCsv(csv)
     else:
@@ -123,8 +123,7 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack, command: str) ->
             return 2
         hold.callback(CloseClient, client)
         existing = "keep" if args.resume else "remove" if args.overwrite else "refuse"
-        if HoldFolder("grinding-sweep", hold, args.out, SWEEP_OUTPUTS,
-                      existing=existing) is None:
+        if not HoldFolder("grinding-sweep", hold, args.out, SWEEP_OUTPUTS, existing=existing):
             return 2
         print(f"grinding-sweep: {n} points into {args.out}/", file=sys.stderr, flush=True)
         try:

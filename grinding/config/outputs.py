@@ -193,6 +193,13 @@ class RunFolder:
             OutputFolderError naming ``--overwrite``), "remove" (remove them,
             and only them, first) or "keep" (a resumed study).
         option: The option that named the folder, for messages.
+        fresh: Make a new folder: ``path``, or with ``-2``, ``-3``, ... if
+            the name is taken (a script's default folder, named by the time:
+            two scripts started in one second get one each).
+
+    Attributes:
+        path: The folder.
+        made: Whether this hold made it.
 
     Raises:
         OutputFolderError: The folder cannot be made or written, another
@@ -201,16 +208,21 @@ class RunFolder:
     """
 
     def __init__(self, path: str | os.PathLike, outputs: Outputs, *, existing: str = "refuse",
-                 option: str = "--out"):
+                 option: str = "--out", fresh: bool = False):
         if existing not in ("refuse", "remove", "keep"):
             raise ValueError(f"existing: {existing!r}")
         self.path = Path(path)
         self.outputs = outputs
         where = f"{option} {self.path}"
-        if self.path.exists() and not self.path.is_dir():
+        if self.path.exists() and not self.path.is_dir() and not fresh:
             raise OutputFolderError(f"{where}: exists and is not a folder")
         try:
-            self.path.mkdir(parents=True, exist_ok=True)
+            if fresh:
+                self.path = _MakeFresh(self.path)
+                self.made = True
+            else:
+                self.made = not self.path.exists()
+                self.path.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise OutputFolderError(f"{where}: cannot create the folder: "
                                     f"{e.strerror or e}") from None
@@ -259,10 +271,18 @@ class RunFolder:
         """The RunFolder this process holds at ``path``, or None."""
         return _HELD.get(str(Path(path).resolve()))
 
-    def Release(self) -> None:
-        """Releases the folder (the lock file stays; its lock goes)."""
+    def Release(self, discard: bool = False) -> None:
+        """Releases the folder (the lock file stays; its lock goes).
+
+        With ``discard`` (a run refused after its folder was held, nothing
+        written) a folder this hold made is removed again if it is empty.
+        """
         if _HELD.get(self._key) is self:
             del _HELD[self._key]
+            if discard and self.made and all(p.name == LOCK_FILE for p in self.path.iterdir()):
+                with contextlib.suppress(OSError):
+                    (self.path / LOCK_FILE).unlink()
+                    self.path.rmdir()
             os.close(self._fd)  # closing the only descriptor releases the flock
 
     def __enter__(self) -> RunFolder:
@@ -327,6 +347,18 @@ def WaitForRelease(path: str | os.PathLike, timeout_s: float, poll_s: float = 0.
             on_wait()
         time.sleep(poll_s)
     return True
+
+
+def _MakeFresh(path: Path) -> Path:
+    """Makes a new folder ``path``, or ``path-2``, ``path-3``, ... if the name is taken."""
+    for n in itertools.count(1):
+        candidate = path if n == 1 else path.with_name(f"{path.name}-{n}")
+        try:
+            candidate.mkdir(parents=True)
+        except FileExistsError:
+            continue
+        return candidate
+    raise AssertionError("unreachable")
 
 
 def _Lock(fd: int, tries: int = 4, pause_s: float = 0.05) -> None:
