@@ -123,3 +123,28 @@ def _main(argv) -> int:
         return main(argv)
     except SystemExit as e:
         return e.code
+
+
+def test_a_wall_pitched_minus_5_deg_is_refused_for_the_wrist_singularity(tmp_path, capsys):
+    """The refusal used to say "out of the arm's reach", though the disc reaches every point
+    there: the continued solution flips the wrist through q6 = 0."""
+    out = tmp_path / "run"
+    assert main(["--quiet", "--set", "wall.pitch_deg=-5", "--out", str(out)]) == 2  # Paper
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("grinding-sim: error: scenario field 'task.waypoints_m': between "
+                           "waypoints 2 and 3, at (0.000, 0.040) on the wall, the path passes "
+                           "through the wrist's singularity, not out of reach")
+    assert "out of the arm's reach" not in line
+    assert "joint 6 comes to 1.1 deg (joints 5 and 7 aligned)" in line
+    for change in ("wall.yaw_deg", "robot.locked_joint_angle_deg", "wall.pitch_deg"):
+        assert change in line
+    # What it says passes does pass (and a change it does not name does not).
+    passing = line.split("of these, ")[1].split(", ")
+    assert "robot.locked_joint_angle_deg=20" in passing and "wall.pitch_deg=-3" in passing
+    assert "wall.pitch_deg=-7" not in passing
+    from grinding.config import LoadScenario
+    from grinding.model.reach import CheckPathReachable
+
+    for change in ("robot.locked_joint_angle_deg=20", "wall.pitch_deg=-3"):
+        CheckPathReachable(LoadScenario(overrides=["wall.pitch_deg=-5", change]))
+    assert not out.exists()
