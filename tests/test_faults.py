@@ -376,6 +376,7 @@ def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
         assert m["failure"] == "RuntimeError: diverged: the contact solver failed"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["failure"]
+    assert metrics["ended"] == ("SIGINT" if isinstance(error, KeyboardInterrupt) else "error")
     assert 0.25 < metrics["sim_time_s"] <= 0.252  # the step that passed 0.25 s
     log = np.load(out / "log.npz")
     assert log["t"][-1] == pytest.approx(0.25) and log["safety_status"].shape[1] == 6

@@ -85,6 +85,7 @@ def test_a_short_run_says_it_ended_before_the_path(tmp_path, capsys, no_figures)
     out = capsys.readouterr().out
     failure = _Metrics(tmp_path)["failure"]
     assert failure.startswith("the run ended at 0.300 s, before the path's end at ")
+    assert _Metrics(tmp_path)["ended"] == "end"  # --duration's end: not an interrupt
     assert f"  failure: {failure}" in out.splitlines()
 
 

@@ -385,9 +385,11 @@ def test_a_worker_killed_mid_sweep_is_run_again_and_the_sweep_ends(tmp_path):
     out = tmp_path / "out"
     points = ["point-000", "point-001", "point-002"]
     with _LocalCluster(2) as cluster:
+        # The sweep's own bound: a point silent for 30 s counts as lost, whatever the
+        # scheduler notices (the old client waited on the scheduler alone and hung).
         sweep = subprocess.Popen([*SWEEP, str(spec), "--out", str(out), "--scheduler",
-                                  cluster.scheduler_address], stdout=subprocess.PIPE,
-                                 stderr=subprocess.PIPE, text=True)
+                                  cluster.scheduler_address, "--heartbeat-timeout", "30"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             name, run = _RunningPoint(out, points, sweep)
             os.kill(ParentPid(run), signal.SIGKILL)  # its worker
