@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from grinding.config import LoadScenario, RepeatPath
+from grinding.config.outputs import WriteText
 from grinding.control.trajectory import MakePath
 from grinding.diagrams.free_running import FreeRunningLoopback, RssMb
 from grinding.evaluation.metrics import ComputeMetrics, StrictJson
@@ -384,9 +385,8 @@ def main(argv=None) -> int:
     else:
         results = StrictJson(Run(args.minutes, args.window_minutes,
                                  args.out or Path("runs/soak")))
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(results, indent=1) + "\n")
-    md_path.write_text(Render(results))
+        WriteText(json_path, json.dumps(results, indent=1) + "\n")
+    WriteText(md_path, Render(results))
     print(f"wrote {md_path}" + ("" if args.render else f" and {json_path}"))
     return 0
 

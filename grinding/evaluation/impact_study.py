@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from grinding.config import LoadScenario
+from grinding.config.outputs import AtomicPath, WriteText
 from grinding.evaluation.metrics import IMPACT_WINDOW_S, WriteStrictJson
 from grinding.evaluation.sweep import Finite, RunPoints, SweepPoint
 
@@ -361,9 +362,10 @@ def ImpactFigure(results: dict, path: Path) -> None:
 
 
 def WriteImpact(results: dict, out_dir: Path, command: str) -> None:
-    """Writes impact.md, impact.json and impact.png into ``out_dir``."""
+    """Writes impact.md, impact.json and impact.png into ``out_dir``, each atomically."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     WriteStrictJson(out_dir / "impact.json", results)
-    (out_dir / "impact.md").write_text(ImpactMarkdown(results, command))
-    ImpactFigure(results, out_dir / "impact.png")
+    WriteText(out_dir / "impact.md", ImpactMarkdown(results, command))
+    with AtomicPath(out_dir / "impact.png") as tmp:
+        ImpactFigure(results, tmp)
