@@ -52,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
                    "committed results: --out benchmarks)")
     p.add_argument("--quick", action="store_true",
                    help="tiny durations, one speed (for tests: not the figures)")
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="runs at a time for the contact-quality comparison and the ablation, "
                         "on a local Dask cluster (the cost measurements always run alone; "
                         "default %(default)s)")

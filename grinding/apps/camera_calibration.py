@@ -14,8 +14,13 @@ def main(argv=None) -> int:
 
     p = OneLineParser(prog="python -m grinding.apps.camera_calibration",
                       description="Write the simulated camera's calibration in OpenCV's format.",
-                      epilog="exit codes:\n  0    written\n  2    bad input (one line on stderr)")
-    p.add_argument("out", type=Path, help="file to write (.yaml, .yml or .xml)")
+                      epilog=(
+                          "examples:\n"
+                          "  python -m grinding.apps.camera_calibration runs/calibration.yaml\n"
+                          "  python -m grinding.apps.camera_calibration cam.xml "
+                          "--set camera.width=1280 --set camera.height=960\n\n"
+                          "exit codes:\n  0    written\n  2    bad input (one line on stderr)"))
+    p.add_argument("out", type=Path, metavar="FILE", help="file to write (.yaml, .yml or .xml)")
     p.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                    help="scenario YAML file (default: the project's)")
     p.add_argument("--scenario-name", default=None, metavar="NAME",

@@ -61,10 +61,10 @@ def _Main(argv, hold: contextlib.ExitStack) -> int:
     p = OneLineParser(prog="grinding-faults", epilog=EPILOG, description=(
         "Run the fault matrix (one run per injected fault, plus one without) on the default\n"
         "scenario and write its report, faults.md and faults.json."))
-    p.add_argument("--only", default=None,
+    p.add_argument("--only", default=None, metavar="ROWS",
                    help="comma-separated rows to run (default: all: "
                    + ", ".join(label for label, *_ in MATRIX) + ")")
-    p.add_argument("--jobs", type=int, default=1, help="runs at a time (default 1)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="runs at a time (default 1)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="where faults.md and faults.json go (default: a new folder under "
                    "runs/; the repository's committed table: --out benchmarks)")

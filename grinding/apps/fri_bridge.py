@@ -72,17 +72,19 @@ def _parser() -> OneLineParser:
                    help="which scenario (default: Paper, or the file's only one)")
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="dotted.path=value", help="override a scenario field (repeatable)")
-    p.add_argument("--lcm-url", default=None,
+    p.add_argument("--lcm-url", default=None, metavar="URL",
                    help="LCM URL (default: hardware.lcm_url; must reach the controller)")
-    p.add_argument("--host", default=None,
+    p.add_argument("--host", default=None, metavar="ADDRESS",
                    help="IPv4 address to listen on, the interface facing the KRC (default: "
                    "hardware.bridge_host, 127.0.0.1: this machine only; 0.0.0.0: every "
                    "interface)")
-    p.add_argument("--krc-address", default=None,
+    p.add_argument("--krc-address", default=None, metavar="ADDRESS",
                    help="the KRC's IPv4 address, the only sender heard (default: "
                    "hardware.krc_address, 127.0.0.1)")
-    p.add_argument("--port", type=int, default=None, help="UDP port (default: hardware.fri_port)")
-    p.add_argument("--log", default=None, help="record every LCM message to this LCM log")
+    p.add_argument("--port", type=int, default=None, metavar="N",
+                   help="UDP port (default: hardware.fri_port)")
+    p.add_argument("--log", default=None, metavar="FILE",
+                   help="record every LCM message to this LCM log")
     p.add_argument("--check", type=float, default=None, metavar="S",
                    help="commissioning check without LCM: answer the KRC with a hold where "
                    "the arm is (the pose follows the measurements; zero additive torque) for S "

@@ -25,8 +25,11 @@ def _parser() -> argparse.ArgumentParser:
         "Replay an LCM log (lcm.log of a hardware or loopback run) through the controller\n"
         "offline, check that it sends the recorded commands again, and regenerate the\n"
         "metrics and figures from the measured data."), epilog=(
-        "example:\n  grinding-replay runs/arm/lcm.log --out runs/arm/replay\n\n" + EXIT_CODES))
-    p.add_argument("log", type=Path, help="LCM log of a run (lcm.log)")
+        "examples:\n"
+        "  grinding-replay runs/arm/lcm.log                     # into runs/arm/replay/\n"
+        "  grinding-replay runs/arm/lcm.log --controller hard-switch --out runs/arm/hs\n\n"
+        + EXIT_CODES))
+    p.add_argument("log", type=Path, metavar="FILE", help="LCM log of a run (lcm.log)")
     p.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                    help="scenario file (default: the run's scenario.yaml beside the log)")
     p.add_argument("--scenario-name", default=None, metavar="NAME",

@@ -41,23 +41,30 @@ exit codes:
   130  interrupted (Ctrl-C): the finished rows are kept, the running points' runs stopped
   143  terminated (SIGTERM): the same
 
-Spec format: the module doc of grinding.evaluation.sweep."""
+examples:
+  grinding-sweep examples/force_sweep.yaml --out runs/force-sweep --workers 2
+  grinding-sweep examples/force_sweep.yaml --out runs/force-sweep --resume   # after Ctrl-C
+  grinding-sweep benchmarks/robustness.yaml --out runs/robustness \
+      --report benchmarks/robustness.md                # regenerate a committed study
+  grinding-sweep SPEC.yaml --out DIR --scheduler tcp://10.0.0.5:8786   # a user's cluster
+
+The SPEC format, with an example: docs/sweeps.md (grinding.evaluation.sweep.SweepSpec)."""
 
 
 def _parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="grinding-sweep", description=(
-        "Run every point of a study (a grid of --set values, or a list of points) as its own "
+        "Run every point of a study (a grid of --set values, or a list of points) as its own\n"
         "grinding-sim run on Dask, and collect one row per point in DIR/results.csv."),
         epilog=EPILOG)
-    p.add_argument("spec", type=Path, help="the study's SPEC.yaml")
-    p.add_argument("--out", type=Path, required=True,
+    p.add_argument("spec", type=Path, metavar="SPEC", help="the study's SPEC.yaml")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="folder for one subfolder per point and results.csv")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a running Dask scheduler (e.g. tcp://10.0.0.5:8786); default: a "
                    "local cluster on this machine")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="points at a time on the local cluster (default: the CPU count)")
-    p.add_argument("--report", type=Path, default=None,
+    p.add_argument("--report", type=Path, default=None, metavar="FILE",
                    help="also write a markdown report of every point against the spec's "
                    "bounds (default: DIR/results.md)")
     p.add_argument("--report-only", action="store_true",
