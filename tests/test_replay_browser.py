@@ -1,7 +1,7 @@
 """A run's replay.html in a real browser: headless Chromium, offline, driven by Playwright.
 
 One short run (Short, the disc starting 3 cm in front of its first waypoint,
-3.6 s: first contact at about 3.3 s) writes its replay; the page is opened
+3.6 s: first contact at about 2.7 s) writes its replay; the page is opened
 from disk with every request outside the page blocked and recorded, and
 checked: it loads without the network, its animation lasts the run's
 simulated time, it opens on the camera aimed at the disc and the wall
@@ -92,7 +92,8 @@ def run(tmp_path_factory):
                      overrides=["camera.enabled=false", f"task.start_distance_m={START_M}"])
     out = tmp_path_factory.mktemp("replay")
     metrics, log = RunScenario(s, out_dir=out, figures=False, progress=False, duration_s=3.6)
-    assert 3.0 < metrics["first_contact_time_s"] < 3.5  # the contact is in the replay
+    # The contact is in the replay, with time to draw it (about 2.7 s).
+    assert 1.0 < metrics["first_contact_time_s"] < 3.6 - 0.3
     return s, metrics, log, out / "replay.html"
 
 
@@ -209,3 +210,27 @@ def test_the_contact_force_is_drawn_at_contact(run, browser_page):
     page.evaluate("t => grindingTest.show(t, {})", t_contact)
     assert page.evaluate(visible, arrow) is True
     assert len(_Pixels(page, t_contact, arrow)) > 50  # drawn, not only in the tree
+
+
+# The README's picture of the cell: this test's screenshot at the first
+# contact. GRINDING_UPDATE_PICTURE=1 writes it into docs/images/ (then commit it).
+PICTURE = Path(__file__).resolve().parents[1] / "docs" / "images" / "cell.png"
+
+
+def test_the_cells_picture_shows_the_arm_the_disc_and_the_wall(run, browser_page, tmp_path):
+    from PIL import Image
+
+    _, metrics, _, _ = run
+    page = browser_page[0]
+    t = metrics["first_contact_time_s"] + 0.1
+    disc = _Pixels(page, t, DISC)
+    assert len(disc) > 500, "the disc is not in the picture"
+    image = _Screenshot(page)
+    # Not a blank page: the scene covers much of it in many shades.
+    assert len(np.unique(image.reshape(-1, 3) // 16, axis=0)) > 50
+    picture = tmp_path / "cell.png"
+    Image.fromarray(image.astype(np.uint8)).resize((WIDTH // 2, HEIGHT // 2)).save(picture)
+    if os.environ.get("GRINDING_UPDATE_PICTURE"):
+        PICTURE.parent.mkdir(parents=True, exist_ok=True)
+        PICTURE.write_bytes(picture.read_bytes())
+    assert PICTURE.is_file(), f"no {PICTURE}: run this test with GRINDING_UPDATE_PICTURE=1"
