@@ -1,4 +1,4 @@
-"""Every console script's --help: examples, the exit codes, one set of metavars, docs/cli.md current."""
+"""Every console script's --help: examples, exit codes, one set of metavars; docs/cli.md current."""
 
 import re
 
