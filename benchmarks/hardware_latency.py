@@ -67,6 +67,7 @@ import numpy as np
 from drake import lcmt_iiwa_status
 
 from grinding.config import LoadScenario, RepeatPath
+from grinding.config.outputs import WriteText
 from grinding.control.trajectory import MakePath
 from grinding.evaluation.hardware_runs import CompareMetrics, RunFreeRunningLoopback
 from grinding.evaluation.metrics import StrictJson
@@ -507,9 +508,8 @@ def main(argv=None) -> int:
             "rearm_after_s": args.rearm_after, "targets": targets, "loopback": loopback,
             "bridge_alone": BridgeAlone(args.packets), "load_average": os.getloadavg(),
             "machine": {"cpus": os.cpu_count()}, "command": REGENERATE})
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(results, indent=1) + "\n")
-    md_path.write_text(Render(results))
+        WriteText(json_path, json.dumps(results, indent=1) + "\n")
+    WriteText(md_path, Render(results))
     print(f"wrote {md_path}" + ("" if args.render else f" and {json_path}"))
     return 0
 

@@ -1,6 +1,8 @@
 """What the console scripts share: one-line argument errors, plain help, the files a run wrote."""
 
 import argparse
+import contextlib
+import sys
 import time
 from pathlib import Path
 
@@ -25,8 +27,34 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def NewRunFolder(prefix: str = "") -> Path:
-    """``runs/PREFIX<date>-<time>`` under the working directory: a script's default ``--out``."""
+    """``runs/PREFIX<date>-<time>`` under the working directory: a script's default ``--out``.
+
+    Held with ``fresh`` (:func:`HoldFolder`): made then, with ``-2``, ``-3``,
+    ... appended if a script started in the same second took the name.
+    """
     return Path("runs") / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def HoldFolder(prog: str, hold: contextlib.ExitStack, path: Path, outputs, *,
+               existing: str = "refuse", option: str = "--out", fresh: bool = False):
+    """Holds ``path`` for the script until ``hold`` closes; None after printing why it cannot.
+
+    The one line (``PROG: error: ...``) is grinding.config.outputs.RunFolder's
+    refusal: a folder that cannot be made or written, that another run holds,
+    or that holds the script's earlier outputs (``outputs``) and ``existing``
+    is "refuse". ``fresh``: a new folder (:func:`NewRunFolder`'s).
+
+    Returns:
+        The grinding.config.outputs.RunFolder (its ``path``), or None.
+    """
+    from grinding.config.outputs import OutputFolderError, RunFolder
+
+    try:
+        return hold.enter_context(RunFolder(path, outputs, existing=existing, option=option,
+                                            fresh=fresh))
+    except OutputFolderError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return None
 
 
 def FileTimes(folder: Path) -> dict[str, int]:
