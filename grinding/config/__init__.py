@@ -1,7 +1,9 @@
 """The scenario: its dataclasses, loading with ``--set`` overrides, and validation.
 
 The lowest layer: it imports nothing else of the package. Every field, its
-unit and the paper's symbol is documented in :mod:`grinding.config.scenario`.
+unit and the paper's symbol is documented in :mod:`grinding.config.scenario`;
+``docs/scenario.md`` lists them all, generated from those declarations by
+:mod:`grinding.config.reference`.
 """
 
 from grinding.config.loading import (

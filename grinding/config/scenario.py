@@ -45,8 +45,7 @@ class RobotConfig:
             "(grinding.model.kinematics.StartPose). A given pose must have the disc facing "
             "that wall (robot.start_pose_tolerance_deg).")
     locked_joint: int = Field(3, ge=1, le=7,
-        doc="The redundant joint E1 that the paper blocks (joint 3, 1-based), and the angle "
-            "it is held at.")
+        doc="The redundant joint E1 that the paper blocks (joint 3, 1-based).")
     locked_joint_angle_deg: float = Field(0.0, unit="deg",
         doc="The angle the locked joint E1 is held at.")
     start_pose_tolerance_deg: float = Field(1.0, unit="deg", ge=0,
@@ -56,8 +55,8 @@ class RobotConfig:
         doc="\"stiff\": held by the emulated KUKA driver with a high joint stiffness, as the "
             "real arm holds it; \"weld\": locked in the plant (SAP only).")
     locked_joint_stiffness_Nm_per_rad: float = Field(2000.0, unit="N.m/rad", gt=0,
-        doc="Joint stiffness and normalised damping commanded to the KUKA controller for the "
-            "locked joint in \"stiff\" mode.")
+        doc="Joint stiffness commanded to the KUKA controller for the locked joint in "
+            "\"stiff\" mode.")
     locked_joint_damping: float = Field(0.7, unit="-", ge=0,
         doc="KUKA's normalised damping of the locked joint in \"stiff\" mode.")
     joint_friction_Nms_per_rad: list[float] = Field(
@@ -99,13 +98,12 @@ class ToolConfig:
     """Flange -> F/T sensor -> spindle -> abrasive disc (estimates; see models/)."""
 
     ft_sensor_mass_kg: float = Field(0.52, unit="kg", gt=0,
-        doc="F/T sensor with its adapter plates: mass and the distance from the flange to its "
-            "measuring frame S (the tool-side face) along Ez.")
+        doc="Mass of the F/T sensor with its adapter plates.")
     ft_sensor_length_m: float = Field(0.045, unit="m", gt=0,
         doc="Distance from the flange to the F/T sensor's measuring frame S (its tool-side "
             "face) along Ez.")
     spindle_mass_kg: float = Field(2.4, unit="kg", gt=0,
-        doc="Spindle motor and housing: mass, COM distance past S along Sz.")
+        doc="Mass of the spindle motor and housing.")
     spindle_com_m: float = Field(0.075, unit="m", gt=0,
         doc="The spindle's centre of mass, its distance past S along Sz.")
     spindle_radius_m: float = Field(0.04, unit="m", gt=0,
@@ -113,7 +111,7 @@ class ToolConfig:
     tool_length_m: float = Field(0.17, unit="m", gt=0,
         doc="Distance from S to the disc's grinding face T along Sz.")
     disc_diameter_m: float = Field(0.125, unit="m", gt=0,
-        doc="Abrasive disc: diameter (125 mm), thickness, mass.")
+        doc="Diameter of the abrasive disc (125 mm).")
     disc_thickness_m: float = Field(0.010, unit="m", gt=0,
         doc="Thickness of the abrasive disc.")
     disc_mass_kg: float = Field(0.18, unit="kg", gt=0,
@@ -162,8 +160,8 @@ class ForceTorqueSensorConfig:
     rate_hz: float = Field(1000.0, unit="Hz", gt=0,
         doc="The F/T sensor's sampling rate.")
     force_noise_std_N: float = Field(2.0, unit="N", ge=0,
-        doc="Standard deviation of white noise on each force / torque axis (the spindle's "
-            "vibrations).")
+        doc="Standard deviation of white noise on each force axis (beside the spindle's "
+            "vibration, vibration_force_N).")
     torque_noise_std_Nm: float = Field(0.05, unit="N.m", ge=0,
         doc="Standard deviation of white noise on each torque axis.")
     vibration_force_N: list[float] = Field(factory=lambda: [3.5, 1.2, 0.6], unit="N", ge=0,
@@ -180,7 +178,7 @@ class CameraSpec:
     """The tool-mounted camera that sees the ArUco marker."""
 
     rate_hz: float = Field(30.0, unit="Hz", gt=0,
-        doc="Frame rate and image size; vertical field of view.")
+        doc="The camera's frame rate.")
     width: int = Field(640, unit="px", ge=16,
         doc="Image width.")
     height: int = Field(480, unit="px", ge=16,
@@ -201,11 +199,8 @@ class CameraSpec:
             "(grinding.perception.camera_calibration).")
     distortion_coefficients: list[float] = Field(
         factory=lambda: [-0.06, 0.02, 0.0, 0.0, 0.0], length=5,
-        doc="The simulated camera's imperfections (grinding.cell.camera_sim): lens distortion "
-            "[k1 k2 p1 p2 k3], render supersampling (N x N render pixels averaged into one: "
-            "the sensor's pixel area), optical blur (Gaussian sigma), sensor noise (std of "
-            "8-bit grey levels, seeded) and the lighting (\"workshop\": an off-axis work lamp "
-            "and a dim ring light; \"headlight\": Drake's default, uniform).")
+        doc="The simulated camera's lens distortion [k1 k2 p1 p2 k3] (OpenCV's model; "
+            "grinding.cell.camera_sim; the other imperfections are the fields below).")
     supersampling: int = Field(1, ge=1, le=4,
         doc="Render supersampling: N x N render pixels averaged into one (the sensor's pixel "
             "area).")
@@ -261,14 +256,13 @@ class WallConfig:
     """The wall: a box whose face pose the scenario sets."""
 
     distance_m: float = Field(0.90, unit="m", gt=0,
-        doc="Distance from the robot base axis to the face centre along Wx, the face centre's "
-            "lateral position (Wy) and height (Wz).")
+        doc="Distance from the robot base axis to the face centre along Wx.")
     lateral_m: float = Field(0.0, unit="m",
         doc="Lateral position (Wy) of the face centre.")
     height_m: float = Field(0.55, unit="m",
         doc="Height (Wz) of the face centre.")
     yaw_deg: float = Field(0.0, unit="deg", gt=-45, lt=45,
-        doc="Tilt of the face: yaw about Wz, then pitch about the face's Px.")
+        doc="Tilt of the face: yaw about Wz (then pitch_deg about the face's Px).")
     pitch_deg: float = Field(0.0, unit="deg", gt=-45, lt=45,
         doc="Pitch of the face about its Px, after the yaw.")
     size_m: list[float] = Field(factory=lambda: [1.0, 1.0, 0.1], unit="m", length=3, gt=0,
@@ -316,9 +310,9 @@ class WallDeviationConfig:
     """
 
     yaw_deg: float = Field(0.0, unit="deg",
-        doc="Extra yaw about Wz and pitch about the face's Px.")
+        doc="The real wall's extra yaw about Wz.")
     pitch_deg: float = Field(0.0, unit="deg",
-        doc="Extra pitch about the face's Px.")
+        doc="The real wall's extra pitch about the face's Px.")
     normal_offset_m: float = Field(0.0, unit="m",
         doc="The face moved along its normal, + toward the robot.")
 
@@ -354,7 +348,7 @@ class TaskConfig:
     """The grinding task: force target and the path on the wall."""
 
     force_N: float = Field(80.0, unit="N", gt=0,
-        doc="The paper's F^d_final, ramp period w and initial value F_0 (Eq. 13).")
+        doc="The paper's F^d_final, the force to grind at (Eq. 13).")
     ramp_time_s: float = Field(1.0, unit="s", gt=0,
         doc="The paper's ramp period w (Eq. 13).")
     initial_force_N: float = Field(0.0, unit="N", ge=0,
@@ -368,16 +362,14 @@ class TaskConfig:
     raster: RasterConfig | None = Field(None,
         doc="A raster (back-and-forth passes) over a rectangle instead of waypoints.")
     v_max_m_per_s: float = Field(0.015, unit="m/s", gt=0,
-        doc="Trapezoidal profile with continuous acceleration (Khalil & Dombre 2004): maximum "
-            "speed, acceleration and jerk.")
+        doc="The path's maximum speed (a trapezoidal profile with continuous acceleration, "
+            "Khalil & Dombre 2004).")
     a_max_m_per_s2: float = Field(0.1, unit="m/s^2", gt=0,
         doc="The path's maximum acceleration.")
     j_max_m_per_s3: float = Field(1.0, unit="m/s^3", gt=0,
         doc="The path's maximum jerk.")
     approach_speed_m_per_s: float = Field(0.015, unit="m/s", gt=0,
-        doc="Approach from the initial pose to the first waypoint: its speed and how far "
-            "behind the wall face the approach's end point lies (the transition, not the "
-            "path, decides where the arm stops).")
+        doc="Speed of the approach from the initial pose to the first waypoint.")
     approach_overtravel_m: float = Field(0.005, unit="m", ge=0,
         doc="How far behind the wall face the approach's end point lies (the transition, not "
             "the path, decides where the arm stops).")
@@ -426,9 +418,9 @@ class TransitionConfig:
     S_f_final: float = Field(0.01, unit="-", gt=0, lt=1,
         doc="S_f at the start of the transition range, 0 < S_f_final < 1.")
     D_final_m: float = Field(0.0005, unit="m", ge=0,
-        doc="Transition range in D_wall: S_f = S_f_final at D_initial and 1 at D_final (the "
-            "disc counts as touching: about the camera's precision), 0 <= D_final < "
-            "D_initial.")
+        doc="The end of the transition range in D_wall (Eq. 9-12): S_f = S_f_final at "
+            "D_initial_m and 1 at D_final_m (the disc counts as touching: about the camera's "
+            "precision), 0 <= D_final_m < D_initial_m.")
     D_initial_m: float = Field(0.05, unit="m",
         doc="S_f = S_f_final at this D_wall (the start of the transition range), above D_final_m.")
     contact_force_N: float | None = Field(None, unit="N", gt=0,
@@ -486,8 +478,7 @@ class GainsConfig:
             "centre itself; the disc then strays from the path by the lever times the tilt "
             "whenever the compliant wrist tilts it).")
     k_i_Nm_per_rad: float = Field(10.0, unit="N.m/rad", gt=0,
-        doc="Wrist joint impedance (Eq. 14): stiffness and KUKA's normalised damping on "
-            "joints 5-7.")
+        doc="Wrist joint impedance (Eq. 14): the stiffness of joints 5-7.")
     d_i: float = Field(1.0, unit="-", ge=0,
         doc="KUKA's normalised damping of the wrist joints 5-7 (Eq. 14).")
     force_damping_Ns_per_m: float = Field(3000.0, unit="N.s/m", ge=0,
@@ -560,7 +551,7 @@ class BaselinesConfig:
     """
 
     impedance_stiffness_N_per_m: float = Field(12000.0, unit="N/m", gt=0,
-        doc="impedance: constant Cartesian stiffness K and damping D of the wrist centre. "
+        doc="impedance: the constant Cartesian stiffness K of the wrist centre. "
             "Default K = K_Pr x Lambda, D = K_Dr x Lambda with Lambda = 12 kg (the task-space "
             "inertia at the initial pose, mean eigenvalue): the free-space tracking of Eq. 8 "
             "with Table 1's gains. The virtual setpoint goes task.force_N / K behind the wall "
@@ -568,10 +559,9 @@ class BaselinesConfig:
     impedance_damping_Ns_per_m: float = Field(720.0, unit="N.s/m", ge=0,
         doc="impedance: the wrist centre's Cartesian damping D.")
     admittance_mass_kg: float = Field(50.0, unit="kg", gt=0,
-        doc="admittance: virtual mass M and damping D along the wall normal (M x'' + D x' = "
-            "F_filtered - F_d); the positioning joints' stiffness and KUKA normalised damping "
-            "while they track the joint setpoints; the damped least-squares IK's damping. "
-            "Default D: force-loop time constant D / k = 0.1 s (k = 57 kN/m, the stiff arm in "
+        doc="admittance: the virtual mass M along the wall normal (M x'' + D x' = "
+            "F_filtered - F_d). Default D (admittance_damping_Ns_per_m): force-loop time "
+            "constant D / k = 0.1 s (k = 57 kN/m, the stiff arm in "
             "series with the wall), the lowest of a factor-2 scan that settles without losing "
             "contact (half of it limit-cycles through the 0.1 s lag of the force filter); M / "
             "D = 10 ms.")
@@ -607,8 +597,7 @@ class HardwareConfig:
         doc="true: allow an LCM URL that reaches beyond this machine (a controller on another "
             "computer than the bridge, on a network of its own).")
     command_channel: str = Field("LWR_COMMAND",
-        doc="Channels: joint commands (lcmt_iiwa_command), status (lcmt_iiwa_status), the F/T "
-            "wrench (lcmt_force_torque) and camera images (lcmt_image).")
+        doc="LCM channel of the joint commands (lcmt_iiwa_command).")
     status_channel: str = Field("LWR_STATUS",
         doc="LCM channel of the arm's status (lcmt_iiwa_status).")
     ft_channel: str = Field("LWR_FT",
@@ -617,7 +606,7 @@ class HardwareConfig:
         doc="LCM channel of the camera images (lcmt_image).")
     fri_port: int = Field(49938, ge=1, le=65535,
         doc="The UDP port the bridge listens on for the KRC's measurement packets (KUKA's "
-            "default 49938) and the FRI cycle (1-100 ms; the paper 2 ms).")
+            "default 49938).")
     bridge_host: str = Field("127.0.0.1",
         doc="The IPv4 address the bridge listens on: the interface facing the KRC (127.0.0.1, "
             "the default, exposes nothing; 0.0.0.0 is every interface).")
@@ -646,8 +635,7 @@ class HardwareConfig:
             "after the last one: a forged or corrupt utime, which it would otherwise spend "
             "ticks catching up with.")
     max_contact_force_N: float = Field(200.0, unit="N", gt=0,
-        doc="Largest F/T force magnitude allowed; margin inside the joint position limits; "
-            "largest additive torques, joints 1..7.")
+        doc="Largest F/T force magnitude the bridge allows before it holds.")
     joint_limit_margin_deg: float = Field(2.0, unit="deg", ge=0,
         doc="Margin inside the joint position limits at which the bridge holds.")
     max_additive_torque_Nm: list[float] = Field(
@@ -656,8 +644,8 @@ class HardwareConfig:
     hold_stiffness_Nm_per_rad: list[float] = Field(
         factory=lambda: [1000.0, 1000.0, 1000.0, 1000.0, 300.0, 100.0, 100.0],
         unit="N.m/rad", length=7, gt=0,
-        doc="Joint stiffness and normalised damping of the safe hold, joints 1..7 (the "
-            "positioning joints have none while commanded).")
+        doc="Joint stiffness of the safe hold, joints 1..7 (the positioning joints have none "
+            "while commanded).")
     hold_damping: float = Field(0.7, unit="-", ge=0,
         doc="KUKA's normalised damping of the safe hold.")
 
@@ -701,9 +689,7 @@ class SafetyConfig:
         doc="During a re-approach, the disc more than this beyond the wall face without "
             "contact holds.")
     joint_limit_margin_deg: float = Field(1.0, unit="deg", ge=0,
-        doc="Joint limits that hold: the measured position within this margin of the position "
-            "limits; the measured speed above this fraction of the velocity limits; the "
-            "commanded additive torque at or above this fraction of the torque limits.")
+        doc="The measured position within this margin of the joint position limits holds.")
     velocity_limit_fraction: float = Field(0.9, unit="-", gt=0, le=1,
         doc="The measured speed above this fraction of the velocity limits holds.")
     torque_limit_fraction: float = Field(0.99, unit="-", gt=0, le=1,
