@@ -30,7 +30,7 @@ The names are imported lazily (PEP 562), so ``import grinding.control``
 does not load the diagram builders.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _PUBLIC = {
     "LoadScenario": "grinding.config",
