@@ -175,7 +175,7 @@ def test_show_diagram_without_graphviz_writes_the_dot_file(tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("dot") is None,
-                    reason="graphviz's dot is not installed (apt-get install graphviz)")
+                    reason="graphviz's dot is not installed: sudo apt-get install -y graphviz")
 def test_show_diagram_writes_the_svg(tmp_path):
     _Run("show_diagram", "--system", "controller", "--out", str(tmp_path / "c.svg"))
     svg = (tmp_path / "c.svg").read_text()

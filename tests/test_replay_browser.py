@@ -9,7 +9,7 @@ simulated time, it opens on the camera aimed at the disc and the wall
 is drawn where the wall's face is (its pixels, found by hiding it and
 comparing two screenshots) and the contact force arrow is drawn (seen
 through the spindle). Debian's
-``chromium`` (``apt-get install chromium``) and Playwright for Python (the
+``chromium`` (``sudo apt-get install -y chromium``) and Playwright for Python (the
 ``test`` extra) are needed; without either the tests are skipped, saying which.
 """
 
@@ -40,7 +40,7 @@ def _SkipReason() -> str | None:
     if importlib.util.find_spec("playwright") is None:
         return "Playwright for Python is not installed (pip install -e '.[test]')"
     if not CHROMIUM.is_file():
-        return f"no Chromium at {CHROMIUM} (apt-get install chromium)"
+        return f"no Chromium at {CHROMIUM}: sudo apt-get install -y chromium"
     return None
 
 
