@@ -4,6 +4,7 @@ view that shows the arm while the replay records, and ``--meshcat`` serving afte
 The replay itself, in a browser, is test_replay_browser.py's.
 """
 
+import base64
 import logging
 import os
 import re
@@ -15,6 +16,8 @@ import time
 import urllib.request
 from pathlib import Path
 
+import cv2
+import msgpack
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
@@ -30,7 +33,8 @@ from grinding.diagrams.meshcat_view import (
     StartReplayRecording,
 )
 from grinding.evaluation.run import RunScenario
-from grinding.model.cell_model import MakeArmModel, WallFacePose
+from grinding.model.aruco_marker import DetectMarkerIds
+from grinding.model.cell_model import MARKER_VISUAL_NAME, MakeArmModel, WallFacePose
 
 ROOT = Path(__file__).resolve().parents[1]
 LINK7 = "/drake/illustration/arm/lwr4plus/lwr_link_7"
@@ -79,12 +83,34 @@ def test_local_meshcat_is_silent_and_on_localhost(caplog):
     assert [r for r in caplog.records if "listening" in r.getMessage()]
 
 
+def _ReplayObjects(html: str) -> dict[str, dict]:
+    """The objects a replay page sets, by scene path: its embedded msgpack commands decoded."""
+    objects = {}
+    for blob in re.findall(r'fetch\("data:application/octet-binary;base64,([^"]+)"\)', html):
+        command = msgpack.unpackb(base64.b64decode(blob), raw=False, strict_map_key=False)
+        if command.get("type") == "set_object":
+            objects[command["path"]] = command["object"]
+    return objects
+
+
 def test_a_replay_run_writes_its_replay_silently(tmp_path, caplog):
     caplog.set_level(logging.INFO, logger="drake")
     s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
     RunScenario(s, out_dir=tmp_path, figures=False, progress=False, duration_s=0.1)
-    assert (tmp_path / "replay.html").stat().st_size > 100_000
+    html = (tmp_path / "replay.html").read_text()
+    assert len(html) > 100_000
     assert not [r for r in caplog.records if "Meshcat" in r.getMessage()]
+    # The ArUco marker is in the replay, as a mesh carrying its texture.
+    objects = _ReplayObjects(html)
+    marker = [p for p in objects if p.endswith(f"/{MARKER_VISUAL_NAME}")]
+    assert marker, sorted(objects)
+    mesh = objects[marker[0]]["object"]
+    assert mesh["format"] == "obj" and "map_Kd marker.png" in mesh["mtl_library"]
+    texture = mesh["resources"]["marker.png"]
+    assert texture.startswith("data:image/png;base64,")
+    image = cv2.imdecode(np.frombuffer(base64.b64decode(texture.split(",", 1)[1]), np.uint8),
+                         cv2.IMREAD_GRAYSCALE)
+    assert DetectMarkerIds(image, s.wall.marker.dictionary) == [s.wall.marker.id]
 
 
 def test_without_live_updates_the_live_view_would_collapse():

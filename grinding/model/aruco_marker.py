@@ -70,3 +70,62 @@ def EnsureMarkerTexture(marker: MarkerConfig) -> Path:
             f"{marker.dictionary}, expected [{marker.id}]"
         )
     return path
+
+
+def MarkerObj(outer_m: float, thickness_m: float, texture_name: str = "marker.png",
+              white_uv: float = 0.005) -> tuple[str, str]:
+    """The marker's plate as a textured Wavefront OBJ box and its MTL: (obj text, mtl text).
+
+    The box is ``outer_m`` square and ``thickness_m`` thick, centred on its
+    frame M (which is aligned with the wall face's P): its front face (+Mz)
+    shows the whole texture, image x along Mx and image rows down (-My), as
+    the camera's plate (:func:`grinding.model.cell_model.AddMarkerVisual`)
+    does; the other faces take the texture's white margin (the pixel at
+    ``white_uv``).
+
+    Args:
+        outer_m: Side of the plate, the texture's white margin included [m].
+        thickness_m: The plate's thickness [m].
+        texture_name: The texture's file name, as the MTL names it.
+        white_uv: A (u, v) coordinate in the texture's white margin.
+    """
+    a, t = outer_m / 2, thickness_m / 2
+    corners = [(x, y, z) for z in (-t, t) for y in (-a, a) for x in (-a, a)]
+    lines = ["mtllib marker.mtl", "o aruco_marker"]
+    lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in corners]
+    # 1-4: the front's UVs (the image's corners); 5: the white margin.
+    lines += ["vt 0 0", "vt 1 0", "vt 0 1", "vt 1 1", f"vt {white_uv} {white_uv}"]
+    lines += ["vn 0 0 1", "vn 0 0 -1", "vn 1 0 0", "vn -1 0 0", "vn 0 1 0", "vn 0 -1 0"]
+    lines.append("usemtl marker")
+    # Vertices: index = 1 + x + 2 y + 4 z (x, y, z in {0, 1} for -, +).
+    front = [(5, 1), (6, 2), (8, 4), (7, 3)]
+    lines += [_Face(front[0], front[1], front[2], 1), _Face(front[0], front[2], front[3], 1)]
+    for quad, normal in (((1, 3, 4, 2), 2), ((2, 4, 8, 6), 3), ((1, 5, 7, 3), 4),
+                         ((3, 7, 8, 4), 5), ((1, 2, 6, 5), 6)):
+        v = [(i, 5) for i in quad]
+        lines += [_Face(v[0], v[1], v[2], normal), _Face(v[0], v[2], v[3], normal)]
+    mtl = f"newmtl marker\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {texture_name}\n"
+    return "\n".join(lines) + "\n", mtl
+
+
+def _Face(a: tuple[int, int], b: tuple[int, int], c: tuple[int, int], normal: int) -> str:
+    return "f " + " ".join(f"{v}/{uv}/{normal}" for v, uv in (a, b, c))
+
+
+def MarkerMesh(marker: MarkerConfig, outer_m: float):
+    """The marker's plate as a textured mesh held in memory (Drake's InMemoryMesh).
+
+    The OBJ of :func:`MarkerObj` with its MTL and the marker's texture file
+    (:func:`EnsureMarkerTexture`); Meshcat embeds the texture in what it
+    sends, so a saved replay shows the marker offline.
+    """
+    from pydrake.common import MemoryFile
+    from pydrake.geometry import InMemoryMesh, Mesh
+
+    texture = EnsureMarkerTexture(marker)
+    name = "marker" + texture.suffix.lower()
+    obj, mtl = MarkerObj(outer_m, marker.thickness_m, name)
+    mesh = InMemoryMesh(mesh_file=MemoryFile(obj, ".obj", "aruco_marker.obj"),
+                        supporting_files={"marker.mtl": MemoryFile(mtl, ".mtl", "marker.mtl"),
+                                          name: texture})
+    return Mesh(mesh, 1.0)

@@ -369,9 +369,21 @@ def AddWall(plant: MultibodyPlant, scenario: Scenario, with_marker: bool = True)
     return X_WP
 
 
+# The name of the marker's illustration geometry: Meshcat shows it at
+# drake/illustration/aruco_marker_visual (a replay's scene holds that path).
+MARKER_VISUAL_NAME = "aruco_marker_visual"
+
+
 def AddMarkerVisual(plant: MultibodyPlant, scenario: Scenario, X_WP: RigidTransform):
-    """Registers the textured ArUco marker as a thin box on the wall face."""
-    from grinding.model.aruco_marker import EnsureMarkerTexture
+    """Registers the textured ArUco marker as a thin box on the wall face.
+
+    Two geometries of one plate: the camera's (perception) a Box with the
+    texture as its diffuse map, which the render engine applies; Meshcat's
+    (illustration, :data:`MARKER_VISUAL_NAME`) the same box as a textured
+    mesh (grinding.model.aruco_marker.MarkerMesh), since Meshcat draws a
+    Box in one colour only.
+    """
+    from grinding.model.aruco_marker import EnsureMarkerTexture, MarkerMesh
 
     marker = scenario.wall.marker
     texture = EnsureMarkerTexture(marker)
@@ -385,11 +397,13 @@ def AddMarkerVisual(plant: MultibodyPlant, scenario: Scenario, X_WP: RigidTransf
     perception.AddProperty("phong", "diffuse", white)
     perception.AddProperty("phong", "diffuse_map", str(texture))
     perception.AddProperty("label", "id", RenderLabel(int(plant.world_body().index())))
+    instance.set_perception_properties(perception)
+    plant.RegisterVisualGeometry(plant.world_body(), instance)
+    visual = GeometryInstance(X_WP @ X_PM, MarkerMesh(marker, outer), MARKER_VISUAL_NAME)
     illustration = IllustrationProperties()
     illustration.AddProperty("phong", "diffuse", white)
-    instance.set_perception_properties(perception)
-    instance.set_illustration_properties(illustration)
-    plant.RegisterVisualGeometry(plant.world_body(), instance)
+    visual.set_illustration_properties(illustration)
+    plant.RegisterVisualGeometry(plant.world_body(), visual)
 
 
 # The opacity of the F/T sensor's and the spindle's illustration (Meshcat): the
