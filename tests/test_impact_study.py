@@ -12,7 +12,9 @@ from grinding.evaluation.impact_study import (
     DEFAULT_ROW,
     ROWS,
     TARGETS,
+    Claim,
     Comparison,
+    FinishedRows,
     ImpactMarkdown,
     ImpactPoints,
     Summarize,
@@ -58,6 +60,45 @@ def test_the_cells_pair_each_smooth_run_with_the_hard_switchs_of_its_seed():
     assert not all(t["met"] for t in TargetResults(runs))
     text = ImpactMarkdown(Summarize(runs, ROWS), "grinding-bench --impact")
     assert "| default | 15 | 1 |" in text and "failed to run" in text
+
+
+def _Pair(row, speed, smooth_excess, hard_excess, seed=0):
+    common = dict(contact_speed_mm_s=2.0, impact_impulse_Ns=0.0, touchdown_contact_losses=0,
+                  ramp_lead_s=0.0)
+    return [_Run(row, "smooth", speed, 1.0, seed, impact_excess_N=smooth_excess,
+                 first_contact_time_s=6.5, **common),
+            _Run(row, "hard-switch", speed, 1.0, seed, impact_excess_N=hard_excess,
+                 first_contact_time_s=6.0, **common)]
+
+
+def test_the_claim_says_what_the_numbers_say():
+    printed = ROWS[0].label
+    runs = [*_Pair(printed, 15.0, 25.5, 10.4), *_Pair(printed, 50.0, 30.0, 40.0),
+            *_Pair(DEFAULT_ROW, 15.0, 0.4, 17.0), *_Pair(DEFAULT_ROW, 50.0, -0.02, 60.0)]
+    text = Claim(Summarize(runs, ROWS))
+    assert "harder than the hard switch in 1 of 2 cells" in text
+    assert "worst excess over F_d 30.0 N against 40.0 N" in text
+    assert "0.4 N over F_d at most" in text and "the hard switch's 60.0 N" in text
+    assert "0.50 s of approach time" in text and "Every target of the default is met" in text
+    # A default that misses a bound says which.
+    runs[4]["impact_excess_N"] = 2.5
+    assert "Not every target of the default is met: excess over F_d" in Claim(
+        Summarize(runs, ROWS))
+
+
+def test_a_resumed_study_reuses_only_the_runs_with_the_same_settings(tmp_path):
+    from grinding.evaluation.sweep import WriteResultsCsv
+
+    points = [p for _, p in ImpactPoints(ROWS[2:], (15.0,), (1.0,), (0, 1), ("smooth",))]
+    rows = [{"point": p.name, "settings": "; ".join(p.sets), "exit_code": 1, "error": ""}
+            for p in points]
+    rows[1]["settings"] += "; task.force_N=60"  # another study's run of that name
+    WriteResultsCsv(tmp_path / "results.csv", rows)
+    assert set(FinishedRows(tmp_path, points)) == {points[0].name}
+    rows[1] = {**rows[0], "point": points[1].name, "settings": "; ".join(points[1].sets),
+               "exit_code": -1, "error": "worker lost"}  # failed to run: runs again
+    WriteResultsCsv(tmp_path / "results.csv", rows)
+    assert set(FinishedRows(tmp_path, points)) == {points[0].name}
 
 
 def test_the_grid_shares_everything_but_the_transition():

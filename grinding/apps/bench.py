@@ -69,8 +69,13 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("--impact", action="store_true",
                        help="instead: the fair impact study, the smooth transition against "
                        "the hard switch on the same trigger and law, at 5-100 mm/s, two D_wall "
-                       "noises, 10 seeds (impact.md, impact.json, impact.png; runs under "
-                       "runs/impact/; with --quick one speed, noise and seed)")
+                       "noises, 10 seeds or --seeds (impact.md, impact.json, impact.png; runs "
+                       "under runs/impact/; with --quick one speed, noise and seed)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help="with --impact: seeds 0..N-1 per cell (default: 10)")
+    p.add_argument("--resume", action="store_true",
+                   help="with --impact: reuse the runs under runs/impact/ that finished with "
+                   "the same settings (an interrupted study goes on)")
     p.add_argument("--overwrite", action="store_true",
                    help="--out holds earlier results: remove them (only the files the bench "
                    "writes) first")
@@ -92,6 +97,12 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     if args.jobs < 1:
         print(f"grinding-bench: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
         return 2
+    if args.seeds is not None and args.seeds < 1:
+        print(f"grinding-bench: error: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
+        return 2
+    if (args.seeds is not None or args.resume) and not args.impact:
+        print("grinding-bench: error: --seeds and --resume go with --impact", file=sys.stderr)
+        return 2
     if not all(v > 0 and math.isfinite(v) for v in args.speeds):
         print(f"grinding-bench: error: --speeds must be > 0, got {args.speeds}", file=sys.stderr)
         return 2
@@ -108,10 +119,13 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
         from grinding.evaluation.impact_study import RunImpactStudy, WriteImpact
 
         grid = dict(speeds_mm_s=(100.0,), noises_mm=(1.0,), seeds=(0,)) if args.quick else {}
+        if args.seeds is not None:
+            grid["seeds"] = tuple(range(args.seeds))
         results = RunImpactStudy(Path("runs") / "impact", workers=args.jobs,
                                  echo=lambda line: print(line, file=sys.stderr, flush=True),
-                                 **grid)
+                                 resume=args.resume, **grid)
         command = ("grinding-bench --impact" + (" --quick" if args.quick else "")
+                   + (f" --seeds {args.seeds}" if args.seeds is not None else "")
                    + (f" --jobs {args.jobs}" if args.jobs > 1 else ""))
         WriteImpact(results, out, command)
         for t in results["targets"]:

@@ -20,9 +20,9 @@ has. A comparison that can show it shares everything but the transition:
 The grid: the rows (``ROWS``: the paper as printed, the previous default
 without this study's transition, the default) x both controllers x the
 approach speeds 5, 15, 50, 100 mm/s x a D_wall noise of 0.2 mm and of 1 mm
-(the paper's camera precision) x 10 seeds. Each cell reports the mean, the
-standard deviation and the worst seed of each metric, and the approach time
-(to the first true contact) and its excess over the hard switch's
+(the paper's camera precision) x 10 seeds (``--seeds N``: the first N). Each
+cell reports the mean, the standard deviation and the worst seed of each
+metric, and the approach time (to the first true contact) and its excess over the hard switch's
 constant-speed approach, seed by seed. The default row is held to TARGETS.
 Every run records its supervisor's trips without acting on them (a baseline's
 impact must be measured, not cut short) and ends after the dwell on the
@@ -41,7 +41,7 @@ import numpy as np
 from grinding.config import LoadScenario
 from grinding.config.outputs import AtomicPath, WriteText
 from grinding.evaluation.metrics import IMPACT_WINDOW_S, WriteStrictJson
-from grinding.evaluation.sweep import Finite, RunPoints, SweepPoint
+from grinding.evaluation.sweep import FailedToRun, Finite, ReadResultsCsv, RunPoints, SweepPoint
 
 SCENARIO = "Short"
 SPEEDS_MM_S = (5.0, 15.0, 50.0, 100.0)
@@ -155,15 +155,37 @@ def ImpactPoints(rows=ROWS, speeds_mm_s=SPEEDS_MM_S, noises_mm=NOISES_MM, seeds=
 
 
 def RunImpactStudy(out_dir: Path, rows=ROWS, speeds_mm_s=SPEEDS_MM_S, noises_mm=NOISES_MM,
-                   seeds=SEEDS, workers: int | None = None, echo=print) -> dict:
-    """Runs the grid (on Dask, a run per point) and returns the study's results."""
+                   seeds=SEEDS, workers: int | None = None, echo=print,
+                   resume: bool = False) -> dict:
+    """Runs the grid (on Dask, a run per point) and returns the study's results.
+
+    With ``resume``, a point whose row is already in its row's results.csv
+    under ``out_dir`` with the same settings (its ``--set`` overrides), and
+    that ran, is not run again: an interrupted study goes on where it stopped.
+    """
     runs: list[dict] = []
     planned = ImpactPoints(rows, speeds_mm_s, noises_mm, seeds)
     for row in rows:
         points = [p for r, p in planned if r is row]
-        runs += RunPoints(points, Path(out_dir) / row.label.replace(" ", "_"),
-                          scenario_name=row.scenario, workers=workers, echo=echo)
+        folder = Path(out_dir) / row.label.replace(" ", "_")
+        finished = FinishedRows(folder, points) if resume else {}
+        if finished:
+            echo(f"{row.label}: {len(finished)} of {len(points)} runs reused from "
+                 f"{folder / 'results.csv'}")
+        runs += RunPoints([p for p in points if p.name not in finished], folder,
+                          scenario_name=row.scenario, workers=workers, echo=echo,
+                          finished=list(finished.values()))
     return Summarize(runs, rows)
+
+
+def FinishedRows(folder: Path, points: Sequence[SweepPoint]) -> dict[str, dict]:
+    """The rows of ``folder``'s results.csv that are these points' (same settings) and ran."""
+    csv_file = Path(folder) / "results.csv"
+    settings = {p.name: "; ".join(p.sets) for p in points}
+    rows = ReadResultsCsv(csv_file) if csv_file.is_file() else []
+    return {str(r["point"]): r for r in rows
+            if settings.get(str(r.get("point"))) == str(r.get("settings") or "")
+            and not FailedToRun(r)}
 
 
 def _Stats(values: list[float], worst: str = "max") -> dict:
@@ -319,6 +341,60 @@ def ImpactMarkdown(results: dict, command: str) -> str:
                    + " | ".join(_Stat(c, key, d) for key, _, _, d in METRICS)
                    + f" | {extra} |")
     return "\n".join(out) + "\n"
+
+
+def _Signless(x: float) -> str:
+    """``x`` to 0.1, without the sign of a negative zero."""
+    text = f"{Finite(x):.1f}"
+    return "0.0" if text == "-0.0" else text
+
+
+def Claim(results: dict, report: str = "benchmarks/impact.md") -> str:
+    """The paper's claim under the study, in one paragraph of figures from ``results``.
+
+    The README and docs/paper.md quote it verbatim (tests/test_readme.py
+    compares them with this text of the committed impact.json); ``report`` is
+    the link to the study's report from the page that quotes it.
+    """
+    comparison = results["comparison"]
+    seeds = len({r.get("seed") for r in results["runs"] if r.get("seed") is not None})
+    speeds = sorted({c["approach_speed_mm_s"] for c in comparison})
+    noises = sorted({c["noise_mm"] for c in comparison})
+
+    def Of(row: str) -> list[dict]:
+        return [c for c in comparison if c["row"] == row]
+
+    def Worst(cells: list[dict], key: str) -> float:
+        return max(Finite(c[key]) for c in cells)
+
+    printed, default = Of(ROWS[0].label), Of(DEFAULT_ROW)
+    harder = [c for c in printed if c["softer"] == "hard switch"]
+    targets = {t["key"]: t for t in results["targets"]}
+    met = all(t["met"] for t in results["targets"])
+    return (
+        f"**The paper's claim under a fair test** ([{Path(report).name}]({report})): both "
+        f"controllers on the same trigger and the same force law, at "
+        f"{', '.join(f'{v:g}' for v in speeds)} mm/s, D_wall noises of "
+        f"{' and '.join(f'{n:g}' for n in noises)} mm, {seeds} seed{'s' if seeds != 1 else ''} "
+        f"each. As printed "
+        f"(`PaperAsPrinted`), the smooth transition touches down harder than the hard switch "
+        f"in {len(harder)} of {len(printed)} cells (worst excess over F_d "
+        f"{Worst(printed, 'smooth_impact_excess_N'):.1f} N against "
+        f"{Worst(printed, 'hard_impact_excess_N'):.1f} N)"
+        + (": the distance's noise latches t_impact before the disc touches, and F_d ramps "
+           "in free space" if harder else "")
+        + ". The default "
+        f"transition (D_wall fused with the kinematics, the approach scheduled to a creep, "
+        f"F_d ramping from the felt touch) meets the wall at "
+        f"{targets['contact_speed_mm_s']['worst']:.1f} mm/s at most and "
+        f"{_Signless(targets['impact_excess_N']['worst'])} N over F_d at most, at every speed, "
+        f"noise and seed, against the hard switch's "
+        f"{Worst(default, 'hard_impact_excess_N'):.1f} N; it costs "
+        f"{targets['extra_approach_s']['worst']:.2f} s of approach time at most. "
+        + ("Every target of the default is met." if met else
+           "Not every target of the default is met: " + "; ".join(
+               f"{t['target']} {t['op']} {t['goal']:g} (worst {_f(t['worst'], 2)})"
+               for t in results["targets"] if not t["met"]) + "."))
 
 
 def ImpactFigure(results: dict, path: Path) -> None:
