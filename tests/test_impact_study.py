@@ -77,8 +77,8 @@ def test_the_claim_says_what_the_numbers_say():
             *_Pair(DEFAULT_ROW, 15.0, 0.4, 17.0), *_Pair(DEFAULT_ROW, 50.0, -0.02, 60.0)]
     text = Claim(Summarize(runs, ROWS))
     assert "harder than the hard switch in 1 of 2 cells" in text
-    assert "worst excess over F_d 30.0 N against 40.0 N" in text
-    assert "0.4 N over F_d at most" in text and "the hard switch's 60.0 N" in text
+    assert "by up to 15.1 N (an excess over F_d of 25.5 N against 10.4 N at 15 mm/s" in text
+    assert "0.4 N over F_d at most" in text and "the hard switch's 60.0 N at 50 mm/s" in text
     assert "0.50 s of approach time" in text and "Every target of the default is met" in text
     # A default that misses a bound says which.
     runs[4]["impact_excess_N"] = 2.5

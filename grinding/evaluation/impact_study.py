@@ -364,11 +364,10 @@ def Claim(results: dict, report: str = "benchmarks/impact.md") -> str:
     def Of(row: str) -> list[dict]:
         return [c for c in comparison if c["row"] == row]
 
-    def Worst(cells: list[dict], key: str) -> float:
-        return max(Finite(c[key]) for c in cells)
-
     printed, default = Of(ROWS[0].label), Of(DEFAULT_ROW)
     harder = [c for c in printed if c["softer"] == "hard switch"]
+    worst = min(harder, key=lambda c: Finite(c["excess_reduction_N"]), default=None)
+    hardest = max(default, key=lambda c: Finite(c["hard_impact_excess_N"]))
     targets = {t["key"]: t for t in results["targets"]}
     met = all(t["met"] for t in results["targets"])
     return (
@@ -378,9 +377,12 @@ def Claim(results: dict, report: str = "benchmarks/impact.md") -> str:
         f"{' and '.join(f'{n:g}' for n in noises)} mm, {seeds} seed{'s' if seeds != 1 else ''} "
         f"each. As printed "
         f"(`PaperAsPrinted`), the smooth transition touches down harder than the hard switch "
-        f"in {len(harder)} of {len(printed)} cells (worst excess over F_d "
-        f"{Worst(printed, 'smooth_impact_excess_N'):.1f} N against "
-        f"{Worst(printed, 'hard_impact_excess_N'):.1f} N)"
+        f"in {len(harder)} of {len(printed)} cells"
+        + (f", by up to {abs(Finite(worst['excess_reduction_N'])):.1f} N (an excess over F_d "
+           f"of {Finite(worst['smooth_impact_excess_N']):.1f} N against "
+           f"{Finite(worst['hard_impact_excess_N']):.1f} N at "
+           f"{worst['approach_speed_mm_s']:g} mm/s and {worst['noise_mm']:g} mm)"
+           if harder else "")
         + (": the distance's noise latches t_impact before the disc touches, and F_d ramps "
            "in free space" if harder else "")
         + ". The default "
@@ -389,7 +391,8 @@ def Claim(results: dict, report: str = "benchmarks/impact.md") -> str:
         f"{targets['contact_speed_mm_s']['worst']:.1f} mm/s at most and "
         f"{_Signless(targets['impact_excess_N']['worst'])} N over F_d at most, at every speed, "
         f"noise and seed, against the hard switch's "
-        f"{Worst(default, 'hard_impact_excess_N'):.1f} N; it costs "
+        f"{Finite(hardest['hard_impact_excess_N']):.1f} N at "
+        f"{hardest['approach_speed_mm_s']:g} mm/s; it costs "
         f"{targets['extra_approach_s']['worst']:.2f} s of approach time at most. "
         + ("Every target of the default is met." if met else
            "Not every target of the default is met: " + "; ".join(
