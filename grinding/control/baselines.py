@@ -40,7 +40,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from grinding.control.force_loop import ForceReference, TickTime
+from grinding.control.force_loop import ForceReference
 from grinding.control.opspace import (
     DYNAMICS_LAYOUT,
     POSITIONING_JOINTS,
@@ -49,7 +49,8 @@ from grinding.control.opspace import (
     TaskSpaceInertia,
 )
 from grinding.control.vec3 import Inverse3
-from grinding.framework.selectors import AddMemory, AddSelectors, ExportLawWithMemory
+from grinding.framework.selectors import AddSelectors, ExportLawWithMemory
+from grinding.framework.tick_time import TickTime
 from grinding.framework.timing import Timed
 from grinding.model.arm_model import DeclarePlantContext
 
@@ -182,7 +183,8 @@ def DampedLeastSquaresStep(J: np.ndarray, error: np.ndarray, damping: float) -> 
 # ---------------------------------------------------------------------------
 # Blocks. Each runs one Python callback per tick, answers the tick's inputs at
 # once (no period added) and keeps what it remembers in a C++ memory of its
-# own output (grinding.framework.selectors.AddMemory); Selectors hand out the ports.
+# own output; Selectors hand out the ports (both wired by
+# grinding.framework.selectors.ExportLawWithMemory).
 
 # ContactLatch's output: the ports, then its memory [latched (0/1), t_impact (0 before)].
 _SWITCH_OUTPUTS = (("S_f", 1), ("S_v", 1), ("t_impact", 1), ("t_contact", 1), ("memory", 2))
@@ -583,7 +585,7 @@ class ResolvedRateIK(Diagram):
     keep their initial angles in this model; the wrist centre does not
     depend on joints 5-7). One Python callback per tick
     (:class:`ResolvedRateStep`, on the controller's arm model); q_cmd is
-    remembered by a C++ memory.
+    remembered by a C++ memory (``ExportLawWithMemory``).
 
     .. pydrake_system::
 
@@ -604,10 +606,6 @@ class ResolvedRateIK(Diagram):
         super().__init__()
         builder = DiagramBuilder()
         law = builder.AddNamedSystem("step", ResolvedRateStep(model, damping_m))
-        q_cmd = law.GetOutputPort("q_cmd")
-        builder.Connect(AddMemory(builder, q_cmd, 1.0 / rate_hz, "last",
-                                  model.q0[list(POSITIONING_JOINTS)]),
-                        law.GetInputPort("last"))
-        builder.ExportInput(law.GetInputPort("r_ref"), "r_ref")
-        builder.ExportOutput(q_cmd, "q_cmd")
+        ExportLawWithMemory(builder, law, None, 1.0 / rate_hz,
+                            initial=model.q0[list(POSITIONING_JOINTS)])
         builder.BuildInto(self)

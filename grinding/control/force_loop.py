@@ -19,6 +19,7 @@ from pydrake.systems.primitives import (
 )
 
 from grinding.framework.selectors import AddConcatenation, ExportLawWithMemory
+from grinding.framework.tick_time import TickTime
 from grinding.framework.timing import Timed
 
 
@@ -410,15 +411,6 @@ def ForceTarget(value: float, F_final: float) -> float:
     scenario's) if it is not finite."""
     value = float(value)
     return max(0.0, value) if math.isfinite(value) else float(F_final)
-
-
-def TickTime(t: float, rate_hz: float) -> float:
-    """The time of the last tick of a ``rate_hz`` clock at or before t (ticks at k / rate_hz).
-
-    A tick's own time (within 1e-6 of a period, the event times' rounding)
-    is its own: a block evaluated between ticks uses the last tick's time.
-    """
-    return math.floor(t * rate_hz + 1e-6) / rate_hz
 
 
 class ForceLoop(Diagram):

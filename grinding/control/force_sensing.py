@@ -7,8 +7,9 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
 from grinding.config import Scenario
-from grinding.control.force_loop import MovingAverageFilter, TickTime
-from grinding.framework.selectors import AddMemory, ExportLawWithMemory
+from grinding.control.force_loop import MovingAverageFilter
+from grinding.framework.selectors import ExportLawWithMemory
+from grinding.framework.tick_time import TickTime
 from grinding.framework.timing import Timed
 from grinding.model.cell_model import AverageOffset, DiscWallDistance, ToolMass, WallFacePose
 
@@ -94,10 +95,10 @@ class NormalForceEstimate(Diagram):
 
     A diagram: :class:`WallForceEstimate` computes the wall's force F_wall_W
     (also an output) in one Python callback per F/T sample (its last finite
-    value held by a C++ memory at ``ft_sensor.rate_hz``); MatrixGains take
-    its component along the wall normal n (F_normal, :func:`NormalForce`)
-    and in the wall's plane (F_lateral_W, :func:`LateralForce`), and
-    v_normal = -n . v_disc_W.
+    value held by a C++ memory at ``ft_sensor.rate_hz``, wired by
+    ``ExportLawWithMemory``); MatrixGains take its component along the wall
+    normal n (F_normal, :func:`NormalForce`) and in the wall's plane
+    (F_lateral_W, :func:`LateralForce`), and v_normal = -n . v_disc_W.
 
     .. pydrake_system::
 
@@ -107,10 +108,10 @@ class NormalForceEstimate(Diagram):
         - R_WS
         - v_disc_W
         output_ports:
+        - F_wall_W
         - F_normal
         - v_normal
         - F_lateral_W
-        - F_wall_W
     """
 
     def __init__(self, scenario: Scenario):
@@ -118,11 +119,8 @@ class NormalForceEstimate(Diagram):
         n_row, in_plane = _NormalRows(WallFacePose(scenario.wall).rotation().matrix()[:, 2])
         builder = DiagramBuilder()
         leaf = builder.AddNamedSystem("wall_force", WallForceEstimate(ToolMass(scenario.tool)))
-        for name in ("wrench_S", "R_WS"):
-            builder.ExportInput(leaf.GetInputPort(name), name)
-        F_W = leaf.get_output_port()
-        builder.Connect(AddMemory(builder, F_W, 1.0 / scenario.ft_sensor.rate_hz, "last"),
-                        leaf.GetInputPort("last"))
+        F_W = ExportLawWithMemory(builder, leaf, None,
+                                  1.0 / scenario.ft_sensor.rate_hz)["F_wall_W"]
         normal = builder.AddNamedSystem("F_normal", MatrixGain(n_row))
         lateral = builder.AddNamedSystem("F_lateral_W", MatrixGain(in_plane))
         speed = builder.AddNamedSystem("v_normal", MatrixGain(-n_row))
@@ -132,7 +130,6 @@ class NormalForceEstimate(Diagram):
         builder.ExportOutput(normal.get_output_port(), "F_normal")
         builder.ExportOutput(speed.get_output_port(), "v_normal")
         builder.ExportOutput(lateral.get_output_port(), "F_lateral_W")
-        builder.ExportOutput(F_W, "F_wall_W")
         builder.BuildInto(self)
 
 

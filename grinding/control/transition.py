@@ -30,8 +30,8 @@ import math
 
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from grinding.control.force_loop import TickTime
 from grinding.framework.selectors import ExportLawWithMemory
+from grinding.framework.tick_time import TickTime
 from grinding.framework.timing import Timed
 
 
@@ -217,8 +217,8 @@ class TransitionSelector(Diagram):
 
     One Python callback per tick (:class:`TransitionLatch`): S_v = 1 - S_f
     (Eq. 10) comes out of the same callback, and what the latch remembers
-    is part of its output, sampled by a C++ memory (``AddMemory``) and fed
-    back; MatrixGains hand out the ports.
+    is part of its output, sampled by a C++ memory and fed back, and a
+    Selector hands out the ports (``ExportLawWithMemory``).
 
     .. pydrake_system::
 

@@ -155,18 +155,40 @@ def AddMemory(builder: DiagramBuilder, source: OutputPort, period_s: float, name
     return memory.get_output_port()
 
 
-def ExportLawWithMemory(builder: DiagramBuilder, law, layout: tuple[tuple[str, int], ...],
-                        period_s: float, memory: str = "memory") -> None:
+def ExportLawWithMemory(builder: DiagramBuilder, law,
+                        layout: tuple[tuple[str, int], ...] | None, period_s: float,
+                        memory: str = "memory", initial=None) -> dict[str, OutputPort]:
     """Wires a block's law and its memory, and exports the block's ports.
 
-    ``law`` is a LeafSystem whose output ``y`` is ``layout``'s slices, one of
-    them (``memory``) what it must remember, and whose input ``last`` takes
-    that slice back as of the previous tick (:func:`AddMemory` at
-    ``period_s``). Every other input of ``law`` and every other slice become
-    the ports of the diagram being built, with their names.
+    ``law`` is a LeafSystem whose input ``last`` takes what it must remember
+    back as of the previous tick (:func:`AddMemory` at ``period_s``, named
+    "last", ``initial`` before the first tick). What it remembers is either
+
+    - one slice of its output: its output ``y`` is ``layout``'s slices, one of
+      them (``memory``) what it must remember, handed out by a Selector
+      (:func:`AddSelectors`); or
+    - its whole output (``layout`` None): ``law`` has one output port, which
+      is at once what it remembers and an output of the diagram, under its
+      own name (no Selector; ``memory`` is not used).
+
+    Every other input of ``law`` and every other slice (or the one output)
+    become the ports of the diagram being built, with their names, inputs in
+    ``law``'s order, then outputs.
+
+    Returns:
+        name -> the exported output's port inside ``builder`` (to connect it
+        to other blocks of the diagram too).
     """
-    ports = AddSelectors(builder, law.GetOutputPort("y"), layout)
-    builder.Connect(AddMemory(builder, ports.pop(memory), period_s, "last"),
+    if layout is None:
+        if law.num_output_ports() != 1:
+            raise ValueError(f"law '{law.get_name()}': layout None needs one output port, "
+                             f"it has {law.num_output_ports()}")
+        remembered = law.get_output_port()
+        ports = {remembered.get_name(): remembered}
+    else:
+        ports = AddSelectors(builder, law.GetOutputPort("y"), layout)
+        remembered = ports.pop(memory)
+    builder.Connect(AddMemory(builder, remembered, period_s, "last", initial),
                     law.GetInputPort("last"))
     for i in range(law.num_input_ports()):
         port = law.get_input_port(i)
@@ -174,3 +196,4 @@ def ExportLawWithMemory(builder: DiagramBuilder, law, layout: tuple[tuple[str, i
             builder.ExportInput(port, port.get_name())
     for name, port in ports.items():
         builder.ExportOutput(port, name)
+    return ports
