@@ -15,7 +15,7 @@ from conftest import quiet_scenario
 from grinding.apps.bench import main
 from grinding.config import LoadScenario
 from grinding.control.trajectory import ApproachDepth, BrakingDistance, SmoothTrapezoid
-from grinding.evaluation.bench import OverheadRatio, _Fastest
+from grinding.evaluation.bench import OverheadRatio, Target, _Fastest
 from grinding.evaluation.contact_quality import (
     COLUMNS,
     VARIANTS,
@@ -37,6 +37,22 @@ def test_fastest_keeps_the_fastest_run_and_every_factor():
     assert len(calls) == 3 and best["run"] == 2
     assert best["realtime_factors_of_repeats"] == [0.8, 1.3, 1.1]
     assert _Fastest(lambda: {"realtime_factor": 0.5}, 0)["realtime_factors_of_repeats"] == [0.5]
+
+
+@pytest.mark.parametrize("value, op, goal, met", [
+    (2.0, ">=", 2, True), (1.99, ">=", 2, False), (250.0, "<=", 250, True),
+    (250.1, "<=", 250, False), (math.nan, ">=", 1, False), (math.nan, "<=", 1, False)])
+def test_target_is_met_at_its_bound_and_never_when_not_measured(value, op, goal, met):
+    t = Target("x", value, op, goal)
+    assert t.met is met
+    row = t.Row()
+    assert list(row) == ["target", "measured", "goal", "met"]
+    assert row["goal"] == f"{op} {goal:g}" and row["met"] is met
+
+
+def test_target_rejects_an_unknown_op():
+    with pytest.raises(ValueError, match="op"):
+        Target("x", 1.0, "<", 2.0)
 
 
 def test_braking_distance_matches_the_profile():

@@ -3,6 +3,9 @@
 Writes ``results.md``, ``results.json`` and ``impact_vs_speed.png`` into
 ``--out`` (default: a new folder under ``runs/``; the committed results are
 regenerated with ``grinding-bench --out benchmarks``) and prints the figures.
+The results are plain JSON-able dicts, the cost targets typed (:class:`Target`,
+each bound written once); ``results.md`` is rendered from them by
+:mod:`grinding.evaluation.bench_report`.
 Nothing here is a timed assertion; the tests only check that it runs and
 that its table is well formed.
 
@@ -69,39 +72,44 @@ from __future__ import annotations
 import cProfile
 import json
 import math
+import os
 import pstats
 import time
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import EventStatus
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
 
 from grinding.config import LoadScenario, ModelsDir, Scenario
 from grinding.config.outputs import AtomicPath, WriteText
 from grinding.control.baselines import CONTROLLER_NAMES
+from grinding.control.opspace import POSITIONING_JOINTS, ArmKinematicsCalculator
+from grinding.control.wrist_impedance import JointImpedanceCommands
+from grinding.diagrams.closed_loop import BuildClosedLoop
+from grinding.diagrams.controller import MakeController
+from grinding.diagrams.station import InitializeContext, MakeGrindingStation
+from grinding.evaluation.bench_report import Markdown, _fmt  # noqa: F401 (apps.bench's _fmt)
 from grinding.evaluation.contact_quality import (
     CONTACT_N,
     SPEEDS_MM_S,
     VARIANTS,
     ImpactPlot,
-    QualityMarkdown,
     RunContactQuality,
 )
+from grinding.evaluation.hardware_runs import RunHardwareLoopback
 from grinding.evaluation.metrics import WriteStrictJson
 from grinding.framework.timing import CallbackTimes
-from grinding.model.kinematics import StartPose
+from grinding.model.arm_model import ArmModel
+from grinding.model.cell_model import MakeArmModel, WallFacePose
+from grinding.model.kinematics import SolveToolOnWall, StartPose
 
 # The realtime-factor runs of the targets are repeated and the fastest kept (_Fastest).
 COST_REPEATS = 2
-
-
-# ---------------------------------------------------------------------------
-# Scenarios.
-
-
-# ---------------------------------------------------------------------------
-# Contact quality.
 
 
 # ---------------------------------------------------------------------------
@@ -187,12 +195,6 @@ def TimedLoop(scenario: Scenario, controller: str = "smooth", duration_s: float 
         Realtime factors (``_PhaseTiming``), the first contact time and, with
         ``times``, the ``sampler``, the ``loop`` and its ``context``.
     """
-    from pydrake.systems.analysis import Simulator
-
-    from grinding.diagrams.closed_loop import BuildClosedLoop
-    from grinding.diagrams.station import InitializeContext
-    from grinding.model.cell_model import WallFacePose
-
     if times is not None:
         with times:
             loop = BuildClosedLoop(scenario, controller=controller, distance=distance)
@@ -241,17 +243,6 @@ def _WallPathLength(scenario: Scenario) -> float:
 def PhysicsAlone(scenario: Scenario, duration_s: float, in_contact: bool,
                  chunk_s: float = 0.25) -> dict:
     """The station alone, its commands constant (see the module doc); realtime factor."""
-    from pydrake.multibody.tree import JacobianWrtVariable
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    from grinding.control.opspace import POSITIONING_JOINTS
-    from grinding.control.wrist_impedance import JointImpedanceCommands
-    from grinding.diagrams.station import InitializeContext, MakeGrindingStation
-    from grinding.model.cell_model import MakeArmModel, WallFacePose
-    from grinding.model.kinematics import SolveToolOnWall
-
     n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
     q0 = StartPose(scenario)
     if in_contact:
@@ -437,11 +428,6 @@ def IsolatedTicks(scenario: Scenario, controller: str, loop, loop_context,
     q and v change at each plant step (``plant.time_step``), the F/T sample
     at the sensor's rate.
     """
-    from pydrake.systems.analysis import Simulator
-
-    from grinding.diagrams.controller import MakeController
-    from grinding.diagrams.station import InitializeContext
-
     times = CallbackTimes()
     with times:
         dut = MakeController(scenario, controller=controller)
@@ -504,10 +490,6 @@ def CallbackFloor(blocks: int = 10, duration_s: float = 2.0, period_s: float = 0
     ``duration_s``: wall time / (2 ``blocks`` callbacks per period). It is the
     floor of a tick made of Python blocks: their callbacks per period times it.
     """
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder, LeafSystem
-    from pydrake.systems.primitives import ConstantVectorSource
-
     class Minimal(LeafSystem):
         def __init__(self):
             super().__init__()
@@ -548,9 +530,6 @@ def ColdCacheCost(scenario: Scenario, repeats: int = 2000, sweep_MB: float = 32.
     the loop). The ratio is what a block pays in the loop for running once
     per tick among everything else, whatever it computes.
     """
-    from grinding.control.opspace import ArmKinematicsCalculator
-    from grinding.model.arm_model import ArmModel
-
     model = ArmModel(scenario)
     calculator, plant = ArmKinematicsCalculator(model), model.plant
     context = plant.CreateDefaultContext()
@@ -638,12 +617,34 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
     The comparison's runs (grinding.evaluation.contact_quality) go into
     ``runs_dir``, ``jobs`` at a time.
     """
-    import os
-
     started = time.perf_counter()
     load_start = os.getloadavg()
     paper = LoadScenario(overrides=["camera.enabled=false"])
     paper_speed = 1000.0 * paper.task.approach_speed_m_per_s
+    rows = _QualityRuns(quick, jobs, controllers, speeds_mm_s, paper_speed, echo, runs_dir)
+    results = {"quick": quick, "paper_approach_speed_mm_s": paper_speed,
+               "quality": rows}
+    d_window = 0.5 if quick else 12.0
+    repeats = 1 if quick else COST_REPEATS
+    cost, full, physics = _CostDefault(paper, quick, repeats, echo)
+    cost["ticks"] = _CostTicks(paper, d_window, echo)
+    cost["path_length"] = _CostPathLength(paper, quick, full, physics, echo)
+    cost["camera"] = _CostCamera(quick, d_window, repeats, cost, full, physics, echo)
+    cost["hardware_1khz"] = _CostHardware(quick, echo)
+    results["cost"] = cost
+
+    echo("where the time goes: cProfile")
+    results["profile"] = ProfileRun(paper, d_window)
+    results["bench_wall_time_s"] = time.perf_counter() - started
+    results["machine"] = {"cpus": os.cpu_count(), "load_average_1min_start": load_start[0],
+                          "load_average_1min_end": os.getloadavg()[0]}
+    results["targets"] = [t.Row() for t in Targets(results)]
+    return results
+
+
+def _QualityRuns(quick: bool, jobs: int, controllers, speeds_mm_s, paper_speed: float, echo,
+                 runs_dir: Path) -> list[dict]:
+    """Section 1: every variant of ``controllers`` at each speed (``Short``)."""
     speeds = sorted(set(speeds_mm_s) | ({paper_speed} if not quick else set()))
     overrides = ["camera.enabled=false"]
     dwell = 2.5
@@ -654,15 +655,18 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
         dwell = 0.5
     variants = [v for v in VARIANTS if v[1] in controllers]
     echo(f"contact quality: {len(variants)} variants x speeds {speeds} mm/s (Short)")
-    rows = RunContactQuality(runs_dir, speeds, variants, overrides, dwell, jobs, echo)
-    results = {"quick": quick, "paper_approach_speed_mm_s": paper_speed,
-               "quality": rows}
+    return RunContactQuality(runs_dir, speeds, variants, overrides, dwell, jobs, echo)
 
-    # Cost.
+
+def _CostDefault(paper: Scenario, quick: bool, repeats: int, echo
+                 ) -> tuple[dict, dict, tuple[dict, dict]]:
+    """The default run's realtime factors, the physics alone's, the overhead ratio.
+
+    Returns:
+        (the cost's first entries, the default run, (physics free, in contact)).
+    """
     d_full = 1.0 if quick else None  # the whole default run
-    d_window = 0.5 if quick else 12.0
     d_phys = (0.25, 0.5) if quick else (2.0, 5.0)
-    repeats = 1 if quick else COST_REPEATS
     echo(f"cost: the default scenario (Paper, geometric distance), the fastest of {repeats}")
     full = _Fastest(lambda: TimedLoop(paper, "smooth", d_full), repeats)
     phys_free = _Fastest(lambda: PhysicsAlone(paper, d_phys[0], in_contact=False), repeats)
@@ -674,16 +678,25 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
          "physics alone free "
          f"{phys_free['realtime_factor']:.2f}, contact {phys_contact['realtime_factor']:.2f}; "
          f"overhead ratio {cost['overhead_ratio']:.2f}")
+    return cost, full, (phys_free, phys_contact)
+
+
+def _CostTicks(paper: Scenario, d_window: float, echo) -> dict:
+    """The controller's tick inside the loop, the hook's and pydrake's floors, the caches."""
     echo("cost: controller tick inside the loop")
     ticks = TickTimes(paper, "smooth", d_window)
     ticks["wrapper_overhead_us_per_callback"] = WrapperOverhead()
     ticks["pydrake_floor_us_per_callback"] = CallbackFloor()
     ticks["cold_cache"] = ColdCacheCost(paper)
-    cost["ticks"] = ticks
     echo(f"  tick p50 {ticks['controller']['p50_us']:.0f} us, p99 "
          f"{ticks['controller']['p99_us']:.0f} us (isolated p50 "
          f"{ticks['isolated']['p50_us']:.0f}, p99 {ticks['isolated']['p99_us']:.0f} us)")
+    return ticks
 
+
+def _CostPathLength(paper: Scenario, quick: bool, full: dict, physics: tuple[dict, dict],
+                    echo) -> list[dict]:
+    """The realtime factor against the path's length (the default run is the whole path)."""
     echo("cost: path length")
     lengths = []
     for label, waypoints in (("Short stroke", [[-0.06, 0.0], [-0.03, 0.0]]),
@@ -699,11 +712,18 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
                         **{k: run[k] for k in ("sim_time_s", "realtime_factor",
                                                "realtime_factor_free",
                                                "realtime_factor_contact")},
-                        **OverheadRatio(run, phys_free, phys_contact)})
+                        **OverheadRatio(run, *physics)})
         echo(f"  {label}: {run['path_length_m']:.2f} m, realtime factor "
              f"{run['realtime_factor']:.2f}")
-    cost["path_length"] = lengths
+    return lengths
 
+
+def _CostCamera(quick: bool, d_window: float, repeats: int, cost: dict, full: dict,
+                physics: tuple[dict, dict], echo) -> list[dict]:
+    """The realtime factor with D_wall from the camera at each rate, and its tick.
+
+    The tick with the camera distance goes into ``cost["ticks"]``.
+    """
     echo("cost: camera (D_wall from the camera: the controller renders and detects each frame)")
     cameras = [{"camera_rate_hz": None, "distance": "geometric",
                 **{k: full[k] for k in ("sim_time_s", "realtime_factor", "realtime_factor_free",
@@ -719,63 +739,80 @@ def RunBench(quick: bool = False, jobs: int = 1, controllers=CONTROLLER_NAMES,
                                                "realtime_factor_free",
                                                "realtime_factor_contact",
                                                "realtime_factors_of_repeats")},
-                        "overhead_ratio": OverheadRatio(run, phys_free,
-                                                        phys_contact)["overhead_ratio"]})
+                        "overhead_ratio": OverheadRatio(run, *physics)["overhead_ratio"]})
         echo(f"  camera {rate:.0f} Hz: realtime factor {run['realtime_factor']:.2f} over "
              f"{run['sim_time_s']:.1f} s")
-    cost["camera"] = cameras
     camera_ticks = TickTimes(LoadScenario(overrides=["camera.enabled=true"]), "smooth",
                              d_window, distance="camera")
+    ticks = cost["ticks"]
     ticks["camera_30hz"] = camera_ticks["controller"]
     ticks["camera_30hz_blocks_us_per_period"] = camera_ticks["blocks_us_per_period"]
     echo(f"  tick with the camera distance: p50 {camera_ticks['controller']['p50_us']:.0f} us, "
          f"p99 {camera_ticks['controller']['p99_us']:.0f} us")
+    return cameras
 
+
+def _CostHardware(quick: bool, echo) -> dict:
+    """The hardware path's tick at a 1 ms FRI cycle (:func:`HardwareTicks`)."""
     echo("cost: the hardware path at a 1 ms FRI cycle (lockstep loopback, GC frozen)")
     hw = HardwareTicks(1000.0, 0.001, 0.5 if quick else 8.0)
-    cost["hardware_1khz"] = hw
     echo(f"  tick p50 {1e6 * hw['controller_tick_s'][0]:.0f} us, p99 "
          f"{1e6 * hw['controller_tick_s'][1]:.0f} us, max "
          f"{1e6 * hw['controller_tick_max_s']:.0f} us (CPU time p50 "
          f"{1e6 * hw['controller_tick_cpu_s'][0]:.0f} us, p99 "
          f"{1e6 * hw['controller_tick_cpu_s'][1]:.0f} us); {hw['misses']} misses")
-    results["cost"] = cost
-
-    echo("where the time goes: cProfile")
-    results["profile"] = ProfileRun(paper, d_window)
-    results["bench_wall_time_s"] = time.perf_counter() - started
-    results["machine"] = {"cpus": os.cpu_count(), "load_average_1min_start": load_start[0],
-                          "load_average_1min_end": os.getloadavg()[0]}
-    results["targets"] = Targets(results)
-    return results
+    return hw
 
 
-def Targets(results: dict) -> list[dict]:
+@dataclass(frozen=True)
+class Target:
+    """A cost target: what was measured and the bound it should keep, each written once.
+
+    Its row in ``results.json`` (:meth:`Row`) is {"target": name, "measured":
+    value, "goal": "<op> <goal>", "met": met}.
+    """
+
+    name: str
+    value: float  # the measured value (NaN: not measured, never met)
+    op: str  # ">=" or "<="
+    goal: float
+
+    def __post_init__(self):
+        if self.op not in (">=", "<="):
+            raise ValueError(f"target '{self.name}': op must be '>=' or '<=', got '{self.op}'")
+
+    @property
+    def met(self) -> bool:
+        """Whether the value keeps the bound (NaN never does)."""
+        return bool(self.value >= self.goal if self.op == ">=" else self.value <= self.goal)
+
+    def Row(self) -> dict:
+        """The target as ``results.json`` holds it."""
+        return {"target": self.name, "measured": self.value, "goal": f"{self.op} {self.goal:g}",
+                "met": self.met}
+
+
+def Targets(results: dict) -> list[Target]:
     """The cost targets, measured (none is asserted anywhere; the touch-down's are the
     impact study's, grinding.evaluation.impact_study.TARGETS)."""
     cost = results["cost"]
     camera = next((c for c in cost["camera"] if c["camera_rate_hz"] == 30.0), None)
     tick = cost["ticks"]["controller"]
     hw = cost["hardware_1khz"]
-    rows = [
-        ("default scenario realtime factor, geometric distance",
-         cost["default"]["realtime_factor"], ">= 2", cost["default"]["realtime_factor"] >= 2),
-        ("default scenario realtime factor, camera on (camera distance, 30 Hz)",
-         camera["realtime_factor"] if camera else math.nan, ">= 1",
-         bool(camera and camera["realtime_factor"] >= 1)),
-        ("controller tick p50 inside the loop [us]", tick["p50_us"], "<= 250",
-         tick["p50_us"] <= 250),
-        ("controller tick p99 inside the loop [us]", tick["p99_us"], "<= 400",
-         tick["p99_us"] <= 400),
-        ("controller overhead: full loop / physics alone", cost["overhead_ratio"], ">= 0.6",
-         cost["overhead_ratio"] >= 0.6),
-        ("hardware path, 1 ms FRI cycle: controller tick p99 [us] (GC frozen)",
-         1e6 * hw["controller_tick_s"][1], "<= 500", 1e6 * hw["controller_tick_s"][1] <= 500),
-        ("hardware path, 1 ms FRI cycle: controller tick max [us] (GC frozen)",
-         1e6 * hw["controller_tick_max_s"], "<= 1000", 1e6 * hw["controller_tick_max_s"] <= 1000),
+    return [
+        Target("default scenario realtime factor, geometric distance",
+               cost["default"]["realtime_factor"], ">=", 2),
+        Target("default scenario realtime factor, camera on (camera distance, 30 Hz)",
+               camera["realtime_factor"] if camera else math.nan, ">=", 1),
+        Target("controller tick p50 inside the loop [us]", tick["p50_us"], "<=", 250),
+        Target("controller tick p99 inside the loop [us]", tick["p99_us"], "<=", 400),
+        Target("controller overhead: full loop / physics alone", cost["overhead_ratio"],
+               ">=", 0.6),
+        Target("hardware path, 1 ms FRI cycle: controller tick p99 [us] (GC frozen)",
+               1e6 * hw["controller_tick_s"][1], "<=", 500),
+        Target("hardware path, 1 ms FRI cycle: controller tick max [us] (GC frozen)",
+               1e6 * hw["controller_tick_max_s"], "<=", 1000),
     ]
-    return [{"target": name, "measured": value, "goal": goal, "met": bool(met)}
-            for name, value, goal, met in rows]
 
 
 def HardwareTicks(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
@@ -789,8 +826,6 @@ def HardwareTicks(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
     the bridge's reply latency and the KRC's UDP round trip
     (``benchmarks/hardware_latency.py`` prints them).
     """
-    from grinding.evaluation.hardware_runs import RunHardwareLoopback
-
     s = LoadScenario(name="Short", overrides=[
         "camera.enabled=false", f"control.rate_hz={rate_hz}",
         f"hardware.fri_cycle_s={cycle_s}", f"plant.time_step={min(cycle_s, 0.002)}"])
@@ -807,180 +842,6 @@ def HardwareTicks(rate_hz: float, cycle_s: float, duration_s: float) -> dict:
         "bridge_reply_s": (m["bridge_reply_latency_p50_s"], m["bridge_reply_latency_p99_s"]),
         "krc_round_trip_s": (m["krc_round_trip_p50_s"], m["krc_round_trip_p99_s"]),
     }
-
-
-# ---------------------------------------------------------------------------
-# Output.
-
-
-def _fmt(value, digits: int = 1) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "—"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, (int, float)):
-        return f"{value:.{digits}f}"
-    return str(value)
-
-
-def Markdown(results: dict) -> str:
-    """``results.md``."""
-    cost, ticks = results["cost"], results["cost"]["ticks"]
-    out = ["# Benchmarks: the smooth transition against the baselines, and the loop's cost", "",
-           "Generated by `grinding-bench" + (" --quick` (tiny durations: not the figures)"
-                                             if results["quick"] else " --out benchmarks`")
-           + f" in {results['bench_wall_time_s'] / 60:.1f} min; `results.json` holds every "
-           "number. How each figure is measured: `grinding/evaluation/bench.py`; the "
-           "baselines and their tuning: `grinding/control/baselines.py`, "
-           "`benchmarks/README.md`.", "",
-           f"Machine: {results['machine']['cpus']} cores, load average "
-           f"{results['machine']['load_average_1min_start']:.1f} at the start and "
-           f"{results['machine']['load_average_1min_end']:.1f} at the end (other work shares "
-           "the cores: the realtime factors below are wall-clock, the CPU-time ones and the "
-           "CPU share say how much the sharing cost).", "",
-           "## Targets", "", "| target | measured | goal | met |", "|---|---|---|---|"]
-    for t in results["targets"]:
-        out.append(f"| {t['target']} | {_fmt(t['measured'], 2)} | {t['goal']} | "
-                   f"{_fmt(t['met'])} |")
-    out += ["", "## 1. Contact quality", "",
-            "The `Short` scenario, every variant on the same path at each approach speed "
-            "(grinding/evaluation/contact_quality.py says how). The fair comparison of the "
-            "smooth transition with the hard switch (the same trigger and law, ten seeds, two "
-            "D_wall noises) is [impact.md](impact.md).", "",
-            *QualityMarkdown(results["quality"])]
-    out += ["", "![the impact's excess over F_d against approach speed](impact_vs_speed.png)",
-            "",
-            "## 2. Cost", "", "The realtime factors of the targets (this run, the physics "
-            "alone, the camera at 30 Hz) are each the fastest of "
-            f"{len(cost['default'].get('realtime_factors_of_repeats', [0]))} runs (`_Fastest`: "
-            "other work on the cores only slows a run; `results.json` has every run's).", "",
-            "Default scenario (`Paper`, geometric distance, camera off), "
-            "the closed loop as `grinding-sim` builds it:", "",
-            "| | sim [s] | wall [s] | realtime factor | CPU-time realtime factor |",
-            "|---|---|---|---|---|"]
-    d = cost["default"]
-    for label, key in (("whole run", ""), ("free space", "_free"), ("in contact", "_contact")):
-        out.append(f"| {label} | {_fmt(d['sim_time_s' + key])} | {_fmt(d['wall_time_s' + key])}"
-                   f" | {_fmt(d['realtime_factor' + key], 2)} | "
-                   f"{_fmt(d['realtime_factor_cpu' + key], 2)} |")
-    out += ["", f"CPU share of the process during that run: {d['cpu_share']:.2f}."]
-    pf, pc = cost["physics_free"], cost["physics_contact"]
-    out += ["", "Physics alone (the same station, constant commands):", "",
-            "| | sim [s] | realtime factor | CPU-time realtime factor | contact force [N] |",
-            "|---|---|---|---|---|",
-            f"| free space (held at the initial pose) | {_fmt(pf['sim_time_s'])} | "
-            f"{_fmt(pf['realtime_factor'], 2)} | {_fmt(pf['realtime_factor_cpu'], 2)} | "
-            f"{_fmt(pf['contact_force_mean_N'])} |",
-            f"| in contact (constant J^T F_final) | {_fmt(pc['sim_time_s'])} | "
-            f"{_fmt(pc['realtime_factor'], 2)} | {_fmt(pc['realtime_factor_cpu'], 2)} | "
-            f"{_fmt(pc['contact_force_mean_N'])} |", "",
-            f"Controller overhead, full loop / physics alone: **{cost['overhead_ratio']:.2f}** "
-            f"overall ({cost['overhead_ratio_cpu']:.2f} on CPU time; physics alone weighted "
-            f"by the run's phases: {cost['physics_realtime_factor_same_phases']:.2f}x), "
-            f"{cost['overhead_ratio_free']:.2f} in free space, "
-            f"{cost['overhead_ratio_contact']:.2f} in contact.", "",
-            "Controller tick (the controller's Python callbacks per 2 ms control period) and "
-            "the station's Python blocks per period, inside the running loop "
-            f"(the default run's first {results['profile']['duration_s']:g} s), and the "
-            "controller alone (its inputs fixed, no plant between its ticks):", "",
-            "| | p50 [us] | p99 [us] | max [us] | periods |", "|---|---|---|---|---|"]
-    for label, entry in (("controller tick, in the loop", ticks["controller"]),
-                         ("controller tick, in the loop, in contact", ticks["controller_contact"]),
-                         ("controller tick, in the loop, periods without preemption",
-                          ticks["controller_uncontended"]),
-                         ("controller tick, in the loop, camera distance (30 Hz)",
-                          ticks["camera_30hz"]),
-                         ("controller tick, isolated", ticks["isolated"]),
-                         ("station Python blocks, in the loop", ticks["station_python"]),
-                         ("whole control period (wall)", ticks["period_wall"])):
-        out.append(f"| {label} | {_fmt(entry['p50_us'], 0)} | {_fmt(entry['p99_us'], 0)} | "
-                   f"{_fmt(entry['max_us'], 0)} | {entry['n']} |")
-    share = ticks["mean_share"]
-    out += ["", "Share of the loop's wall time: " + ", ".join(
-        f"{k} {100 * v:.0f} %" for k, v in share.items())
-        + f" (CPU share {ticks['cpu_share']:.2f}). Instrumentation (the blocks' own hook, "
-        "`grinding.framework.timing`): "
-        f"{ticks['callbacks_per_period']:.1f} timed controller callbacks and "
-        f"{ticks['station_callbacks_per_period']:.1f} station ones "
-        f"per period, {ticks['wrapper_overhead_us_per_callback']:.2f} us each (included in the "
-        "tick figures); the instrumented run's realtime factor was "
-        f"{ticks['realtime_factor_instrumented']:.2f}. pydrake's floor: "
-        f"{ticks['pydrake_floor_us_per_callback']:.1f} us per minimal Python callback in a "
-        "running Simulator (`CallbackFloor`: one input read and one vector written), so "
-        f"the controller's {ticks['callbacks_per_period']:.0f} callbacks per period cost at "
-        f"least {ticks['callbacks_per_period'] * ticks['pydrake_floor_us_per_callback']:.0f} "
-        "us whatever they compute.", ""]
-    cold = ticks.get("cold_cache")
-    if cold:
-        out += [f"Caches: DirectKinematics's calculation alone takes {cold['hot_us']:.0f} us "
-                f"back to back and {cold['after_sweep_us']:.0f} us after a "
-                f"{cold['sweep_MB']:g} MB sweep of memory (`ColdCacheCost`), as each block "
-                "runs in the loop: once per tick, after the plant's step and the other "
-                "blocks have taken the core's caches. A block's cost in the loop is mostly "
-                "that of running cold, which a block's arithmetic hardly moves.", ""]
-    out += [
-        "Scaling with the path length (smooth controller, camera off; physics alone as above):",
-        "", "| path | length [m] | sim [s] | realtime factor | in contact | overhead ratio |",
-        "|---|---|---|---|---|---|"]
-    for r in cost["path_length"]:
-        out.append(f"| {r['path']} | {r['path_length_m']:.2f} | {_fmt(r['sim_time_s'])} | "
-                   f"{_fmt(r['realtime_factor'], 2)} | {_fmt(r['realtime_factor_contact'], 2)} "
-                   f"| {_fmt(r['overhead_ratio'], 2)} |")
-    out += ["", "Scaling with the camera: D_wall from the camera (`--distance camera`: the "
-            "station renders each frame the controller samples at `camera.rate_hz`, and the "
-            "controller detects the marker); the overhead ratio against the physics alone "
-            "above (rendering is sensing, not physics):", "",
-            "| camera | sim [s] | realtime factor | free space | in contact | overhead ratio |",
-            "|---|---|---|---|---|---|"]
-    for c in cost["camera"]:
-        label = ("off (geometric distance)" if c["camera_rate_hz"] is None
-                 else f"{c['camera_rate_hz']:.0f} Hz")
-        out.append(f"| {label} | {_fmt(c['sim_time_s'])} | {_fmt(c['realtime_factor'], 2)} | "
-                   f"{_fmt(c['realtime_factor_free'], 2)} | "
-                   f"{_fmt(c['realtime_factor_contact'], 2)} | {_fmt(c['overhead_ratio'], 2)} |")
-    hw = cost["hardware_1khz"]
-    out += ["", "The hardware path at a 1 ms FRI cycle (1 kHz control, the lockstep loopback "
-            "on `Short`, Python's GC frozen after the setup), per FRI cycle:", "",
-            "| | p50 [us] | p99 [us] | max [us] |", "|---|---|---|---|",
-            f"| controller tick | {1e6 * hw['controller_tick_s'][0]:.0f} | "
-            f"{1e6 * hw['controller_tick_s'][1]:.0f} | {1e6 * hw['controller_tick_max_s']:.0f} |",
-            f"| controller tick, its thread's CPU time (without preemption) | "
-            f"{1e6 * hw['controller_tick_cpu_s'][0]:.0f} | "
-            f"{1e6 * hw['controller_tick_cpu_s'][1]:.0f} | "
-            f"{1e6 * hw['controller_tick_cpu_max_s']:.0f} |",
-            f"| bridge reply (tick included) | {1e6 * hw['bridge_reply_s'][0]:.0f} | "
-            f"{1e6 * hw['bridge_reply_s'][1]:.0f} | — |", "",
-            f"{hw['cycles']} cycles, {hw['misses']} misses, "
-            f"{_fmt(hw['realtime_factor'], 2)}x real time."]
-    out += ["", "Where the loop's time goes per block: each block's own callbacks (exclusive "
-            "of the timed blocks they evaluate: a block that first evaluates an untimed one, "
-            "or the plant's lazily computed outputs, carries that time), mean per 2 ms "
-            "control period, and its callbacks per period, in the loop above (geometric "
-            "distance; the mean, and the median period's, which preemption hardly moves):", "",
-            "| block | us per period (mean) | p50 [us] | callbacks per period |",
-            "|---|---|---|---|"]
-    p50 = ticks.get("blocks_p50_us_per_period", {})
-    for key, us in ticks["blocks_us_per_period"].items():
-        out.append(f"| {key} | {us:.0f} | {_fmt(p50.get(key, math.nan), 0)} | "
-                   f"{ticks['blocks_calls_per_period'][key]:.2f} |")
-    out.append("")
-    p = results["profile"]
-    out += ["", "## 3. Where the time goes", "",
-            f"cProfile of the default run's first {p['duration_s']:.0f} s (profiled realtime "
-            f"factor {p['realtime_factor_profiled']:.2f}; cProfile slows Python calls, so the "
-            "shares are indicative). Self time per module:", "",
-            "| module | self [s] | share |", "|---|---|---|"]
-    for r in p["by_module"][:12]:
-        out.append(f"| {r['module']} | {r['self_s']:.2f} | {100 * r['share']:.0f} % |")
-    for title, key in (("Top functions by cumulative time", "by_cumulative_time"),
-                       ("Top functions by self time", "by_self_time")):
-        out += ["", f"{title}:", "", "```",
-                f"{'calls':>9} {'self [s]':>9} {'cum [s]':>9}  function"]
-        for r in p[key]:
-            out.append(f"{r['calls']:9d} {r['self_s']:9.3f} {r['cumulative_s']:9.3f}  "
-                       f"{r['function']}")
-        out.append("```")
-    return "\n".join(out) + "\n"
 
 
 def WriteResults(results: dict, out_dir: Path) -> None:
