@@ -17,7 +17,8 @@ from grinding.apps.common import (
 from grinding.config import ScenarioError
 from grinding.config.interrupts import ExitCode, SignalName, TerminateAsInterrupt
 from grinding.control.baselines import CONTROLLER_NAMES
-from grinding.evaluation.bench import RunBench, WriteResults, _fmt
+from grinding.evaluation.bench import RunBench, WriteResults
+from grinding.evaluation.cells import Cell
 from grinding.evaluation.contact_quality import SPEEDS_MM_S
 from grinding.evaluation.folders import ABLATION_OUTPUTS, BENCH_OUTPUTS, IMPACT_OUTPUTS
 
@@ -129,7 +130,7 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
                    + (f" --jobs {args.jobs}" if args.jobs > 1 else ""))
         WriteImpact(results, out, command)
         for t in results["targets"]:
-            print(f"  {t['target']}: worst {_fmt(t['worst'], 2)} ({t['op']} {t['goal']:g}): "
+            print(f"  {t['target']}: worst {Cell(t['worst'], 2)} ({t['op']} {t['goal']:g}): "
                   f"{'met' if t['met'] else 'not met'}")
         print(f"wrote {out}/: {DescribeFiles(WrittenSince(out, before))}")
         return 0
@@ -151,7 +152,7 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     WriteResults(results, out)
     print("targets:")
     for t in results["targets"]:
-        print(f"  {t['target']}: {_fmt(t['measured'], 2)} (goal {t['goal']}): "
+        print(f"  {t['target']}: {Cell(t['measured'], 2)} (goal {t['goal']}): "
               f"{'met' if t['met'] else 'not met'}")
     print(f"wrote {out}/: {DescribeFiles(WrittenSince(out, before))}")
     return 0

@@ -93,7 +93,7 @@ from grinding.control.wrist_impedance import JointImpedanceCommands
 from grinding.diagrams.closed_loop import BuildClosedLoop
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.station import InitializeContext, MakeGrindingStation
-from grinding.evaluation.bench_report import Markdown, _fmt  # noqa: F401 (apps.bench's _fmt)
+from grinding.evaluation.bench_report import Markdown
 from grinding.evaluation.contact_quality import (
     CONTACT_N,
     SPEEDS_MM_S,

@@ -9,18 +9,8 @@ from __future__ import annotations
 
 import math
 
+from grinding.evaluation.cells import Cell
 from grinding.evaluation.contact_quality import QualityMarkdown
-
-
-def _fmt(value, digits: int = 1) -> str:
-    """A table cell: "—" for None and non-finite numbers, yes/no for bools."""
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "—"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, (int, float)):
-        return f"{value:.{digits}f}"
-    return str(value)
 
 
 def Markdown(results: dict) -> str:
@@ -52,8 +42,8 @@ def _Header(results: dict) -> list[str]:
 def _Targets(targets: list[dict]) -> list[str]:
     out = ["## Targets", "", "| target | measured | goal | met |", "|---|---|---|---|"]
     for t in targets:
-        out.append(f"| {t['target']} | {_fmt(t['measured'], 2)} | {t['goal']} | "
-                   f"{_fmt(t['met'])} |")
+        out.append(f"| {t['target']} | {Cell(t['measured'], 2)} | {t['goal']} | "
+                   f"{Cell(t['met'])} |")
     return out
 
 
@@ -80,20 +70,20 @@ def _CostRuns(cost: dict) -> list[str]:
            "| | sim [s] | wall [s] | realtime factor | CPU-time realtime factor |",
            "|---|---|---|---|---|"]
     for label, key in (("whole run", ""), ("free space", "_free"), ("in contact", "_contact")):
-        out.append(f"| {label} | {_fmt(d['sim_time_s' + key])} | {_fmt(d['wall_time_s' + key])}"
-                   f" | {_fmt(d['realtime_factor' + key], 2)} | "
-                   f"{_fmt(d['realtime_factor_cpu' + key], 2)} |")
+        out.append(f"| {label} | {Cell(d['sim_time_s' + key])} | {Cell(d['wall_time_s' + key])}"
+                   f" | {Cell(d['realtime_factor' + key], 2)} | "
+                   f"{Cell(d['realtime_factor_cpu' + key], 2)} |")
     out += ["", f"CPU share of the process during that run: {d['cpu_share']:.2f}."]
     pf, pc = cost["physics_free"], cost["physics_contact"]
     out += ["", "Physics alone (the same station, constant commands):", "",
             "| | sim [s] | realtime factor | CPU-time realtime factor | contact force [N] |",
             "|---|---|---|---|---|",
-            f"| free space (held at the initial pose) | {_fmt(pf['sim_time_s'])} | "
-            f"{_fmt(pf['realtime_factor'], 2)} | {_fmt(pf['realtime_factor_cpu'], 2)} | "
-            f"{_fmt(pf['contact_force_mean_N'])} |",
-            f"| in contact (constant J^T F_final) | {_fmt(pc['sim_time_s'])} | "
-            f"{_fmt(pc['realtime_factor'], 2)} | {_fmt(pc['realtime_factor_cpu'], 2)} | "
-            f"{_fmt(pc['contact_force_mean_N'])} |", "",
+            f"| free space (held at the initial pose) | {Cell(pf['sim_time_s'])} | "
+            f"{Cell(pf['realtime_factor'], 2)} | {Cell(pf['realtime_factor_cpu'], 2)} | "
+            f"{Cell(pf['contact_force_mean_N'])} |",
+            f"| in contact (constant J^T F_final) | {Cell(pc['sim_time_s'])} | "
+            f"{Cell(pc['realtime_factor'], 2)} | {Cell(pc['realtime_factor_cpu'], 2)} | "
+            f"{Cell(pc['contact_force_mean_N'])} |", "",
             f"Controller overhead, full loop / physics alone: **{cost['overhead_ratio']:.2f}** "
             f"overall ({cost['overhead_ratio_cpu']:.2f} on CPU time; physics alone weighted "
             f"by the run's phases: {cost['physics_realtime_factor_same_phases']:.2f}x), "
@@ -119,8 +109,8 @@ def _CostTicks(results: dict) -> list[str]:
                          ("controller tick, isolated", ticks["isolated"]),
                          ("station Python blocks, in the loop", ticks["station_python"]),
                          ("whole control period (wall)", ticks["period_wall"])):
-        out.append(f"| {label} | {_fmt(entry['p50_us'], 0)} | {_fmt(entry['p99_us'], 0)} | "
-                   f"{_fmt(entry['max_us'], 0)} | {entry['n']} |")
+        out.append(f"| {label} | {Cell(entry['p50_us'], 0)} | {Cell(entry['p99_us'], 0)} | "
+                   f"{Cell(entry['max_us'], 0)} | {entry['n']} |")
     share = ticks["mean_share"]
     out += ["", "Share of the loop's wall time: " + ", ".join(
         f"{k} {100 * v:.0f} %" for k, v in share.items())
@@ -154,9 +144,9 @@ def _CostScaling(cost: dict) -> list[str]:
         "", "| path | length [m] | sim [s] | realtime factor | in contact | overhead ratio |",
         "|---|---|---|---|---|---|"]
     for r in cost["path_length"]:
-        out.append(f"| {r['path']} | {r['path_length_m']:.2f} | {_fmt(r['sim_time_s'])} | "
-                   f"{_fmt(r['realtime_factor'], 2)} | {_fmt(r['realtime_factor_contact'], 2)} "
-                   f"| {_fmt(r['overhead_ratio'], 2)} |")
+        out.append(f"| {r['path']} | {r['path_length_m']:.2f} | {Cell(r['sim_time_s'])} | "
+                   f"{Cell(r['realtime_factor'], 2)} | {Cell(r['realtime_factor_contact'], 2)} "
+                   f"| {Cell(r['overhead_ratio'], 2)} |")
     out += ["", "Scaling with the camera: D_wall from the camera (`--distance camera`: the "
             "station renders each frame the controller samples at `camera.rate_hz`, and the "
             "controller detects the marker); the overhead ratio against the physics alone "
@@ -166,9 +156,9 @@ def _CostScaling(cost: dict) -> list[str]:
     for c in cost["camera"]:
         label = ("off (geometric distance)" if c["camera_rate_hz"] is None
                  else f"{c['camera_rate_hz']:.0f} Hz")
-        out.append(f"| {label} | {_fmt(c['sim_time_s'])} | {_fmt(c['realtime_factor'], 2)} | "
-                   f"{_fmt(c['realtime_factor_free'], 2)} | "
-                   f"{_fmt(c['realtime_factor_contact'], 2)} | {_fmt(c['overhead_ratio'], 2)} |")
+        out.append(f"| {label} | {Cell(c['sim_time_s'])} | {Cell(c['realtime_factor'], 2)} | "
+                   f"{Cell(c['realtime_factor_free'], 2)} | "
+                   f"{Cell(c['realtime_factor_contact'], 2)} | {Cell(c['overhead_ratio'], 2)} |")
     return out
 
 
@@ -186,7 +176,7 @@ def _Hardware(hw: dict) -> list[str]:
             f"| bridge reply (tick included) | {1e6 * hw['bridge_reply_s'][0]:.0f} | "
             f"{1e6 * hw['bridge_reply_s'][1]:.0f} | — |", "",
             f"{hw['cycles']} cycles, {hw['misses']} misses, "
-            f"{_fmt(hw['realtime_factor'], 2)}x real time."]
+            f"{Cell(hw['realtime_factor'], 2)}x real time."]
 
 
 def _Blocks(ticks: dict) -> list[str]:
@@ -200,7 +190,7 @@ def _Blocks(ticks: dict) -> list[str]:
            "|---|---|---|---|"]
     p50 = ticks.get("blocks_p50_us_per_period", {})
     for key, us in ticks["blocks_us_per_period"].items():
-        out.append(f"| {key} | {us:.0f} | {_fmt(p50.get(key, math.nan), 0)} | "
+        out.append(f"| {key} | {us:.0f} | {Cell(p50.get(key, math.nan), 0)} | "
                    f"{ticks['blocks_calls_per_period'][key]:.2f} |")
     out.append("")
     return out

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from grinding.config import LoadScenario, Scenario
+from grinding.evaluation.cells import Cell
 from grinding.evaluation.impact_study import PREVIOUS_DEFAULT_SETS
 from grinding.evaluation.sweep import RunPoints, SweepPoint
 
@@ -115,14 +116,6 @@ def RunContactQuality(out_dir: Path, speeds_mm_s=SPEEDS_MM_S, variants=VARIANTS,
                      summarize=_Summary, workers=workers, echo=echo)
 
 
-def _fmt(value, digits: int = 1) -> str:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        return "—" if value in (None, "") else str(value)
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    return f"{x:.{digits}f}" if math.isfinite(x) else "—"
 
 
 COLUMNS = (
@@ -145,8 +138,8 @@ def QualityMarkdown(rows: list[dict]) -> list[str]:
            "|" + "---|" * len(COLUMNS)]
     for r in rows:
         out.append("| " + " | ".join(
-            (_fmt(r.get(k), d) if d is not None else
-             ("yes" if r.get(k) is True else "no" if r.get(k) is False else _fmt(r.get(k))))
+            (Cell(r.get(k), d) if d is not None else
+             ("yes" if r.get(k) is True else "no" if r.get(k) is False else Cell(r.get(k))))
             for k, _, d in COLUMNS) + " |")
     return out
 

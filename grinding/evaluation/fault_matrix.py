@@ -39,6 +39,7 @@ import numpy as np
 from grinding.cell.faults import FAULT_KINDS, ParseFault
 from grinding.config import LoadScenario
 from grinding.config.outputs import Outputs
+from grinding.evaluation.cells import Cell
 from grinding.evaluation.folders import RUN_OUTPUTS
 from grinding.evaluation.sweep import RunPoints, SweepPoint
 
@@ -193,17 +194,13 @@ def RunMatrix(rows, scenario_name: str, overrides: list[str], out_dir: Path, job
 
 
 def _EchoLine(row: dict) -> str:
-    return (f"  {row['fault']:16s} peak {_fmt(row['contact_force_max_N'])} N, "
-            f"above 1.5 F_final {_fmt(row['above_limit_ms'], 0)} ms, "
-            f"trip {row['safety_stop'] or '-'} ({_fmt(row['trip_after_onset_ms'], 0)} ms), "
+    return (f"  {row['fault']:16s} peak {Cell(row['contact_force_max_N'])} N, "
+            f"above 1.5 F_final {Cell(row['above_limit_ms'], 0)} ms, "
+            f"trip {row['safety_stop'] or '-'} ({Cell(row['trip_after_onset_ms'], 0)} ms), "
             f"commands finite {row['commands_finite']}, log {row['log_written']}, "
             f"{row['wall_time_s']:.0f} s")
 
 
-def _fmt(value, digits: int = 1) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    return f"{value:.{digits}f}"
 
 
 def Verdicts(rows: list[dict]) -> list[tuple[str, bool]]:
@@ -257,9 +254,9 @@ def Markdown(rows: list[dict], scenario_name: str, overrides: list[str], command
                           for t in r["safety_trips"]) or "none"
         spec = ParseFault(r["spec"]).Describe().partition(":")[2] if r["spec"] else ""
         out.append(
-            f"| `{r['fault']}` | {spec} | {_fmt(r['contact_force_max_N'])} | "
-            f"{_fmt(r['above_limit_ms'], 0)} | {trips} | {_fmt(r['trip_after_onset_ms'], 0)} | "
-            f"{_fmt(r['safe_latency_periods'], 0)} | "
+            f"| `{r['fault']}` | {spec} | {Cell(r['contact_force_max_N'])} | "
+            f"{Cell(r['above_limit_ms'], 0)} | {trips} | {Cell(r['trip_after_onset_ms'], 0)} | "
+            f"{Cell(r['safe_latency_periods'], 0)} | "
             f"{'none' if r['commands_finite'] else 'YES'} | "
             f"{'yes' if r['metrics_written'] and r['log_written'] else 'NO'} | "
             f"{r['completed']} |")
