@@ -762,7 +762,8 @@ def RunPoints(points: Sequence[SweepPoint], out_dir: Path, *, scenario_name: str
         finally:
             if own:
                 CloseClient(client)
-    return [rows[name] for name in sorted(rows, key=str)]
+    # The points' order (the finished rows of a resumed study after them).
+    return [rows[name] for name in names if name in rows]
 
 
 def _AwaitQuietly(futures: list, timeout_s: float) -> None:
