@@ -26,7 +26,7 @@ figures: true
 # What the default controller must hold at every point, and an even surface:
 # the removal's bounds are those the paper's force and speeds (80 N, 5-30 mm/s)
 # meet at step-overs up to half the disc's diameter, and a whole diameter misses
-# (benchmarks/process.md); tests/test_removal_run.py holds a short raster to them.
+# (benchmarks/process.md); tests/evaluation/test_removal_run.py holds a short raster to them.
 bounds:
   completed: {equals: true}
   force_error_rms_N: {max: 2.0}

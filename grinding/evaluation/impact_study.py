@@ -352,7 +352,7 @@ def _Signless(x: float) -> str:
 def Claim(results: dict, report: str = "benchmarks/impact.md") -> str:
     """The paper's claim under the study, in one paragraph of figures from ``results``.
 
-    The README and docs/paper.md quote it verbatim (tests/test_readme.py
+    The README and docs/paper.md quote it verbatim (tests/system/test_readme.py
     compares them with this text of the committed impact.json); ``report`` is
     the link to the study's report from the page that quotes it.
     """

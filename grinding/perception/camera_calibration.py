@@ -64,7 +64,7 @@ def RendererPrincipalPoint(width: int, height: int, supersampling: int = 1) -> t
     ``CameraInfo(w, h, fov)`` reports (w/2 - 0.5, h/2 - 0.5), but the image that
     RenderEngineVtk draws is centred half a pixel up and left of that, at
     (w/2 - 1, h/2 - 1) (measured: an edge on the optical axis falls on the
-    boundary of pixels w/2 - 1 and w/2; ``tests/test_camera_distance.py``
+    boundary of pixels w/2 - 1 and w/2; ``tests/perception/test_camera_distance.py``
     checks it). Rendering at ``supersampling`` times the size and averaging
     N x N blocks maps a high-resolution coordinate X to (X - (N - 1) / 2) / N.
 

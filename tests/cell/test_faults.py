@@ -263,6 +263,7 @@ def _run(scenario, spec, duration_s):
                        duration_s=duration_s, faults=[ParseFault(spec)])
 
 
+@pytest.mark.slow
 def test_wall_bump_retracts_within_the_transient_bound(near_wall):
     s = near_wall
     m, log = _run(s, f"wall_bump:start_s={FAULT_AT}", 3.6)
@@ -280,6 +281,7 @@ def test_wall_bump_retracts_within_the_transient_bound(near_wall):
     assert m["completed"] is False
 
 
+@pytest.mark.slow
 def test_hole_stops_the_path_and_reapproaches(near_wall):
     s = near_wall
     m, log = _run(s, f"wall_hole:start_s={FAULT_AT}", 3.35)
@@ -298,6 +300,7 @@ def test_hole_stops_the_path_and_reapproaches(near_wall):
     assert m["completed"] is False and m["safety_stop"] == "contact_lost"
 
 
+@pytest.mark.slow
 def test_spikes_do_not_trip_and_reach_the_sensor(near_wall):
     s = near_wall
     # Grinding (t_impact + w) from 2.6-2.8 s, as the distance's noise latches
@@ -312,6 +315,7 @@ def test_spikes_do_not_trip_and_reach_the_sensor(near_wall):
     assert np.count_nonzero(spikes) >= 2
 
 
+@pytest.mark.slow
 def test_grinding_faults_quick_row_survives_a_nan_and_writes_its_table(tmp_path):
     """grinding-faults --quick: one row through grinding-sim, in its own process."""
     report = tmp_path / "report" / "faults.md"
@@ -382,6 +386,7 @@ def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
     assert log["t"][-1] == pytest.approx(0.25) and log["safety_status"].shape[1] == 6
 
 
+@pytest.mark.slow
 def test_a_killed_fault_matrix_ends_its_running_row(tmp_path):
     """SIGTERM to grinding-faults used to orphan the row's grinding-sim, which went on."""
     runs, report = tmp_path / "runs", tmp_path / "report"

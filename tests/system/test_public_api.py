@@ -79,6 +79,7 @@ def test_each_docstring_says_what_to_call_and_in_what_order(name):
         assert word in doc, (name, word)
 
 
+@pytest.mark.slow
 def test_the_hand_written_loop_in_the_documented_order_is_the_run():
     """BuildClosedLoop's docstring loop gives RunScenario's log, sample for sample."""
     scenario = LoadScenario(name="Short", overrides=["camera.enabled=false"])

@@ -250,6 +250,7 @@ def _near_wall_run(controller, *overrides, duration_s=4.5):
     return s, metrics, log
 
 
+@pytest.mark.slow
 def test_hard_switch_flips_at_the_contact_threshold():
     s, m, log = _near_wall_run("hard-switch")
     S_f, t = log["S_f"], log["t"]
@@ -269,6 +270,7 @@ def test_hard_switch_flips_at_the_contact_threshold():
     assert abs(np.mean(log["F_contact"][tail]) - s.task.force_N) < 2.0
 
 
+@pytest.mark.slow
 def test_impedance_presses_about_the_target_force():
     s, m, log = _near_wall_run("impedance")
     tail = log["t"] > log["t"][-1] - 0.5
@@ -284,6 +286,7 @@ def test_impedance_presses_about_the_target_force():
     assert np.std(log["F_contact"][tail]) < 1.0
 
 
+@pytest.mark.slow
 def test_admittance_reaches_the_target_force():
     s, m, log = _near_wall_run("admittance")
     tail = log["t"] > log["t"][-1] - 0.5
@@ -314,6 +317,7 @@ def test_admittance_commands_a_position_controlled_arm():
     assert np.allclose(q_cmd[idx], q0[idx], atol=1e-4)
 
 
+@pytest.mark.slow
 def test_grinding_sim_runs_a_baseline(tmp_path):
     from grinding.apps.sim import main
 

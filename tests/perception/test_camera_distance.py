@@ -278,6 +278,7 @@ def test_degrade_image_pixel_area_blur_and_noise():
 # Detection and distance on rendered frames.
 
 
+@pytest.mark.slow
 def test_distance_precision_over_the_approach(rig):
     """<= 1 mm RMS and <= 2 mm max from D_initial to contact, at three tilts."""
     s = rig.scenario
@@ -471,6 +472,7 @@ def test_trajectory_pauses_while_held():
 # The closed loop on the camera distance.
 
 
+@pytest.mark.slow
 def test_closed_loop_on_the_camera_distance():
     """Short: the approach and the first contact on the camera's D_wall.
 

@@ -6,7 +6,7 @@ from grinding.config.fields import ScenarioFields
 from grinding.config.reference import REGENERATE_COMMAND, ReferenceMarkdown, main
 from grinding.config.scenario import Scenario
 
-PAGE = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
+PAGE = Path(__file__).resolve().parents[2] / "docs" / "scenario.md"
 
 
 def test_the_committed_reference_page_is_up_to_date():

@@ -125,6 +125,7 @@ def _main(argv) -> int:
         return e.code
 
 
+@pytest.mark.slow
 def test_a_wall_pitched_minus_5_deg_is_refused_for_the_wrist_singularity(tmp_path, capsys):
     """The refusal used to say "out of the arm's reach", though the disc reaches every point
     there: the continued solution flips the wrist through q6 = 0."""

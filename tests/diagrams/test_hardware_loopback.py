@@ -28,6 +28,7 @@ def runs(tmp_path_factory):
     return s, direct, loopback, log, out
 
 
+@pytest.mark.slow
 def test_loopback_matches_the_direct_simulation(runs):
     _, direct, loopback, _, _ = runs
     assert loopback["completed"] and loopback["failure"] is None
@@ -77,6 +78,7 @@ def test_every_message_is_in_an_lcm_log(runs):
     assert (out / "scenario.yaml").is_file()
 
 
+@pytest.mark.slow
 def test_replay_reproduces_the_commands_and_the_figures(runs, tmp_path):
     _, _, loopback, _, out = runs
     replay_out = tmp_path / "replay"
@@ -90,6 +92,7 @@ def test_replay_reproduces_the_commands_and_the_figures(runs, tmp_path):
     assert len(list(replay_out.glob("fig*.png"))) == 10  # Figs. 3-12
 
 
+@pytest.mark.slow
 def test_replay_estimates_the_removal_map_of_the_run(runs, tmp_path):
     # No pressure field on hardware: the map from the measured force, the F/T
     # wrench's centre of pressure and the commanded path, against the
@@ -111,6 +114,7 @@ def test_replay_estimates_the_removal_map_of_the_run(runs, tmp_path):
     assert m["removed_volume_mm3"] * e_c == pytest.approx(m["grinding_energy_J"], rel=0.01)
 
 
+@pytest.mark.slow
 def test_replay_through_another_controller_says_the_commands_differ(runs, tmp_path):
     out = runs[4]
     replay_out = tmp_path / "replay"
@@ -130,6 +134,7 @@ def test_replay_refuses_bad_input(tmp_path, capsys):
     assert replay_main([str(log)]) == 2  # no scenario.yaml beside it
 
 
+@pytest.mark.slow
 def test_cli_hardware_loopback_writes_the_same_files(tmp_path):
     out = tmp_path / "run"
     code = sim_main(["--scenario-name", "Short", "--out", str(out), "--quiet",
@@ -169,6 +174,7 @@ def test_a_controller_whose_impedance_the_bridge_does_not_send_fails_safe(tmp_pa
 # The review's attacks on the whole chain, and the free-running KRC.
 
 
+@pytest.mark.slow
 def test_a_stranger_answering_with_utime_plus_one_holds_the_arm_and_stops_the_controller(
         tmp_path):
     from grinding.hardware.lcm_messages import MakeCommand
@@ -212,6 +218,7 @@ def test_single_lost_packets_at_1_percent_random_loss_do_not_stop_the_grinding()
     assert m["grinding_samples"] > 500 and m["bridge_statistics"]["lost"] == link.dropped
 
 
+@pytest.mark.slow
 def test_the_free_running_chain_runs_in_three_processes(tmp_path):
     """Counts and files, not times: the figures are the benchmarks' (timing on a
     shared machine is theirs to report)."""

@@ -180,6 +180,7 @@ vector7 = arrays(float, 7, elements=st.one_of(finite, st.just(math.nan), st.just
 @SETTINGS
 @given(st.integers(0, 4), vector7, vector7, vector7, vector7, vector7,
        arrays(float, 7, elements=finite), st.booleans())
+@pytest.mark.slow
 def test_safe_commands_are_never_non_finite(mode, q_cmd, tau, k, d, q_valid, q_target, act):
     x = WithFields(InitialState(np.zeros(7)), mode=float(mode),
                    q_valid=np.nan_to_num(q_valid), q_target=q_target)

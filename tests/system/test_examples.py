@@ -26,7 +26,7 @@ from urllib.parse import urlparse
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 NAMES = ("closed_loop", "meshcat_live", "one_block", "swap_controllers", "custom_force_law",
          "camera_distance", "inject_faults", "lcm_hardware", "replay_log", "show_diagram")
@@ -70,6 +70,7 @@ def test_every_example_has_a_docstring_with_its_command_and_a_test():
         assert f"def test_{name}" in Path(__file__).read_text(), name
 
 
+@pytest.mark.slow
 def test_closed_loop():
     # Past the touch-down (about 6.4 s on Short): the true contact force rises.
     rows = _Table(_Run("closed_loop", "--duration", "6.8", "--every", "0.4").stdout, "t_s")
@@ -80,6 +81,7 @@ def test_closed_loop():
     assert abs(last["F_normal_N"] - last["contact_N"]) < 15.0  # the F/T sees it
 
 
+@pytest.mark.slow
 def test_one_block():
     rows = _Table(_Run("one_block", "--duration", "2.5", "--every", "0.25").stdout, "t_s")
     by_t = {round(r["t_s"], 2): r for r in rows}
@@ -101,6 +103,7 @@ def test_one_block():
     assert slow[-1]["speed_mm_s"] == pytest.approx(0.5 * full[-1]["speed_mm_s"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_swap_controllers():
     out = _Run("swap_controllers", "--duration", "0.5").stdout
     lines = [line.split() for line in out.splitlines()[1:]]
@@ -108,6 +111,7 @@ def test_swap_controllers():
     assert all("before the path's end" in line for line in out.splitlines()[1:])
 
 
+@pytest.mark.slow
 def test_custom_force_law():
     out = _Run("custom_force_law", "--duration", "0.6", "--every", "0.2").stdout
     assert "force_loop: SoftStartForceLaw" in out
@@ -136,6 +140,7 @@ def test_inject_faults():
     assert "run ended at 2.500 s of 3 s" in out  # safety.stop_after_s after the trip
 
 
+@pytest.mark.slow
 def test_lcm_hardware():
     out = _Run("lcm_hardware", "--duration", "0.4").stdout
     assert "LCM memq://" in out
@@ -148,6 +153,7 @@ def test_lcm_hardware():
     assert refused.stderr.strip().count("\n") == 0 and "hardware.lcm_url" in refused.stderr
 
 
+@pytest.mark.slow
 def test_replay_log(tmp_path):
     from grinding import LoadScenario, RunScenario
 

@@ -143,6 +143,7 @@ def _Pixels(page, t: float, path: str) -> np.ndarray:
     return np.column_stack([xs, ys])
 
 
+@pytest.mark.slow
 def test_the_replay_loads_offline_and_lasts_the_run(run, browser_page):
     _, metrics, _, _ = run
     page, requests, blocked, sockets = browser_page
@@ -164,6 +165,7 @@ def test_the_replay_opens_on_the_disc_and_the_wall(run, browser_page):
     np.testing.assert_allclose(aim, [target[0], target[2], -target[1]], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_at_contact_the_disc_is_drawn_on_the_wall(run, browser_page):
     s, metrics, log, _ = run
     page = browser_page[0]
@@ -196,6 +198,7 @@ def test_at_contact_the_disc_is_drawn_on_the_wall(run, browser_page):
     assert np.linalg.norm(at_start.mean(axis=0) - wall_px) > 2.0 * cm_px
 
 
+@pytest.mark.slow
 def test_the_contact_force_is_drawn_at_contact(run, browser_page):
     metrics = run[1]
     page = browser_page[0]
@@ -214,9 +217,10 @@ def test_the_contact_force_is_drawn_at_contact(run, browser_page):
 
 # The README's picture of the cell: this test's screenshot at the first
 # contact. GRINDING_UPDATE_PICTURE=1 writes it into docs/images/ (then commit it).
-PICTURE = Path(__file__).resolve().parents[1] / "docs" / "images" / "cell.png"
+PICTURE = Path(__file__).resolve().parents[2] / "docs" / "images" / "cell.png"
 
 
+@pytest.mark.slow
 def test_the_cells_picture_shows_the_arm_the_disc_and_the_wall(run, browser_page, tmp_path):
     from PIL import Image
 

@@ -155,6 +155,7 @@ def straight_pass():
     return depth[:, np.argmin(np.abs(x - 0.0))], y  # across the middle of the pass
 
 
+@pytest.mark.slow
 def test_a_straight_pass_leaves_the_closed_form_symmetric_cross_profile(straight_pass):
     profile, y = straight_pass
     # Symmetric about the pass's line (the grid is: row i mirrors row -1 - i),

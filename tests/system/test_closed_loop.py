@@ -35,6 +35,7 @@ def run(request):
     return _run(request.param)
 
 
+@pytest.mark.slow
 def test_free_space_tracking(run):
     _, m, log = run
     assert m["free_space_error_max_mm"] <= 5.0
@@ -75,12 +76,14 @@ def test_path_following(run):
     assert m["zmp_inside_fraction"] >= 0.95
 
 
+@pytest.mark.slow
 def test_eq7_as_printed_overshoots_at_impact():
     """Ablation: Eq. 7 against the unfiltered reference breaks the impact bound."""
     _, m, _ = _run("Short", "gains.force_feedback=eq7", duration_s=8.0)
     assert m["impact_overshoot_N"] > 2.0
 
 
+@pytest.mark.slow
 def test_pressing_comes_from_the_force_reference():
     """The same run with a 5 N target never presses hard: the test can fail."""
     # (The approach schedule's touch force, D_f v_c, must stay below the target: a
@@ -91,6 +94,7 @@ def test_pressing_comes_from_the_force_reference():
     assert m["contact_force_max_N"] < 8.0
 
 
+@pytest.mark.slow
 def test_main_job_writes_its_outputs(tmp_path):
     out = tmp_path / "run"
     code = main(["--scenario-name", "Short", "--out", str(out), "--quiet",
@@ -133,9 +137,10 @@ def _Bounds(s, m):
 @pytest.mark.parametrize("overrides", [
     ("wall.yaw_deg=6", "wall.pitch_deg=-6"),  # a compound tilt, the start pose solved
     # A wall 10x softer, with the wrist stiffness its refusal names for k_i = 10
-    # (CheckWristHoldsTheForce; tests/test_kinematics.py).
+    # (CheckWristHoldsTheForce; tests/model/test_kinematics.py).
     ("wall.hydroelastic_modulus_Pa=1e5", "gains.k_i_Nm_per_rad=15"),
 ])
+@pytest.mark.slow
 def test_the_default_meets_its_bounds_on_other_walls(overrides):
     s, m, _ = _run("Short", *overrides)
     assert s.robot.initial_q_deg is None
@@ -143,6 +148,7 @@ def test_the_default_meets_its_bounds_on_other_walls(overrides):
     _Bounds(s, m)
 
 
+@pytest.mark.slow
 def test_the_paper_as_printed_runs_to_its_end_and_writes_its_outputs(tmp_path, capsys):
     # Numbers reported, not bounded: the paper's law may miss the default's bounds.
     out = tmp_path / "printed"
@@ -159,6 +165,7 @@ def test_the_paper_as_printed_runs_to_its_end_and_writes_its_outputs(tmp_path, c
                 "path_error_max_mm", "cop_median_offset_mm") if metrics.get(k) is not None))
 
 
+@pytest.mark.slow
 def test_the_compliant_wrist_turns_the_disc_onto_a_wall_it_was_not_told_of():
     # UnknownTilt: the real wall pitched 3 deg, the controller told it is flat.
     # The default's compliant wrist lets the contact turn the disc flat on the
@@ -183,6 +190,7 @@ def test_one_advance_with_its_progress_from_the_monitor(capsys):
     assert m["sim_time_s"] == pytest.approx(0.6)
 
 
+@pytest.mark.slow
 def test_a_driver_that_cancels_coriolis_meets_the_bounds():
     """driver.dynamics: gravity_coriolis: the KRC cancels c, mu leaves it out."""
     s, m, _ = _run("Short", "driver.dynamics=gravity_coriolis")

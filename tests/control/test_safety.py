@@ -1,6 +1,6 @@
 """The safety supervisor (grinding.control.safety): its pure step, its commands, its system.
 
-The closed-loop reactions to injected faults are in tests/test_faults.py.
+The closed-loop reactions to injected faults are in tests/cell/test_faults.py.
 """
 
 import dataclasses
@@ -40,7 +40,7 @@ from grinding.control.transition import TransitionSelector
 from grinding.evaluation.metrics import SafetyMetrics
 from grinding.model.cell_model import MakeArmModel, WallFacePose
 from grinding.model.kinematics import StartPose
-from tests.conftest import quiet_scenario
+from conftest import quiet_scenario
 
 
 def replace(obj, **changes):

@@ -55,6 +55,7 @@ def _Metrics(folder: Path) -> dict:
     return json.loads((folder / "metrics.json").read_text())
 
 
+@pytest.mark.slow
 def test_a_run_reloaded_from_its_scenario_yaml_is_the_same_run(tmp_path, no_figures):
     first, again = tmp_path / "first", tmp_path / "again"
     overrides = ["--set", "seed=3", "--set", "task.force_N=60",
@@ -89,6 +90,7 @@ def test_a_short_run_says_it_ended_before_the_path(tmp_path, capsys, no_figures)
     assert f"  failure: {failure}" in out.splitlines()
 
 
+@pytest.mark.slow
 def test_a_single_waypoint_says_there_is_no_stroke(tmp_path, capsys, no_figures):
     """A single waypoint and a dwell shorter than the force ramp: nothing to measure."""
     start = "task.start_distance_m=0.01"  # 1 cm in front of the waypoint: a short run
@@ -189,6 +191,7 @@ def test_replay_takes_the_runs_controller_or_says_to_name_it(tmp_path, capsys):
     assert len(err) == 1 and "pass --controller" in err[0]
 
 
+@pytest.mark.slow
 def test_bench_writes_into_a_new_run_folder_by_default(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     written = []
@@ -206,6 +209,7 @@ def test_bench_writes_into_a_new_run_folder_by_default(tmp_path, monkeypatch, ca
     assert capsys.readouterr().out.splitlines()[-1] == f"wrote {out}/: results.md"
 
 
+@pytest.mark.slow
 def test_faults_writes_into_a_new_run_folder_by_default(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     folders = []
@@ -279,6 +283,7 @@ def _Interrupted(process: subprocess.Popen, sig: int) -> tuple[int, str]:
     return process.returncode, err
 
 
+@pytest.mark.slow
 def test_a_second_run_into_a_held_folder_is_refused_at_once(tmp_path, capsys):
     """Two runs into one --out used to mix their files, each exiting 0."""
     out = tmp_path / "run"
@@ -329,6 +334,7 @@ def test_a_rerun_into_an_old_folder_is_refused_and_overwrite_replaces_only_its_f
     assert LoadScenario(out / "scenario.yaml").task.force_N == 60.0
 
 
+@pytest.mark.slow
 def test_a_second_ctrl_c_while_the_outputs_are_written_leaves_whole_files_or_none(
         tmp_path, monkeypatch):
     """The first Ctrl-C stops the run; a second one, a real SIGINT, comes while log.npz is
@@ -390,6 +396,7 @@ _HALF_WRITTEN = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_sigkill_while_writing_leaves_no_file_half_written(tmp_path, capsys, no_figures):
     """SIGKILL halfway through log.npz used to leave a truncated log.npz under its name."""
     out, mark = tmp_path / "run", tmp_path / "half_written"
@@ -414,6 +421,7 @@ def test_sigkill_while_writing_leaves_no_file_half_written(tmp_path, capsys, no_
                                                      "metrics.json", "scenario.yaml"]
 
 
+@pytest.mark.slow
 def test_sigterm_is_handled_as_ctrl_c(tmp_path):
     """SIGTERM used to kill a run with only scenario.yaml written."""
     out = tmp_path / "run"
@@ -464,6 +472,7 @@ def test_an_unwritable_out_is_one_line_before_anything_is_simulated(tmp_path, ca
     assert lines[0].startswith(f"grinding-sim: error: --out {out}: cannot ")
 
 
+@pytest.mark.slow
 def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere(tmp_path, capsys, no_figures):
     """The bar's carriage returns used to fill log files."""
     assert sim_app.main(["--scenario-name", "Short", "--no-replay", "--duration", "0.3",

@@ -3,13 +3,13 @@
 import re
 from pathlib import Path
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 # The system programs the tests look for, and the Debian package that installs each.
 SYSTEM_PACKAGES = {"chromium": "chromium", "dot": "graphviz"}
 
 
 def test_every_apt_get_in_a_test_is_a_line_to_copy():
-    for path in sorted(TESTS.glob("*.py")):
+    for path in sorted(TESTS.rglob("*.py")):
         if path.name == Path(__file__).name:
             continue
         for line in path.read_text().splitlines():
@@ -20,7 +20,7 @@ def test_every_apt_get_in_a_test_is_a_line_to_copy():
 
 
 def test_the_skips_for_system_packages_name_their_install_line():
-    for path in sorted(TESTS.glob("*.py")):
+    for path in sorted(TESTS.rglob("*.py")):
         text = path.read_text()
         for program, package in SYSTEM_PACKAGES.items():
             looks = (f'which("{program}")' in text or f"/usr/bin/{program}" in text)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 SCRIPT = ROOT / "examples" / "show_diagram.py"
 # Figure 2's blocks: their names in the controller diagram and their systems' classes.

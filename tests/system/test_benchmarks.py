@@ -13,14 +13,15 @@ from pathlib import Path
 
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-# (script, seconds it may take, slow: longer than the quick suite's ~20 s)
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+# (script, seconds it may take, slow: longer than a few seconds)
 SCRIPTS = [
     ("camera_cost.py", 300, False),
-    ("removal_cost.py", 300, False),
-    ("process_report.py", 300, False),
+    ("removal_cost.py", 300, True),
+    ("process_report.py", 300, True),
     ("soak.py", 600, True),
     ("hardware_latency.py", 900, True),
+    ("quick_start_times.py", 120, True),
 ]
 
 
@@ -34,6 +35,7 @@ def test_every_benchmark_script_has_a_smoke_run():
 @pytest.mark.parametrize("name, timeout_s", [
     pytest.param(name, timeout, marks=[pytest.mark.slow] if slow else [], id=name)
     for name, timeout, slow in SCRIPTS])
+@pytest.mark.slow
 def test_the_smoke_run_reaches_its_end(name, timeout_s, tmp_path):
     env = {**os.environ, "TMPDIR": str(tmp_path), "MPLBACKEND": "Agg"}
     result = subprocess.run([sys.executable, str(BENCHMARKS / name), "--smoke"],

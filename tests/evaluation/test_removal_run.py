@@ -30,6 +30,7 @@ def raster_run(tmp_path_factory):
     return s, metrics, log, out
 
 
+@pytest.mark.slow
 def test_a_short_raster_meets_the_process_studys_bounds(raster_run):
     _, m, _, _ = raster_run
     assert m["completed"]
@@ -65,6 +66,7 @@ def test_every_run_writes_the_map_and_fig12(raster_run):
     assert depth.max() > 0 and depth[saved["removal_region"]].mean() > depth.mean()
 
 
+@pytest.mark.slow
 def test_the_station_exports_the_map_and_the_switch_turns_it_off(tmp_path):
     s = LoadScenario(overrides=["camera.enabled=false"])
     station = MakeGrindingStation(s)

@@ -183,6 +183,7 @@ def quick(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_quick_bench_writes_well_formed_results(quick):
     results = json.loads((quick / "results.json").read_text())  # strict JSON: no NaN
     rows = results["quality"]

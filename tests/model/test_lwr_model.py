@@ -76,7 +76,7 @@ J6_TO_FLANGE = 0.078
 
 
 def model_path() -> pathlib.Path:
-    repo_root = pathlib.Path(__file__).resolve().parents[1]
+    repo_root = pathlib.Path(__file__).resolve().parents[2]
     return repo_root / "models" / "lwr4plus.urdf"
 
 

@@ -36,7 +36,7 @@ from grinding.evaluation.run import RunScenario
 from grinding.model.aruco_marker import DetectMarkerIds
 from grinding.model.cell_model import MARKER_VISUAL_NAME, MakeArmModel, WallFacePose
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LINK7 = "/drake/illustration/arm/lwr4plus/lwr_link_7"
 
 
@@ -51,6 +51,7 @@ def _Transform(meshcat: Meshcat, path: str) -> np.ndarray | None:
     return np.array(values).reshape(4, 4).T  # three.js: column-major
 
 
+@pytest.mark.slow
 def test_a_headless_run_without_replay_makes_no_meshcat(tmp_path, monkeypatch, capsys):
     def no_meshcat(*args, **kwargs):
         raise AssertionError("a Meshcat was made")
@@ -195,6 +196,7 @@ def _ReadUntil(stream, pattern: str, timeout_s: float = 120) -> re.Match:
     raise AssertionError(f"no line matching {pattern!r}")
 
 
+@pytest.mark.slow
 def test_meshcat_serves_after_the_run_until_ctrl_c(tmp_path):
     process = _Start("--meshcat", out=tmp_path)
     try:
@@ -212,6 +214,7 @@ def test_meshcat_serves_after_the_run_until_ctrl_c(tmp_path):
             process.kill()
 
 
+@pytest.mark.slow
 def test_meshcat_serving_ends_on_sigterm_and_says_when_ctrl_c_is_ignored(tmp_path):
     # Started with SIGINT ignored (as from a script's background), Ctrl-C cannot stop it.
     process = _Start("--meshcat", out=tmp_path, sigint=signal.SIG_IGN)
@@ -225,6 +228,7 @@ def test_meshcat_serving_ends_on_sigterm_and_says_when_ctrl_c_is_ignored(tmp_pat
             process.kill()
 
 
+@pytest.mark.slow
 def test_meshcat_wait_serves_for_that_long(tmp_path):
     process = _Start("--meshcat-wait", "1.5", out=tmp_path)
     try:
