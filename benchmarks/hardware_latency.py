@@ -392,7 +392,8 @@ def RenderTargets(rows: list[dict]) -> list[str]:
         bad = {k: v for k, v in r.get("compared", {}).items() if not v[2]}
         if bad:
             lines.append(f"{r['rate_hz']:.0f} Hz outside the bounds: " + "; ".join(
-                f"{k} {v[1]:.3g} (direct {v[0]:.3g})" for k, v in bad.items()) + ".")
+                f"{k} {_num(v[1], '{:.3g}')} (direct {_num(v[0], '{:.3g}')})"
+                for k, v in bad.items()) + ".")
     return lines
 
 
