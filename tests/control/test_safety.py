@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from conftest import quiet_scenario
 from grinding.cell.kuka_driver import JointImpedanceTorque
 from grinding.config import LoadScenario, ScenarioError
 from grinding.control.joint_safety import HoldImpedance, SoftJointLimits
@@ -40,7 +41,6 @@ from grinding.control.transition import TransitionSelector
 from grinding.evaluation.metrics import SafetyMetrics
 from grinding.model.cell_model import MakeArmModel, WallFacePose
 from grinding.model.kinematics import StartPose
-from conftest import quiet_scenario
 
 
 def replace(obj, **changes):
