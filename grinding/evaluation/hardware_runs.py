@@ -355,23 +355,16 @@ def RunHardwareLoopback(
     n = min(t_krc.size, t_ctrl.size)
     if n and not np.allclose(t_krc[:n], t_ctrl[:n], atol=1e-9):
         raise RuntimeError("loopback: the KRC's and the controller's logs are not aligned")
+    raw = None
     if n:
         raw = {k: v[:n] for k, v in signals.items()}
         raw.update({k: v[:n] for k, v in truth.items()})
         raw.update(StationRemoval(krc.station, krc.station_context))
-        log = MakeLog(raw, t_krc[:n], scenario)
-        metrics = RunMetrics(log, scenario, runner.loop.path, krc.time_s, wall, failure)
-    else:  # the controller failed before its first tick was logged
-        log = {}
-        metrics = {"sim_time_s": krc.time_s, "wall_time_s": wall, "completed": False,
-                   "failure": failure or "nothing was logged"}
-    metrics.update(ChainMetrics(chain))
-    metrics["lcm_messages_logged"] = recorder.count if recorder is not None else 0
-    metrics.update({"scenario_name": scenario_name, "controller": controller})
-    if out_dir is not None and not log:
-        WriteMetrics(out_dir, metrics)
-    elif out_dir is not None:
-        WriteRunOutputs(out_dir, metrics, log, figures)
+    metrics, log = _RunResults(
+        raw, t_krc[:n], scenario, runner.loop.path, krc.time_s, wall, failure,
+        {**ChainMetrics(chain),
+         "lcm_messages_logged": recorder.count if recorder is not None else 0,
+         "scenario_name": scenario_name, "controller": controller}, out_dir, figures)
     if meshcat is not None and replay:
         SaveReplay(meshcat, out_dir / "replay.html" if out_dir is not None and log else None)
     spool.Remove()
@@ -488,20 +481,32 @@ def RunFreeRunningLoopback(
     raw, t = _AlignedLogs(truth, t_krc, signals, t_ctrl, offset)
     if t.size:
         raw.update(removal)
+    metrics, log = _RunResults(
+        raw if t.size else None, t, scenario, runner.loop.path, krc["time_s"], wall, failure,
+        {**FreeRunningChainMetrics(chain),
+         "lcm_messages_logged": recorder.count if recorder is not None else 0,
+         "scenario_name": scenario_name, "controller": controller}, out_dir, figures)
+    spool.Remove()
+    return metrics, log
+
+
+def _RunResults(raw: dict | None, t: np.ndarray, scenario, path, sim_time_s: float,
+                wall: float, failure: str | None, chain_metrics: dict, out_dir: Path | None,
+                figures: bool) -> tuple[dict, dict]:
+    """A hardware run's metrics and log from its aligned signals (``raw``; None when the
+    controller failed before its first tick was logged), its outputs written."""
+    if raw is not None:
         log = MakeLog(raw, t, scenario)
-        metrics = RunMetrics(log, scenario, runner.loop.path, krc["time_s"], wall, failure)
+        metrics = RunMetrics(log, scenario, path, sim_time_s, wall, failure)
     else:
         log = {}
-        metrics = {"sim_time_s": krc["time_s"], "wall_time_s": wall, "completed": False,
+        metrics = {"sim_time_s": sim_time_s, "wall_time_s": wall, "completed": False,
                    "failure": failure or "nothing was logged"}
-    metrics.update(FreeRunningChainMetrics(chain))
-    metrics["lcm_messages_logged"] = recorder.count if recorder is not None else 0
-    metrics.update({"scenario_name": scenario_name, "controller": controller})
+    metrics.update(chain_metrics)
     if out_dir is not None and not log:
         WriteMetrics(out_dir, metrics)
     elif out_dir is not None:
         WriteRunOutputs(out_dir, metrics, log, figures)
-    spool.Remove()
     return metrics, log
 
 

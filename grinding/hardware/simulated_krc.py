@@ -250,32 +250,6 @@ class SimulatedKrc:
         data["tau_ext"] = st.GetOutputPort("joint_torque_external").Eval(c)
         return p
 
-    def _AwaitReply(self, seq: int) -> np.ndarray | None:
-        """The valid answer to measurement ``seq``, or None (a miss)."""
-        deadline = time.monotonic() + self._timeout
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return None
-            self.sock.settimeout(remaining)
-            try:
-                data = self.sock.recv(4096)
-            except (TimeoutError, ConnectionRefusedError):
-                return None
-            try:
-                reply = fri.DecodeCommand(data)
-            except fri.FriPacketError:
-                continue
-            if int(reply["head"]["refl_seq"]) != seq:
-                continue  # a late answer to an earlier packet
-            self._last_reply_seq = int(reply["head"]["send_seq"])
-            cmd = reply["cmd"]
-            values = [cmd[name] for name in ("q", "tau_add", "stiffness", "damping")]
-            if (int(cmd["flags"]) != fri.CMD_JOINT_IMPEDANCE
-                    or not all(np.all(np.isfinite(v)) for v in values)):
-                return None  # the KRC refuses it
-            return reply
-
     def _Rate(self, missed: bool, reply: np.ndarray | None) -> None:
         """One cycle's answer counted: the miss statistics, the quality, the state,
         and the command in force next (``self._next``; None: keep the current)."""
