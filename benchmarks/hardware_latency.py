@@ -74,8 +74,8 @@ from grinding.evaluation.metrics import StrictJson
 from grinding.evaluation.run import RunScenario
 from grinding.hardware import fri_packets as fri
 from grinding.hardware.fri_bridge import BridgeConfig, FriBridgeCore, FriBridgeUdp
+from grinding.hardware.latency import GcPauses, LatencyHistogram
 from grinding.hardware.lcm_messages import MakeCommand
-from grinding.hardware.timing import GcPauses, LatencyHistogram
 from grinding.model.kinematics import StartPose
 
 HERE = Path(__file__).resolve().parent

@@ -30,7 +30,7 @@ from grinding.cell.removal import RemovalGrid
 from grinding.config import LoadScenario
 from grinding.config.outputs import AtomicPath, WriteText
 from grinding.evaluation.removal_map import COVERAGE_SHARE, IntendedRegion, RemovalMetrics
-from grinding.evaluation.sweep import Finite, LoadSweepSpec, ReadResultsCsv, ReportMarkdown
+from grinding.evaluation.studies import Finite, LoadSweepSpec, ReadResultsCsv, ReportMarkdown
 
 HERE = Path(__file__).resolve().parent
 SPEC = HERE / "process.yaml"
@@ -147,7 +147,7 @@ def SmokeStudy(folder: Path) -> Path:
     what ``--smoke`` reports on. Returns its folder."""
     from grinding.cell.removal import RemovalGridFor
     from grinding.config import WriteScenario
-    from grinding.evaluation.sweep import WriteResultsCsv
+    from grinding.evaluation.studies import WriteResultsCsv
 
     spec = LoadSweepSpec(SPEC)
     base = LoadScenario(name=spec.scenario_name, overrides=spec.set)

@@ -57,8 +57,8 @@ from grinding.control.trajectory import MakePath
 from grinding.diagrams.free_running import FreeRunningLoopback, RssMb
 from grinding.evaluation.metrics import ComputeMetrics, StrictJson
 from grinding.evaluation.run import MakeLog
+from grinding.hardware.latency import GcPauses, LatencyHistogram
 from grinding.hardware.lcm_log import ReadLcmLog, StartRunRecording
-from grinding.hardware.timing import GcPauses, LatencyHistogram
 
 HERE = Path(__file__).resolve().parent
 REGENERATE = ".venv/bin/python benchmarks/soak.py"

@@ -45,8 +45,8 @@ import numpy as np
 from grinding.config import LoadScenario, Scenario, ValidateScenario, WriteScenario
 from grinding.diagrams.hardware_loopback import KRC_LOGGED
 from grinding.diagrams.lcm_loop import LcmControllerLoop
+from grinding.hardware.latency import FrozenGc, LatencyHistogram
 from grinding.hardware.lcm_udp import UdpLcm
-from grinding.hardware.timing import FrozenGc, LatencyHistogram
 
 _SPAWN = multiprocessing.get_context("spawn")
 _NAME = "free_running"  # the scenario's name in the file the children read

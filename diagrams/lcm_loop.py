@@ -69,6 +69,7 @@ from grinding.diagrams.closed_loop import (
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.lcm_station import MakeLcmStation
 from grinding.diagrams.station import InitializeContext
+from grinding.hardware.latency import LatencyHistogram
 from grinding.hardware.lcm_messages import (
     EncodeWrench,
     IsHoldRequest,
@@ -78,7 +79,6 @@ from grinding.hardware.lcm_messages import (
     WrenchIsWellFormed,
 )
 from grinding.hardware.signal_spool import SignalSpool
-from grinding.hardware.timing import LatencyHistogram
 from grinding.model.arm_model import ArmModel
 
 # What the LCM side can log: the controller's signals and the measured ones.

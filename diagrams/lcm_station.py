@@ -44,7 +44,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from grinding.config import Scenario
 from grinding.control.wrist_impedance import JointImpedanceCommands
-from grinding.framework.timing import Timed
+from grinding.framework.callback_times import StationBlock, Timed
 from grinding.hardware.lcm_messages import DecodeImageToRgba, WrenchFromLcm, WrenchToLcm
 
 
@@ -70,6 +70,7 @@ class WrenchSerializer(SerializerInterface):
         return WrenchToLcm(abstract_value.get_value(), 0).encode()
 
 
+@StationBlock
 class ForceTorqueReceiver(LeafSystem):
     """The F/T wrench [tx ty tz fx fy fz] in S, from the subscriber's value.
 
@@ -93,6 +94,7 @@ class ForceTorqueReceiver(LeafSystem):
             prerequisites_of_calc={self._msg.ticket()})
 
 
+@StationBlock
 class LcmImageToRgba(LeafSystem):
     """An ``ImageRgba8U`` from an ``lcmt_image`` (black until the first frame).
 
@@ -129,6 +131,7 @@ class ImpedanceMismatchError(RuntimeError):
     """The controller commands a joint impedance the bridge does not send."""
 
 
+@StationBlock
 class ImpedanceCheck(LeafSystem):
     """Fails if the commanded stiffness or damping differs from the bridge's.
 

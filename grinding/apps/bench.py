@@ -17,7 +17,7 @@ from grinding.apps.common import (
 from grinding.config import ScenarioError
 from grinding.config.interrupts import ExitCode, SignalName, TerminateAsInterrupt
 from grinding.control.baselines import CONTROLLER_NAMES
-from grinding.evaluation.bench import RunBench, WriteResults
+from grinding.evaluation.benchmark import RunBench, WriteResults
 from grinding.evaluation.cells import Cell
 from grinding.evaluation.contact_quality import SPEEDS_MM_S
 from grinding.evaluation.folders import ABLATION_OUTPUTS, BENCH_OUTPUTS, IMPACT_OUTPUTS
@@ -29,7 +29,7 @@ EPILOG = """examples:
   grinding-bench --ablation --jobs 2 --out benchmarks --overwrite  # the paper as printed
                                                                    # vs each addition
   grinding-bench --impact --jobs 2 --out benchmarks --overwrite    # the fair touch-down
-                                                                   # study (~40 min)
+                                                                   # study (~70 min)
   grinding-bench --impact --quick --out /tmp/impact  # one speed, noise and seed per row
 
 --out is held while the bench runs; a folder that holds an earlier bench's files (with
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     with TerminateAsInterrupt(), contextlib.ExitStack() as hold:
         try:
             return _Main(args, hold)
-        except KeyboardInterrupt as e:  # the runs were stopped (grinding.evaluation.sweep)
+        except KeyboardInterrupt as e:  # the runs were stopped (grinding.evaluation.studies)
             print(f"grinding-bench: interrupted ({SignalName(e)})", file=sys.stderr)
             return ExitCode(e)
 

@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     with TerminateAsInterrupt(), contextlib.ExitStack() as hold:
         try:
             return _Main(argv, hold)
-        except KeyboardInterrupt as e:  # the rows' runs were stopped (grinding.evaluation.sweep)
+        except KeyboardInterrupt as e:  # the rows' runs were stopped (grinding.evaluation.studies)
             print(f"grinding-faults: interrupted ({SignalName(e)})", file=sys.stderr)
             return ExitCode(e)
 

@@ -24,7 +24,7 @@ from grinding.hardware.fri_bridge import (
     FriBridgeUdp,
     LinkReport,
 )
-from grinding.hardware.timing import FrozenGc
+from grinding.hardware.latency import FrozenGc
 
 EPILOG = """start order on the cell (the bridge's hold at each step):
   1. KRL: the FRI configuration names this PC (its address, UDP port hardware.fri_port,

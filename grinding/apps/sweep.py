@@ -11,7 +11,7 @@ from grinding.config import ScenarioError
 from grinding.config.interrupts import ExitCode, SignalName, TerminateAsInterrupt
 from grinding.config.outputs import WriteText
 from grinding.evaluation.folders import SWEEP_OUTPUTS
-from grinding.evaluation.sweep import (
+from grinding.evaluation.studies import (
     HEARTBEAT_TIMEOUT_S,
     CheckSpecScenarios,
     CloseClient,
@@ -48,7 +48,7 @@ examples:
       --report benchmarks/robustness.md                # regenerate a committed study
   grinding-sweep SPEC.yaml --out DIR --scheduler tcp://10.0.0.5:8786   # a user's cluster
 
-The SPEC format, with an example: docs/sweeps.md (grinding.evaluation.sweep.SweepSpec)."""
+The SPEC format, with an example: docs/sweeps.md (grinding.evaluation.studies.SweepSpec)."""
 
 
 def _parser() -> argparse.ArgumentParser:

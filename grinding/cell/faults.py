@@ -325,7 +325,7 @@ class MeasurementFaults(LeafSystem):
             self.DeclareVectorOutputPort(
                 name, 7, lambda c, o, port=port, signal=signal: o.SetFromVector(
                     self._nan(c, port.Eval(c), signal)))
-        self.DeclareVectorOutputPort("ft_wrench_S", 6, self._calc_ft)
+        self.DeclareVectorOutputPort("ft_wrench_S", 6, self._CalcFt)
 
     def _nan(self, context, value, signal: str):
         f = self._faults.get("measurement_nan")
@@ -338,7 +338,7 @@ class MeasurementFaults(LeafSystem):
         if f is None or not f.active(context.get_time()):
             discrete_state.get_mutable_vector(self._last).SetFromVector(self._ft.Eval(context))
 
-    def _calc_ft(self, context, output: BasicVector) -> None:
+    def _CalcFt(self, context, output: BasicVector) -> None:
         t = context.get_time()
         wrench = np.array(self._ft.Eval(context), float)
         f = self._faults.get("ft_dropout")

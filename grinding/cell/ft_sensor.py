@@ -18,7 +18,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, MatrixGain, Sine, ZeroOrderHold
 
 from grinding.config import Scenario
-from grinding.framework.timing import Timed
+from grinding.framework.callback_times import StationBlock, Timed
 
 
 def WrenchOnSensor(F_CJc_Jc: np.ndarray) -> np.ndarray:
@@ -31,6 +31,7 @@ def WrenchOnSensor(F_CJc_Jc: np.ndarray) -> np.ndarray:
     return -np.asarray(F_CJc_Jc, float)
 
 
+@StationBlock
 class WeldWrench(LeafSystem):
     """:func:`WrenchOnSensor` of one weld's reaction, from the plant's reaction forces.
 

@@ -32,8 +32,8 @@ from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from grinding.config import DRIVER_DYNAMICS
+from grinding.framework.callback_times import StationBlock, Timed
 from grinding.framework.selectors import AddJoin, AddSelectors
-from grinding.framework.timing import Timed
 from grinding.model.arm_model import DeclarePlantContext
 
 
@@ -91,6 +91,7 @@ _JOINED = (("state", 14), ("position_command", 7), ("torque_command", 7), ("stif
            ("damping", 7))
 
 
+@StationBlock
 class KukaJointImpedance(LeafSystem):
     """EmulatedKukaDriver's work: the joint-impedance law and the external torques.
 

@@ -46,7 +46,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from grinding.cell.faults import DisplacedWallForce
 from grinding.control.vec3 import Cross
-from grinding.framework.timing import Timed
+from grinding.framework.callback_times import StationBlock, Timed
 from grinding.model.cell_model import DiscWallDistance
 
 RPM_TO_RAD_PER_S = 2.0 * math.pi / 60.0
@@ -283,6 +283,7 @@ _TRUTH = sum(size for _, size in CONTACT_TRUTH_LAYOUT)
 _APPLIED = slice(_TRUTH, _TRUTH + 6)  # [torque, force] applied at To, in W
 
 
+@StationBlock
 class GrindingProcess(LeafSystem):
     """Applies the grinding process's wrench to the tool and reports the contact's truth.
 
@@ -365,11 +366,11 @@ class GrindingProcess(LeafSystem):
         self._cache = self.DeclareCacheEntry(
             "process",
             ValueProducer(allocate=Value[object]((np.zeros(_TRUTH + 6), NoContactElements(
-                self._n_W))).Clone, calc=Timed(self, self._calc_process)),
+                self._n_W))).Clone, calc=Timed(self, self._CalcProcess)),
             prerequisites_of_calc={self.all_input_ports_ticket()})
         self.DeclareAbstractOutputPort(
             "applied_spatial_force", lambda: Value([ExternallyAppliedSpatialForce()]),
-            self._calc_applied, prerequisites_of_calc={self._cache.ticket()})
+            self._CalcApplied, prerequisites_of_calc={self._cache.ticket()})
         self.DeclareVectorOutputPort(
             "contact_truth", _TRUTH,
             lambda context, out: out.SetFromVector(self._cache.Eval(context)[0][:_TRUTH]),
@@ -379,7 +380,7 @@ class GrindingProcess(LeafSystem):
             lambda context, out: out.set_value(self._cache.Eval(context)[1]),
             prerequisites_of_calc={self._cache.ticket()})
 
-    def _disc_contact(self, results: ContactResults, p_WT: np.ndarray):
+    def _DiscContact(self, results: ContactResults, p_WT: np.ndarray):
         """The wall's force on the disc, its moment about p_WT, and the contact elements.
 
         Hydroelastic F_Ac_W acts at the surface's centroid on the body of
@@ -417,13 +418,13 @@ class GrindingProcess(LeafSystem):
                              x.reshape(1, 3), np.zeros((0, 3, 3)), np.zeros((0, 3))))
         return F, M, elements
 
-    def _calc_process(self, context, value) -> None:
+    def _CalcProcess(self, context, value) -> None:
         results = self._contact.Eval(context)
         X_WB = self._poses.Eval(context)[self._tool_index]
         V_WB = self._velocities.Eval(context)[self._tool_index].get_coeffs()
         X_WT = X_WB @ self._X_BT
         p_WT, R_WT = X_WT.translation(), X_WT.rotation().matrix()
-        F_contact, M_contact, elements = self._disc_contact(results, p_WT)
+        F_contact, M_contact, elements = self._DiscContact(results, p_WT)
         if len(elements) == 1:  # one surface (or point): nothing to join
             A_e, N_e, x_e, triangles, pressures = elements[0]
         elif elements:
@@ -476,7 +477,7 @@ class GrindingProcess(LeafSystem):
             V_WB[3:] + Cross(V_WB[:3], p_WT - X_WB.translation()), R_WT[:, 2], R_WT[:, 0], [power],
             tau + Cross(centroid - p_WT, extra), f + extra]), contact))
 
-    def _calc_applied(self, context, output) -> None:
+    def _CalcApplied(self, context, output) -> None:
         data = self._cache.Eval(context)[0]
         force = ExternallyAppliedSpatialForce()
         force.body_index = self._tool_index

@@ -69,7 +69,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from grinding.cell.process_force import ContactElements, NoContactElements
 from grinding.config import PathWaypoints, RemovalUpdatePeriod, Scenario
-from grinding.framework.timing import Timed
+from grinding.framework.callback_times import StationBlock, Timed
 from grinding.model.cell_model import RealWallPose, WallFacePose
 
 J_PER_MM3 = 1e9  # J/m^3 per J/mm^3
@@ -308,6 +308,7 @@ def PlanarSlidingMotion(grid: RemovalGrid, elements: ContactElements
     return float(R[:, 2] @ omega), a[:2]
 
 
+@StationBlock
 class MaterialRemoval(LeafSystem):
     """Accumulates the depth ground off the wall, from the contact's elements (module doc).
 

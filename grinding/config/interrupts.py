@@ -6,7 +6,7 @@ so a run told to stop either way writes what it logged and exits (130 after
 SIGINT, 143 after SIGTERM: :func:`ExitCode`); :func:`SignalName` says which
 (``metrics.json``'s ``ended``).
 
-A run that a sweep's worker starts (``grinding.evaluation.sweep``) has
+A run that a sweep's worker starts (``grinding.evaluation.studies``) has
 ``GRINDING_PARENT_PID`` in its environment: :func:`EndWithParent` then
 watches its parent and stops the run as SIGTERM would once the parent is
 gone (a worker killed with SIGKILL cannot end its children), so no run

@@ -66,7 +66,7 @@ def LoadYaml(text: str):
     return yaml.load(text, Loader=ScenarioYamlLoader)  # noqa: S506 (a safe loader)
 
 
-def _schema_fields(schema) -> dict[str, typing.Any] | None:
+def _SchemaFields(schema) -> dict[str, typing.Any] | None:
     """The field names and types of a dataclass or a Drake serializable (or an optional one)."""
     schema = _Unwrapped(schema)
     if dataclasses.is_dataclass(schema):
@@ -77,7 +77,7 @@ def _schema_fields(schema) -> dict[str, typing.Any] | None:
     return None
 
 
-def _type_name(hint) -> str:
+def _TypeName(hint) -> str:
     return getattr(hint, "__name__", str(hint))
 
 
@@ -88,15 +88,15 @@ def _Unwrapped(hint):
     return others[0] if len(args) == 2 and len(others) == 1 else hint
 
 
-def _check_value(value, hint, dotted: str) -> None:
+def _CheckValue(value, hint, dotted: str) -> None:
     """Raises ScenarioError if ``value`` cannot be a ``hint``, naming the field."""
     if value is None and _Unwrapped(hint) is not hint:
         return
     hint = _Unwrapped(hint)
-    if _schema_fields(hint) is not None:
+    if _SchemaFields(hint) is not None:
         if not isinstance(value, dict):
             raise ScenarioError(f"scenario field '{dotted}': must be a group of fields")
-        _check_keys(value, hint, dotted)
+        _CheckKeys(value, hint, dotted)
         return
     origin = typing.get_origin(hint)
     if origin is list:
@@ -104,7 +104,7 @@ def _check_value(value, hint, dotted: str) -> None:
         if not isinstance(value, list):
             raise ScenarioError(f"scenario field '{dotted}': must be a list, got {value!r}")
         for i, v in enumerate(value):
-            _check_value(v, item, f"{dotted}[{i}]")
+            _CheckValue(v, item, f"{dotted}[{i}]")
         return
     ok = {
         float: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
@@ -114,13 +114,13 @@ def _check_value(value, hint, dotted: str) -> None:
     }.get(hint)
     if ok is not None and not ok(value):
         raise ScenarioError(
-            f"scenario field '{dotted}': expected {_type_name(hint)}, got {value!r}"
+            f"scenario field '{dotted}': expected {_TypeName(hint)}, got {value!r}"
         )
 
 
-def _check_keys(data, schema, path: str) -> None:
+def _CheckKeys(data, schema, path: str) -> None:
     """Raises ScenarioError naming the first unknown or mistyped field."""
-    fields = _schema_fields(schema)
+    fields = _SchemaFields(schema)
     if fields is None or not isinstance(data, dict):
         return
     for key, value in data.items():
@@ -129,10 +129,10 @@ def _check_keys(data, schema, path: str) -> None:
             raise ScenarioError(
                 f"unknown scenario field '{dotted}' (known: {', '.join(fields)})"
             )
-        _check_value(value, fields[key], dotted)
+        _CheckValue(value, fields[key], dotted)
 
 
-def _parse_override(text: str) -> tuple[list[str], typing.Any]:
+def _ParseOverride(text: str) -> tuple[list[str], typing.Any]:
     if "=" not in text:
         raise ScenarioError(f"--set {text!r}: expected dotted.path=value")
     key, value = text.split("=", 1)
@@ -147,11 +147,11 @@ def _parse_override(text: str) -> tuple[list[str], typing.Any]:
     return parts, parsed
 
 
-def _apply_override(data: dict, parts: list[str], value) -> None:
+def _ApplyOverride(data: dict, parts: list[str], value) -> None:
     node = data
     schema = Scenario
     for i, part in enumerate(parts):
-        fields = _schema_fields(schema)
+        fields = _SchemaFields(schema)
         dotted = ".".join(parts[: i + 1])
         if fields is None or part not in fields:
             raise ScenarioError(f"--set: unknown scenario field {dotted!r}")
@@ -232,8 +232,8 @@ def _LoadScenario(filename, name, overrides, text) -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario must be a mapping of fields")
     for override in overrides:
-        _apply_override(data, *_parse_override(override))
-    _check_keys(data, Scenario, "")
+        _ApplyOverride(data, *_ParseOverride(override))
+    _CheckKeys(data, Scenario, "")
     task = data.get("task")
     if isinstance(task, dict) and task.get("raster") is not None and "waypoints_m" not in task:
         # A raster replaces the default waypoints (a written scenario omits the null).

@@ -49,9 +49,9 @@ from grinding.control.opspace import (
     TaskSpaceInertia,
 )
 from grinding.control.vec3 import Inverse3
+from grinding.framework.callback_times import Timed
 from grinding.framework.selectors import AddSelectors, ExportLawWithMemory
 from grinding.framework.tick_time import TickTime
-from grinding.framework.timing import Timed
 from grinding.model.arm_model import DeclarePlantContext
 
 # ``grinding-sim --controller NAME``: the paper's, then the baselines.

@@ -17,8 +17,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
+from grinding.framework.callback_times import Timed
 from grinding.framework.selectors import ExportLawWithMemory
-from grinding.framework.timing import Timed
 
 
 def AllFinite(*vectors) -> bool:

@@ -18,9 +18,9 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
+from grinding.framework.callback_times import Timed
 from grinding.framework.selectors import AddConcatenation, ExportLawWithMemory
 from grinding.framework.tick_time import TickTime
-from grinding.framework.timing import Timed
 
 
 def ForceReference(

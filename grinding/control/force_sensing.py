@@ -8,9 +8,9 @@ from pydrake.systems.primitives import MatrixGain
 
 from grinding.config import Scenario
 from grinding.control.force_loop import MovingAverageFilter
+from grinding.framework.callback_times import Timed
 from grinding.framework.selectors import ExportLawWithMemory
 from grinding.framework.tick_time import TickTime
-from grinding.framework.timing import Timed
 from grinding.model.cell_model import AverageOffset, DiscWallDistance, ToolMass, WallFacePose
 
 G_W = np.array([0.0, 0.0, -9.81])

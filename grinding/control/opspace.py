@@ -33,8 +33,8 @@ from pydrake.systems.primitives import MatrixGain, PassThrough
 
 from grinding.config import Scenario
 from grinding.control.vec3 import Cross, Inverse3
+from grinding.framework.callback_times import Timed
 from grinding.framework.selectors import AddConcatenation, AddSelectors
-from grinding.framework.timing import Timed
 from grinding.model.arm_model import DeclarePlantContext
 from grinding.model.cell_model import POSITIONING_JOINTS, WallFacePose
 

@@ -76,9 +76,9 @@ from grinding.config import ContactThreshold, RawForceNoiseBand, Scenario
 from grinding.control.finite_guard import AllFinite
 from grinding.control.joint_safety import HoldImpedance, SoftJointLimits
 from grinding.control.opspace import POSITIONING_JOINTS
+from grinding.framework.callback_times import Timed
 from grinding.framework.layout import BOOL, Layout
 from grinding.framework.selectors import AddJoin
-from grinding.framework.timing import Timed
 from grinding.model.arm_model import ArmModel, DeclarePlantContext
 from grinding.model.cell_model import WallFacePose
 

@@ -34,12 +34,12 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from grinding.config import PathWaypoints, Scenario, ScenarioError
-from grinding.framework.timing import Timed
+from grinding.framework.callback_times import Timed
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import WallFacePose, WristToDiscFace
 
 
-def _check_positive(name: str, value: float) -> float:
+def _CheckPositive(name: str, value: float) -> float:
     value = float(value)
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{name} must be finite and > 0, got {value!r}")
@@ -99,16 +99,16 @@ class SmoothTrapezoid:
         L = float(length)
         if not (math.isfinite(L) and L >= 0.0):
             raise ValueError(f"length must be finite and >= 0, got {length!r}")
-        v = _check_positive("v_max", v_max)
-        a = _check_positive("a_max", a_max)
-        j = _check_positive("j_max", j_max)
+        v = _CheckPositive("v_max", v_max)
+        a = _CheckPositive("a_max", a_max)
+        j = _CheckPositive("j_max", j_max)
         self.length = L
         self.v_max, self.a_max, self.j_max = v, a, j
 
         if L == 0.0:
             v_p = a_p = T_j = T_a = T_v = 0.0
         else:
-            if _accel_time(v, a, j) * v <= L:
+            if _AccelTime(v, a, j) * v <= L:
                 v_p = v
             elif L >= 2.0 * a**3 / j**2:
                 b = a * a / j
@@ -156,11 +156,11 @@ class SmoothTrapezoid:
         if t >= T:
             return self.length, 0.0, 0.0
         if t <= 0.5 * T:
-            return self._first_half(t)
-        s, v, a = self._first_half(T - t)
+            return self._FirstHalf(t)
+        s, v, a = self._FirstHalf(T - t)
         return self.length - s, v, -a
 
-    def _first_half(self, t: float) -> tuple[float, float, float]:
+    def _FirstHalf(self, t: float) -> tuple[float, float, float]:
         j, a_p, v_p = self.j_max, self.peak_acceleration, self.peak_velocity
         if t <= self._t1:  # jerk +j
             return j * t**3 / 6.0, 0.5 * j * t * t, j * t
@@ -182,7 +182,7 @@ class SmoothTrapezoid:
         return self._s3 + v_p * tau, v_p, 0.0
 
 
-def _accel_time(v: float, a: float, j: float) -> float:
+def _AccelTime(v: float, a: float, j: float) -> float:
     """T_a(v): time to go from rest to speed v under limits a, j (no overshoot)."""
     if v * j >= a * a:
         return v / a + a / j
@@ -397,8 +397,8 @@ class TrajectoryGenerator(LeafSystem):
         """
         super().__init__()
         self._path = path
-        self._period = 1.0 / _check_positive("rate_hz", rate_hz)
-        self._hold_ramp = _check_positive("hold_ramp_s", hold_ramp_s)
+        self._period = 1.0 / _CheckPositive("rate_hz", rate_hz)
+        self._hold_ramp = _CheckPositive("hold_ramp_s", hold_ramp_s)
         self._hold = self.DeclareVectorInputPort("hold", 1) if hold_input else None
         self._speed = self.DeclareVectorInputPort("speed_scale", 1) if speed_input else None
         self._limit = self.DeclareVectorInputPort("speed_limit", 1) if limit_input else None

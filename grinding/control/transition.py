@@ -30,9 +30,9 @@ import math
 
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
+from grinding.framework.callback_times import Timed
 from grinding.framework.selectors import ExportLawWithMemory
 from grinding.framework.tick_time import TickTime
-from grinding.framework.timing import Timed
 
 
 def ValidateTransition(S_f_final: float, D_final: float, D_initial: float) -> None:

@@ -47,7 +47,7 @@ from pydrake.systems.framework import LeafSystem
 from grinding.config import Scenario
 from grinding.control.opspace import WRIST_JOINTS
 from grinding.control.vec3 import Cross
-from grinding.framework.timing import Timed
+from grinding.framework.callback_times import Timed
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import DesiredToolOrientation
 from grinding.model.kinematics import StartPose
@@ -242,7 +242,7 @@ class WristImpedance(LeafSystem):
             lead = LeadTimes(k, d, np.diag(plant.CalcMassMatrix(context)))
             self._lead = lead[self._wrist[:2]] / _LEAD_STEP_S
             self._w_WB = self.DeclareVectorInputPort("w_WB_W", 3)
-        self.DeclareVectorOutputPort("position_command", 7, Timed(self, self._calc_setpoint),
+        self.DeclareVectorOutputPort("position_command", 7, Timed(self, self._CalcSetpoint),
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
         # Constant: computed once per Context (no prerequisite), never again.
         self.DeclareVectorOutputPort(
@@ -252,7 +252,7 @@ class WristImpedance(LeafSystem):
             "damping", 7, Timed(self, lambda context, out: out.SetFromVector(d)),
             prerequisites_of_calc={self.nothing_ticket()})
 
-    def _calc_setpoint(self, context, out) -> None:
+    def _CalcSetpoint(self, context, out) -> None:
         q = self._q.Eval(context)
         setpoint = np.where(self._follow, q, self._setpoint)
         if self._track:

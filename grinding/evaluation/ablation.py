@@ -16,7 +16,7 @@ stiff wrist: what the compliant wrist does.
 An addition is its scenario fields set to the default scenario's values
 (``ADDITIONS``; their off values are ``PaperAsPrinted``'s), or to its own
 ``on`` values for one the default leaves off. The runs go
-through ``grinding.evaluation.sweep`` (Dask). ``AblationMarkdown`` writes
+through ``grinding.evaluation.studies`` (Dask). ``AblationMarkdown`` writes
 the table and, per addition, what it changes alone and what removing it from
 the default (or adding it, for one the default leaves off) costs, from the
 numbers.
@@ -31,7 +31,7 @@ from pathlib import Path
 from grinding.config import LoadScenario
 from grinding.config.outputs import WriteText
 from grinding.evaluation.metrics import WriteStrictJson
-from grinding.evaluation.sweep import Finite, RunPoints, SweepPoint
+from grinding.evaluation.studies import Finite, RunPoints, SweepPoint
 
 AS_PRINTED = "PaperAsPrinted"
 DEFAULT = "Paper"

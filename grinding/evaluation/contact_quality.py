@@ -19,7 +19,7 @@ Per run: the metrics of ``metrics.json`` (the impact's among them:
 ImpactMetrics), the largest one-tick step of S_f, the settling time (from
 the first contact until the true force stays within 2 N of F_final, up to
 the stroke's start; null if it never does) and the supervisor's first trip.
-The runs go through the sweep engine (``grinding.evaluation.sweep``, Dask).
+The runs go through the sweep engine (``grinding.evaluation.studies``, Dask).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import numpy as np
 from grinding.config import LoadScenario, Scenario
 from grinding.evaluation.cells import Cell
 from grinding.evaluation.impact_study import PREVIOUS_DEFAULT_SETS
-from grinding.evaluation.sweep import RunPoints, SweepPoint
+from grinding.evaluation.studies import RunPoints, SweepPoint
 
 SETTLE_BAND_N = 2.0
 SPEEDS_MM_S = (5.0, 15.0, 50.0, 100.0)

@@ -1,6 +1,6 @@
 """``grinding-faults``: the fault matrix on the default scenario, and its table.
 
-Each row is one ``grinding-sim`` run on the sweep engine (grinding.evaluation.sweep: its own
+Each row is one ``grinding-sim`` run on the sweep engine (grinding.evaluation.studies: its own
 process, so a run that dies cannot take the matrix with it) of the default
 scenario (``Paper``, at a 1 ms physics step: ``FAULT_PHYSICS``) with one
 fault (``grinding.cell.faults``, at its defaults:
@@ -41,7 +41,7 @@ from grinding.config import LoadScenario
 from grinding.config.outputs import Outputs
 from grinding.evaluation.cells import Cell
 from grinding.evaluation.folders import RUN_OUTPUTS
-from grinding.evaluation.sweep import RunPoints, SweepPoint
+from grinding.evaluation.studies import RunPoints, SweepPoint
 
 # (label, --fault spec or None, simulated duration [s], distance source).
 MATRIX = (
@@ -178,7 +178,7 @@ def RunMatrix(rows, scenario_name: str, overrides: list[str], out_dir: Path, job
               echo=print, scheduler: str | None = None) -> list[dict]:
     """Runs the rows on the sweep engine (``jobs`` at a time) and returns their table rows.
 
-    Each row is a ``grinding-sim`` run with its fault (grinding.evaluation.sweep).
+    Each row is a ``grinding-sim`` run with its fault (grinding.evaluation.studies).
     """
     points = [SweepPoint(label, [], {"fault": label}, distance=distance, duration_s=duration,
                          faults=(spec,) if spec else ())

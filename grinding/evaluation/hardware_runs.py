@@ -33,8 +33,8 @@ from grinding.diagrams.meshcat_view import LocalMeshcat, SaveReplay, StartReplay
 from grinding.evaluation.metrics import WriteStrictJson
 from grinding.evaluation.removal_map import EstimatedRemovalMap, RemovalLog
 from grinding.evaluation.run import MakeLog, RunMetrics, StationRemoval, WriteRunOutputs
+from grinding.hardware.latency import FrozenGc
 from grinding.hardware.lcm_log import ReadLcmLog, StartRunRecording
-from grinding.hardware.timing import FrozenGc
 from grinding.model.cell_model import WallFacePose
 
 # Metrics compared with the direct simulation, and how ("abs": within 1 N).

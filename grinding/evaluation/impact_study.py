@@ -41,7 +41,7 @@ import numpy as np
 from grinding.config import LoadScenario
 from grinding.config.outputs import AtomicPath, WriteText
 from grinding.evaluation.metrics import IMPACT_WINDOW_S, WriteStrictJson
-from grinding.evaluation.sweep import FailedToRun, Finite, ReadResultsCsv, RunPoints, SweepPoint
+from grinding.evaluation.studies import FailedToRun, Finite, ReadResultsCsv, RunPoints, SweepPoint
 
 SCENARIO = "Short"
 SPEEDS_MM_S = (5.0, 15.0, 50.0, 100.0)

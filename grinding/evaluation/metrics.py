@@ -63,7 +63,7 @@ def WriteStrictJson(path: Path, value, indent: int = 2) -> None:
     WriteText(path, json.dumps(StrictJson(value), indent=indent, allow_nan=False) + "\n")
 
 
-def _nan_max(x) -> float:
+def _NanMax(x) -> float:
     x = np.asarray(x, float)
     return float(np.nanmax(x)) if x.size and np.isfinite(x).any() else math.nan
 
@@ -177,7 +177,7 @@ def WallDistanceMetrics(log: Mapping[str, np.ndarray], transition_start_m: float
     lost = np.asarray(log.get("marker_lost_frames", [0.0]), float)
     return {
         "wall_distance_error_rms_mm": 1000 * _rms(error),
-        "wall_distance_error_max_mm": 1000 * _nan_max(np.abs(error)),
+        "wall_distance_error_max_mm": 1000 * _NanMax(np.abs(error)),
         "marker_lost_frames": int(np.nanmax(lost)) if lost.size else 0,
     }
 
@@ -234,7 +234,7 @@ def ImpactMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
     out["contact_speed_mm_s"] = -1000.0 * float(v[max(i - 1, 0)] @ n)
     window = (t >= t_c) & (t <= t_c + IMPACT_WINDOW_S)
     excess = F[window] - F_d[window]
-    out["impact_excess_N"] = _nan_max(excess)
+    out["impact_excess_N"] = _NanMax(excess)
     positive = np.maximum(np.nan_to_num(excess, nan=0.0), 0.0)
     out["impact_impulse_Ns"] = (float(np.sum(0.5 * (positive[1:] + positive[:-1])
                                              * np.diff(t[window])))
@@ -313,17 +313,17 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
     free_error = np.where(far, np.linalg.norm(error, axis=1), np.linalg.norm(in_plane, axis=1))
     if touching.size:
         window = (t >= first_contact) & (t <= first_contact + 0.5)
-        m["impact_overshoot_N"] = _nan_max(F_contact[window] - F_d[window])
+        m["impact_overshoot_N"] = _NanMax(F_contact[window] - F_d[window])
         touchdown = (t >= first_contact) & (t <= (ramp_end if math.isfinite(ramp_end)
                                                   else math.inf))
-        m["touchdown_peak_N"] = _nan_max(F_contact[touchdown])
-        m["force_error_ramp_max_N"] = _nan_max(np.abs(F_contact[touchdown] - F_d[touchdown]))
+        m["touchdown_peak_N"] = _NanMax(F_contact[touchdown])
+        m["force_error_ramp_max_N"] = _NanMax(np.abs(F_contact[touchdown] - F_d[touchdown]))
     else:
         m["impact_overshoot_N"] = m["touchdown_peak_N"] = math.nan
         m["force_error_ramp_max_N"] = math.nan
     m.update(ImpactMetrics(log, ramp_time_s, initial_force_N))
-    m["free_space_error_max_mm"] = 1000 * _nan_max(free_error[before])
-    m["contact_force_max_N"] = _nan_max(F_contact)
+    m["free_space_error_max_mm"] = 1000 * _NanMax(free_error[before])
+    m["contact_force_max_N"] = _NanMax(F_contact)
     m.update(WallDistanceMetrics(log, transition_start_m, first_contact))
 
     start = ramp_end if math.isfinite(ramp_end) else math.inf
@@ -333,7 +333,7 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
     radius = float(log["disc_radius"])
     if filtered.any():
         e_F = log["F_filtered"][filtered] - F_d[filtered]
-        m.update({"force_error_rms_N": _rms(e_F), "force_error_max_N": _nan_max(np.abs(e_F))})
+        m.update({"force_error_rms_N": _rms(e_F), "force_error_max_N": _NanMax(np.abs(e_F))})
     else:
         m["force_error_rms_N"] = m["force_error_max_N"] = math.nan
     if grinding.any():
@@ -345,10 +345,10 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
               else np.full(cop.size, np.nan))
         m.update({
             "force_error_true_rms_N": _rms(e_true),
-            "force_error_true_max_N": _nan_max(np.abs(e_true)),
-            "path_error_rms_mm": 1000 * _rms(e_p), "path_error_max_mm": 1000 * _nan_max(e_p),
-            "wrist_torque_max_Nm": _nan_max(np.abs(log["tau_wrist_external"][grinding])),
-            "cop_max_offset_mm": 1000 * _nan_max(cop),
+            "force_error_true_max_N": _NanMax(np.abs(e_true)),
+            "path_error_rms_mm": 1000 * _rms(e_p), "path_error_max_mm": 1000 * _NanMax(e_p),
+            "wrist_torque_max_Nm": _NanMax(np.abs(log["tau_wrist_external"][grinding])),
+            "cop_max_offset_mm": 1000 * _NanMax(cop),
             "cop_median_offset_mm": (1000 * float(np.nanmedian(cop)) if np.isfinite(cop).any()
                                      else math.nan),
             # NaN (no contact) counts as outside.

@@ -5,7 +5,7 @@ package, so every block can use it. ``selectors``: named slices of a vector
 output (``AddSelectors``) and a block's memory of its own output
 (``AddMemory``), both Drake C++ blocks, and a law wired with its memory
 (``ExportLawWithMemory``). ``tick_time``: the time of a rate's last tick
-(``TickTime``). ``timing``: the hook every Python callback is declared through
+(``TickTime``). ``callback_times``: the hook every Python callback is declared through
 (``Timed``), which ``grinding-bench`` times and the tests count
 (``CallbackTimes``). ``layout``: named fields of a plain vector.
 """

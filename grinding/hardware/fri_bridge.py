@@ -116,13 +116,13 @@ from drake import lcmt_force_torque, lcmt_iiwa_command
 
 from grinding.config import Scenario
 from grinding.hardware import fri_packets as fri
+from grinding.hardware.latency import LatencyHistogram
 from grinding.hardware.lcm_messages import (
     EncodeStatus,
     EncodeWrench,
     IsHoldRequest,
     WrenchFromLcm,
 )
-from grinding.hardware.timing import LatencyHistogram
 
 LOG = logging.getLogger("grinding.hardware.fri_bridge")
 

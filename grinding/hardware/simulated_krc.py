@@ -78,8 +78,8 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 from grinding.config import Scenario
 from grinding.control.joint_safety import HoldImpedance
 from grinding.hardware import fri_packets as fri
+from grinding.hardware.latency import LatencyHistogram
 from grinding.hardware.signal_spool import SignalSpool
-from grinding.hardware.timing import LatencyHistogram
 from grinding.model.kinematics import StartPose
 
 STATISTICS_WINDOW = 100  # cycles

@@ -52,8 +52,8 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.sensors import ImageRgba8U
 
 from grinding.config import CameraSpec, Scenario
+from grinding.framework.callback_times import Timed
 from grinding.framework.selectors import AddSelectors
-from grinding.framework.timing import Timed
 from grinding.model.aruco_marker import ArucoDictionary
 from grinding.model.cell_model import AverageOffset, DiscWallDistance
 from grinding.perception.camera_calibration import CameraCalibration, UndistortPoints
@@ -460,10 +460,10 @@ class CameraDistanceEstimator(LeafSystem):
         xd, time = self.xd_ticket(), self.time_ticket()
         pose = {xd, self._p.ticket(), self._R_WT.ticket()}
         self.DeclareVectorOutputPort("distance", len(_DISTANCE_OUTPUTS),
-                                     Timed(self, self._calc_distance),
+                                     Timed(self, self._CalcDistance),
                                      prerequisites_of_calc=pose | {time})
         self.DeclareVectorOutputPort(
-            "stop_approach", 1, Timed(self, self._calc_stop),
+            "stop_approach", 1, Timed(self, self._CalcStop),
             prerequisites_of_calc=pose | {time, self._t_impact.ticket()})
 
     def calibration(self) -> CameraCalibration:
@@ -514,13 +514,13 @@ class CameraDistanceEstimator(LeafSystem):
     def _age(self, context) -> float:
         return context.get_time() - self._x(context)[_T_MEAS]
 
-    def _calc_distance(self, context, output: BasicVector) -> None:
+    def _CalcDistance(self, context, output: BasicVector) -> None:
         D_wall, D_cam = self._distances(context)
         age = self._age(context)
         output.get_mutable_value()[:] = (D_wall, D_cam, float(age <= self._max_age), age,
                                          self._x(context)[_LOST])
 
-    def _calc_stop(self, context, output: BasicVector) -> None:
+    def _CalcStop(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, float(ApproachMustStop(
             float(self._t_impact.Eval(context)[0]), self._age(context) <= self._max_age,
             self._distances(context)[0], self._near_wall)))

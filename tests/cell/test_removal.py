@@ -172,6 +172,7 @@ def test_a_straight_pass_leaves_the_closed_form_symmetric_cross_profile(straight
     assert np.all(profile[np.abs(y) > R + 1e-3] == 0.0)
 
 
+@pytest.mark.slow
 def test_the_update_period_errs_within_its_bound(straight_pass):
     # Against the closed form (the limit of a vanishing period), where the
     # polygonal rim changes the chord by less than 0.2 %: within 2 V dt / R

@@ -39,6 +39,7 @@ def test_loopback_matches_the_direct_simulation(runs):
     assert loopback["grinding_samples"] > 500 and loopback["contact_force_max_N"] > 40
 
 
+@pytest.mark.slow
 def test_the_chain_ran_clean(runs):
     _, _, m, _, _ = runs
     assert m["controller_tick_max_s"] >= m["controller_tick_p99_s"] >= \
@@ -56,6 +57,7 @@ def test_the_chain_ran_clean(runs):
         assert 0 < m[f"{key}_p50_s"] <= m[f"{key}_p99_s"] <= m[f"{key}_max_s"], key
 
 
+@pytest.mark.slow
 def test_every_message_is_in_an_lcm_log(runs):
     s, _, m, _, out = runs
     h = s.hardware

@@ -2,7 +2,7 @@
 
 - Every controller runs at most one Python callback per block and tick (the
   F/T path's blocks once per F/T sample), counted through the blocks' own
-  hook (``grinding.framework.timing``, counting only: nothing is timed).
+  hook (``grinding.framework.callback_times``, counting only: nothing is timed).
 - A step in each measurement (q, v, the F/T wrench) taken before a control
   tick reaches the torque command of that very tick (no period added).
 - Every block gives independent answers in two contexts, and a block with a
@@ -46,7 +46,7 @@ from grinding.control.wrist_impedance import WristImpedance, WristMomentCompensa
 from grinding.diagrams.closed_loop import BuildClosedLoop
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.station import InitializeContext
-from grinding.framework.timing import CallbackTimes
+from grinding.framework.callback_times import CallbackTimes
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import MakeArmModel, WallFacePose
 from grinding.model.kinematics import StartPose

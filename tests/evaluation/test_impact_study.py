@@ -87,7 +87,7 @@ def test_the_claim_says_what_the_numbers_say():
 
 
 def test_a_resumed_study_reuses_only_the_runs_with_the_same_settings(tmp_path):
-    from grinding.evaluation.sweep import WriteResultsCsv
+    from grinding.evaluation.studies import WriteResultsCsv
 
     points = [p for _, p in ImpactPoints(ROWS[2:], (15.0,), (1.0,), (0, 1), ("smooth",))]
     rows = [{"point": p.name, "settings": "; ".join(p.sets), "exit_code": 1, "error": ""}

@@ -40,6 +40,7 @@ def test_a_short_raster_meets_the_process_studys_bounds(raster_run):
     assert m["removal_depth_mean_um"] > 5.0 and m["removal_outside_grid_mm3"] == 0.0
 
 
+@pytest.mark.slow
 def test_the_removed_volume_times_e_c_is_the_grinding_energy(raster_run):
     s, m, _, _ = raster_run
     e_c = s.wall.specific_grinding_energy_J_per_mm3
@@ -51,6 +52,7 @@ def test_the_removed_volume_times_e_c_is_the_grinding_energy(raster_run):
     assert m["removal_rate_mm3_per_s"] == pytest.approx(even / e_c, rel=0.2)
 
 
+@pytest.mark.slow
 def test_every_run_writes_the_map_and_fig12(raster_run):
     _, m, log, out = raster_run
     assert (out / REMOVAL_FIGURE).is_file()

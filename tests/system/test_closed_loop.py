@@ -43,6 +43,7 @@ def test_free_space_tracking(run):
     assert np.linalg.norm(log["p"][-1] - log["p"][0]) > 0.05
 
 
+@pytest.mark.slow
 def test_smooth_contact_without_impact(run):
     s, m, log = run
     assert math.isfinite(m["first_contact_time_s"])
@@ -55,6 +56,7 @@ def test_smooth_contact_without_impact(run):
     assert np.max(np.abs(np.diff(log["S_f"]))) < 0.1
 
 
+@pytest.mark.slow
 def test_force_holding(run):
     s, m, log = run
     assert m["completed"]
@@ -70,6 +72,7 @@ def test_force_holding(run):
     assert np.min(torque) > 0.7 * even
 
 
+@pytest.mark.slow
 def test_path_following(run):
     _, m, _ = run
     assert m["path_error_max_mm"] <= 5.0

@@ -37,7 +37,7 @@ def test_each_page_has_a_title_and_a_table_of_contents(page):
 
 
 def test_the_sweep_pages_spec_table_and_example_are_sweepspecs():
-    from grinding.evaluation.sweep import LoadSweepSpec, SpecPoints, SweepSpec
+    from grinding.evaluation.studies import LoadSweepSpec, SpecPoints, SweepSpec
 
     text = (ROOT / "docs" / "sweeps.md").read_text()
     table = text[text.index("| field | default | what |"):].split("\n\n")[0]

@@ -44,7 +44,8 @@ def _SkipReason() -> str | None:
     return None
 
 
-pytestmark = pytest.mark.skipif(_SkipReason() is not None, reason=str(_SkipReason()))
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(_SkipReason() is not None, reason=str(_SkipReason()))]
 
 # The page's helpers: the scene node at a path, the animation at a time, the
 # projection of Drake world points (z up) to pixels, two frames rendered.
@@ -143,7 +144,6 @@ def _Pixels(page, t: float, path: str) -> np.ndarray:
     return np.column_stack([xs, ys])
 
 
-@pytest.mark.slow
 def test_the_replay_loads_offline_and_lasts_the_run(run, browser_page):
     _, metrics, _, _ = run
     page, requests, blocked, sockets = browser_page
@@ -165,7 +165,6 @@ def test_the_replay_opens_on_the_disc_and_the_wall(run, browser_page):
     np.testing.assert_allclose(aim, [target[0], target[2], -target[1]], atol=1e-9)
 
 
-@pytest.mark.slow
 def test_at_contact_the_disc_is_drawn_on_the_wall(run, browser_page):
     s, metrics, log, _ = run
     page = browser_page[0]
@@ -198,7 +197,6 @@ def test_at_contact_the_disc_is_drawn_on_the_wall(run, browser_page):
     assert np.linalg.norm(at_start.mean(axis=0) - wall_px) > 2.0 * cm_px
 
 
-@pytest.mark.slow
 def test_the_contact_force_is_drawn_at_contact(run, browser_page):
     metrics = run[1]
     page = browser_page[0]
@@ -220,7 +218,6 @@ def test_the_contact_force_is_drawn_at_contact(run, browser_page):
 PICTURE = Path(__file__).resolve().parents[2] / "docs" / "images" / "cell.png"
 
 
-@pytest.mark.slow
 def test_the_cells_picture_shows_the_arm_the_disc_and_the_wall(run, browser_page, tmp_path):
     from PIL import Image
 

@@ -4,8 +4,9 @@ import ast
 from pathlib import Path
 
 TESTS = Path(__file__).resolve().parents[1]
-# Files whose every test needs what the quick run leaves out (a browser and a run).
-ALL_SLOW = {"test_replay_browser.py"}
+# Files whose every test needs what the quick run leaves out: a browser and a run; whole
+# runs of the removal map (tests/cell/test_removal.py tests the map itself quickly).
+ALL_SLOW = {"test_replay_browser.py", "test_removal_run.py"}
 
 
 def _IsSlow(node: ast.AST) -> bool:

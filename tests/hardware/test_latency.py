@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from grinding.hardware.timing import FrozenGc, LatencyHistogram
+from grinding.hardware.latency import FrozenGc, LatencyHistogram
 
 
 def test_quantiles_are_within_one_percent_above_numpys(rng):
@@ -66,7 +66,7 @@ def test_the_freeze_holds_the_living_objects_until_the_end():
 
 
 def test_gc_pauses_are_recorded_by_generation_until_closed():
-    from grinding.hardware.timing import GcPauses
+    from grinding.hardware.latency import GcPauses
 
     pauses = GcPauses()
     try:

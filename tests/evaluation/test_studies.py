@@ -16,7 +16,7 @@ from conftest import Alive, ParentPid, WaitFor
 from grinding.apps.sweep import main
 from grinding.config import ScenarioError
 from grinding.config.outputs import HolderPid
-from grinding.evaluation.sweep import (
+from grinding.evaluation.studies import (
     CloseClient,
     LoadSweepSpec,
     MakeClient,
@@ -99,7 +99,7 @@ def test_an_unreachable_scheduler_is_reported_before_anything_is_written(tmp_pat
 
 
 def test_a_refusal_says_whether_its_scenario_loads_and_the_report_counts_each_kind(tmp_path):
-    from grinding.evaluation.sweep import ReportMarkdown, RunPoint, SweepPoint
+    from grinding.evaluation.studies import ReportMarkdown, RunPoint, SweepPoint
 
     typo = RunPoint(SweepPoint("point-000", ["task.forse_N=40"]), str(tmp_path), "Short", None,
                     ["camera.enabled=false"], False, False)
@@ -151,7 +151,7 @@ def test_bad_input_exits_2(tmp_path, capsys):
 
 
 def test_the_report_lists_each_points_verdict_against_the_bounds():
-    from grinding.evaluation.sweep import ReportMarkdown, Violations
+    from grinding.evaluation.studies import ReportMarkdown, Violations
 
     spec = SweepSpec(scenario_name="Short", grid={"task.force_N": [60, 80, 200]}, bounds={
         "force_error_max_N": {"max": 5.0}, "completed": {"equals": True}}, title="T")
@@ -180,7 +180,7 @@ def test_the_report_lists_each_points_verdict_against_the_bounds():
 def test_a_python_that_dies_on_start_is_a_failure_not_an_incomplete_run(tmp_path, monkeypatch):
     # Exit 1 without a metrics.json (an import error, a venv replaced under the
     # study) must not pass for "ran and did not complete".
-    from grinding.evaluation import sweep
+    from grinding.evaluation import studies as sweep
 
     dies = ("import sys; sys.stderr.write('Traceback ...\\nImportError: no grinding\\n'); "
             "sys.exit(1)")
@@ -197,7 +197,7 @@ def test_a_python_that_dies_on_start_is_a_failure_not_an_incomplete_run(tmp_path
 
 
 def test_a_results_csv_reads_back_typed_and_reports_the_same(tmp_path):
-    from grinding.evaluation.sweep import ReadResultsCsv, ReportMarkdown, WriteResultsCsv
+    from grinding.evaluation.studies import ReadResultsCsv, ReportMarkdown, WriteResultsCsv
 
     rows = [{"point": "point-000", "task.force_N": 60, "exit_code": 0, "completed": True,
              "force_error_max_N": 1.25, "removal_uniformity": 0.2, "error": None},
@@ -228,7 +228,7 @@ def test_a_spec_with_bad_columns_is_refused(tmp_path):
 
 
 def test_report_only_writes_the_report_again_from_the_csv(tmp_path):
-    from grinding.evaluation.sweep import WriteResultsCsv
+    from grinding.evaluation.studies import WriteResultsCsv
 
     spec = tmp_path / "spec.yaml"
     spec.write_text(SHORT + "description: the first words\ngrid:\n  task.force_N: [60, 80]\n"
@@ -250,7 +250,7 @@ def test_report_only_writes_the_report_again_from_the_csv(tmp_path):
 
 
 def test_a_miss_carries_its_stated_cause_and_the_report_counts_those_without():
-    from grinding.evaluation.sweep import ReportMarkdown
+    from grinding.evaluation.studies import ReportMarkdown
 
     spec = SweepSpec(scenario_name="Short", points=[["a=1"], ["a=2"], ["a=3", "b=1"], ["a=4"]],
                      bounds={"force_error_max_N": {"max": 5.0}},

@@ -15,14 +15,14 @@ from conftest import quiet_scenario
 from grinding.apps.bench import main
 from grinding.config import LoadScenario
 from grinding.control.trajectory import ApproachDepth, BrakingDistance, SmoothTrapezoid
-from grinding.evaluation.bench import OverheadRatio, Target, _Fastest
+from grinding.evaluation.benchmark import OverheadRatio, Target, _Fastest
 from grinding.evaluation.contact_quality import (
     COLUMNS,
     VARIANTS,
     ContactQuality,
     SweepOverrides,
 )
-from grinding.framework.timing import CallbackTimes, Timed
+from grinding.framework.callback_times import CallbackTimes, StationBlock, Timed
 
 
 def test_fastest_keeps_the_fastest_run_and_every_factor():
@@ -143,11 +143,9 @@ class _Sleeper(LeafSystem):
         out.SetAtIndex(0, 1.0)
 
 
+@StationBlock
 class _StationSleeper(_Sleeper):
-    """The same, as a block of the station's layer (keyed "station:")."""
-
-
-_StationSleeper.__module__ = "grinding.cell.test_only"
+    """The same, as a block of the station (keyed "station:")."""
 
 
 def test_callback_times_group_and_exclude_nested_callbacks():
@@ -218,6 +216,7 @@ def png_is_small(path):
     return data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) < 100_000
 
 
+@pytest.mark.slow
 def test_quick_bench_markdown_table(quick):
     text = (quick / "results.md").read_text()
     lines = text.splitlines()

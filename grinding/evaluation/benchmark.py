@@ -5,7 +5,7 @@ Writes ``results.md``, ``results.json`` and ``impact_vs_speed.png`` into
 regenerated with ``grinding-bench --out benchmarks``) and prints the figures.
 The results are plain JSON-able dicts, the cost targets typed (:class:`Target`,
 each bound written once); ``results.md`` is rendered from them by
-:mod:`grinding.evaluation.bench_report`.
+:mod:`grinding.evaluation.benchmark_report`.
 Nothing here is a timed assertion; the tests only check that it runs and
 that its table is well formed.
 
@@ -40,7 +40,7 @@ that its table is well formed.
    - the controller's tick time inside the running loop: while the closed
      loop runs, every Python callback of the controller's LeafSystems (output
      calculations, cache entries, discrete updates: each block declares them
-     through the project's hook, ``grinding.framework.timing.Timed``, which
+     through the project's hook, ``grinding.framework.callback_times.Timed``, which
      times them with ``time.perf_counter`` when the diagram is built inside a
      ``CallbackTimes`` recording, exclusive of nested callbacks of other
      blocks) is summed per 2 ms control period, between the contact solver's
@@ -93,7 +93,7 @@ from grinding.control.wrist_impedance import JointImpedanceCommands
 from grinding.diagrams.closed_loop import BuildClosedLoop
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.station import InitializeContext, MakeGrindingStation
-from grinding.evaluation.bench_report import Markdown
+from grinding.evaluation.benchmark_report import Markdown
 from grinding.evaluation.contact_quality import (
     CONTACT_N,
     SPEEDS_MM_S,
@@ -103,7 +103,7 @@ from grinding.evaluation.contact_quality import (
 )
 from grinding.evaluation.hardware_runs import RunHardwareLoopback
 from grinding.evaluation.metrics import WriteStrictJson
-from grinding.framework.timing import CallbackTimes
+from grinding.framework.callback_times import CallbackTimes
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import MakeArmModel, WallFacePose
 from grinding.model.kinematics import SolveToolOnWall, StartPose
@@ -187,7 +187,7 @@ def TimedLoop(scenario: Scenario, controller: str = "smooth", duration_s: float 
 
     ``distance`` is the source of D_wall ("camera": the controller samples the
     rendered image at ``camera.rate_hz`` and detects the marker). With
-    ``times`` (a recording :class:`grinding.framework.timing.CallbackTimes`),
+    ``times`` (a recording :class:`grinding.framework.callback_times.CallbackTimes`),
     the loop is built inside it, so every block's callbacks are timed, and
     the result has the per-period samples (``TickSampler``).
 
@@ -370,7 +370,7 @@ def TickTimes(scenario: Scenario, controller: str, duration_s: float,
     """Controller (and station Python) time per control period inside the running loop.
 
     Every block's callbacks go through the project's hook
-    (``grinding.framework.timing``): the loop is built while a CallbackTimes
+    (``grinding.framework.callback_times``): the loop is built while a CallbackTimes
     records, and each period's sample is the sum of a group's callbacks'
     own times (nested callbacks of other blocks excluded).
     """

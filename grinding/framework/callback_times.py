@@ -7,8 +7,9 @@ the callback itself: nothing is wrapped and nothing is paid. While a
 CallbackTimes records (``with CallbackTimes() as times:`` around the building
 of a diagram), ``Timed`` returns a wrapper that counts each call of the
 callback and adds its wall time to its block's key, ``"group:ClassName"``.
-The group is the block's layer: ``station`` for the simulated cell's and the
-LCM interface's systems, ``controller`` for everything else. A callback that
+The group is the block's side of the loop: ``station`` for the simulated
+cell's and the LCM interface's systems (their classes marked with
+:func:`StationBlock`), ``controller`` for everything else. A callback that
 evaluates another block's output (a nested callback) is charged its own time
 only: the nested block's time goes to the nested block.
 
@@ -22,9 +23,7 @@ import time
 from collections import defaultdict
 from collections.abc import Callable
 
-# Modules whose blocks belong to the station (the simulated cell or the LCM interface).
-STATION_MODULES = ("grinding.cell.", "grinding.hardware.", "grinding.diagrams.station",
-                   "grinding.diagrams.lcm_station")
+STATION, CONTROLLER = "station", "controller"
 
 _recording: list[CallbackTimes] = []  # the active recordings, innermost last
 
@@ -33,10 +32,15 @@ def _NoClock() -> float:
     return 0.0
 
 
+def StationBlock(cls: type) -> type:
+    """Marks a block's class as the station's (the simulated cell's or the LCM interface's)."""
+    cls.callback_group = STATION
+    return cls
+
+
 def Group(system) -> str:
-    """The group of a block: "station" or "controller" (see the module doc)."""
-    module = type(system).__module__
-    return "station" if module.startswith(STATION_MODULES) else "controller"
+    """The group of a block: "station" (a :func:`StationBlock`) or "controller"."""
+    return getattr(type(system), "callback_group", CONTROLLER)
 
 
 def Timed(system, callback: Callable) -> Callable:
