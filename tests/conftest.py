@@ -1,6 +1,7 @@
 """Shared fixtures: scenarios for tests (short, quiet, camera off unless asked)."""
 
 import math
+import signal
 import time
 
 import numpy as np
@@ -13,6 +14,12 @@ from grinding.hardware import fri_packets as fri
 from grinding.model.cell_model import JointLimits, MakeArmModel
 from grinding.model.kinematics import SolveToolOnWall
 from grinding.model.reach import EXTRA_JOINT_MARGIN_DEG
+
+# A suite started in the background (bash's `cmd &`, nohup) inherits SIGINT ignored, and
+# so would every run a test starts (an ignored signal stays ignored across exec): the tests
+# of Ctrl-C need it delivered. A handler here is reset to the default in each child.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 QUIET = ("camera.enabled=false", "ft_sensor.force_noise_std_N=0",
          "ft_sensor.torque_noise_std_Nm=0", "ft_sensor.vibration_force_N=[]")
