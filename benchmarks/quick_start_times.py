@@ -72,11 +72,14 @@ def Timed(command: str, cwd: Path, log: Path) -> dict:
 
 def Render(results: dict) -> str:
     """quick_start.md's text."""
+    def Load(key: str) -> str:
+        return "unknown" if results.get(key) is None else f"{results[key][0]:.2f}"
+
     out = ["# The Quick start's times", "",
            f"Measured {results['date']} on {results['machine']['cpus']} CPUs (load average "
-           f"{results['load_average_before'][0]:.2f} before, "
-           f"{results['load_average_after'][0]:.2f} after), in a fresh clone of "
-           f"{results['commit']}; regenerate with `{results['regenerate']}`.", "",
+           f"{Load('load_average_before')} before, {Load('load_average_after')} after), in a "
+           f"fresh clone of {results['commit']}; regenerate with `{results['regenerate']}`."
+           + (f" {results['note']}." if results.get("note") else ""), "",
            "| command | wall time | exit code | its last line |", "|---|---|---|---|"]
     for r in results["commands"]:
         out.append(f"| `{r['command']}` | {r['wall_time_s'] / 60:.1f} min | {r['exit_code']} "
@@ -119,6 +122,7 @@ def main(argv=None) -> int:
                "machine": {"cpus": os.cpu_count()}, "load_average_before": before,
                "load_average_after": os.getloadavg(), "commands": timed,
                "regenerate": ".venv/bin/python benchmarks/quick_start_times.py"}
+    out.mkdir(parents=True, exist_ok=True)
     WriteText(out / "quick_start.json", json.dumps(results, indent=1) + "\n")
     WriteText(out / "quick_start.md", Render(results))
     print(f"wrote {out / 'quick_start.md'} and {out / 'quick_start.json'} (logs in {scratch})")
