@@ -52,6 +52,46 @@ def TerminateAsInterrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+_pending: list[KeyboardInterrupt] = []  # interrupts raised in a NotedInterrupts block
+
+
+@contextlib.contextmanager
+def NotedInterrupts() -> Iterator[None]:
+    """Within the block Ctrl-C and SIGTERM raise as usual, and are noted too.
+
+    A signal can land while a destructor runs, where Python prints the
+    exception and drops it; a loop in the block calls :func:`RaisePending` at
+    each turn to raise it again. A SIGINT ignored when the block begins stays
+    ignored. From the main thread only (elsewhere a no-op).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def Raise(signum, frame) -> None:
+        error = Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+        _pending.append(error)
+        raise error
+
+    signals = [signal.SIGTERM] + ([signal.SIGINT] if signal.getsignal(signal.SIGINT)
+                                  is not signal.SIG_IGN else [])
+    previous = {s: signal.signal(s, Raise) for s in signals}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        _pending.clear()
+
+
+def RaisePending() -> None:
+    """Raises the interrupt a NotedInterrupts block noted and nobody caught, if any."""
+    if _pending:
+        error = _pending.pop()
+        _pending.clear()
+        raise error
+
+
 def SignalName(interrupt: BaseException) -> str:
     """``SIGTERM`` for :class:`Terminated`, ``SIGINT`` for any other KeyboardInterrupt."""
     return getattr(interrupt, "signal_name", "SIGINT")

@@ -79,7 +79,7 @@ import numpy as np
 import yaml
 
 from grinding.config import DEFAULT_SCENARIO_FILE, LoadScenario, ScenarioError
-from grinding.config.interrupts import PARENT_PID_ENV
+from grinding.config.interrupts import PARENT_PID_ENV, NotedInterrupts, RaisePending
 from grinding.config.loading import LoadYaml
 from grinding.config.outputs import AtomicPath, Holder, WaitForRelease, WriteText
 
@@ -739,16 +739,18 @@ def RunPoints(points: Sequence[SweepPoint], out_dir: Path, *, scenario_name: str
             Submit(point)
         no_worker_since = None
         try:
-            while attempts:
-                time.sleep(POLL_S)
-                now = time.monotonic()
-                live = set(client.scheduler_info(n_workers=-1).get("workers", {}))
-                no_worker_since = None if live else (no_worker_since or now)
-                waiting = any(len(reports.Runs(a.point.name)) == a.runs_before
-                              for a in attempts)
-                assigned = ({key: w for w, keys in client.processing().items() for key in keys}
-                            if waiting else {})
-                Look(now, live, assigned, no_worker_since)
+            with NotedInterrupts():
+                while attempts:
+                    time.sleep(POLL_S)
+                    RaisePending()  # an interrupt a destructor swallowed
+                    now = time.monotonic()
+                    live = set(client.scheduler_info(n_workers=-1).get("workers", {}))
+                    no_worker_since = None if live else (no_worker_since or now)
+                    waiting = any(len(reports.Runs(a.point.name)) == a.runs_before
+                                  for a in attempts)
+                    assigned = ({key: w for w, keys in client.processing().items()
+                                 for key in keys} if waiting else {})
+                    Look(now, live, assigned, no_worker_since)
         except KeyboardInterrupt:
             for attempt in attempts:  # SIGTERM to each running point's run
                 Event(attempt.stop, client=client).set()

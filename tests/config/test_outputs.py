@@ -189,3 +189,27 @@ def test_a_run_ends_when_the_process_that_started_it_is_gone(tmp_path):
     WaitFor(done.is_file, "the orphan to stop itself")
     assert done.read_text() == "Terminated"
     WaitFor(lambda: not Alive(orphan), "the orphan to end")
+
+
+def test_an_interrupt_a_destructor_swallows_is_raised_again():
+    """Ctrl-C landing in a destructor is printed and dropped by Python; the study's loop
+    raises it again (a sweep ran on to its end after one)."""
+    import gc
+
+    from grinding.config.interrupts import NotedInterrupts, RaisePending
+
+    class SignalsWhenCollected:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with NotedInterrupts():
+            obj = SignalsWhenCollected()
+            del obj  # the KeyboardInterrupt is raised in __del__ and dropped
+            gc.collect()
+            with pytest.raises(KeyboardInterrupt):
+                RaisePending()
+            RaisePending()  # raised once: nothing pending now
+    finally:
+        signal.signal(signal.SIGINT, previous)

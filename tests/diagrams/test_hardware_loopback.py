@@ -231,7 +231,10 @@ def test_the_free_running_chain_runs_in_three_processes(tmp_path):
                                     duration_s=0.5)
     assert m["free_running"] and m["krc_cycles"] >= 250  # 0.5 s of 2 ms cycles, and more
     stats = m["bridge_statistics"]
-    assert stats["packets"] == m["krc_cycles"] - m["krc_link_dropped"] - stats["lost"]
+    # Every packet the link did not drop reaches the bridge; the last measurement may reach
+    # it before the KRC, stopping, closes that cycle and counts it.
+    delivered = m["krc_cycles"] - m["krc_link_dropped"] - stats["lost"]
+    assert delivered <= stats["packets"] <= delivered + 1
     assert stats["replies"] <= stats["packets"]
     assert m["controller_statuses"] > 0 and m["controller_commands"] > 0
     assert sum(m["krc_quality"].values()) == m["krc_cycles"]
