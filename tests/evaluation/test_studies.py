@@ -4,6 +4,7 @@ import csv
 import json
 import logging
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -461,6 +462,9 @@ def test_a_point_whose_worker_is_lost_twice_is_a_row_with_its_error(tmp_path):
     assert sweep.returncode == 1, err  # a point failed to run
     rows = {r["point"]: r for r in _Rows(out / "results.csv")}
     assert rows[name]["exit_code"] == "-1"
-    assert "was lost" in rows[name]["error"] and "after 2 runs (on tcp://" in rows[name]["error"]
+    # Lost twice, it is given up: after its two runs, or after a third that Dask's scheduler
+    # began on its own before the study saw the second loss (the study stops that one).
+    assert re.search(r"(was|were) lost, after [23] runs \(on tcp://", rows[name]["error"]), \
+        rows[name]["error"]
     other = next(r for n, r in rows.items() if n != name)
     assert other["exit_code"] == "1" and not other["error"]
