@@ -6,6 +6,7 @@ clock and a scripted controller; the UDP tests use 127.0.0.1 only.
 
 import dataclasses
 import math
+import re
 import socket
 import threading
 
@@ -621,7 +622,10 @@ def test_the_commissioning_check_holds_and_reports_the_link(capsys):
         assert int(reply["krl"]["int"][0]) == BridgeState.WAITING
     assert "the KRC at 127.0.0.1" in out and "FRI quality           PERFECT 100.0 %" in out
     assert "strangers dropped     4" in out and "127.0.0.3:" in out
-    assert "reply latency" in out and "replies 40" in out
+    # Every packet the bridge heard from the KRC is answered: 40, or one more when an answer
+    # came after the KRC's 50 ms wait and it asked again.
+    heard = int(re.search(r"packets from the KRC\s+(\d+)", out).group(1))
+    assert "reply latency" in out and f"replies {heard}" in out and heard in (40, 41), out
 
 
 def test_the_check_without_the_krc_exits_1(capsys):
