@@ -69,6 +69,7 @@ from drake import lcmt_iiwa_status
 from grinding.config import LoadScenario, RepeatPath
 from grinding.config.outputs import WriteText
 from grinding.control.trajectory import MakePath
+from grinding.diagrams.free_running import DescribePlacement
 from grinding.evaluation.hardware_runs import CompareMetrics, RunFreeRunningLoopback
 from grinding.evaluation.metrics import StrictJson
 from grinding.evaluation.run import RunScenario
@@ -190,7 +191,7 @@ def Run(scenario, name: str, link: dict, freeze_gc: bool, rearm_after_s: float,
         "force_error_rms_N": m.get("force_error_rms_N", math.nan),
         "force_error_max_N": m.get("force_error_max_N", math.nan),
         "path_error_rms_mm": m.get("path_error_rms_mm", math.nan),
-        "gc_pauses": gc_pauses, "priorities": m["priorities"],
+        "gc_pauses": gc_pauses, "placement": m["placement"],
         "completed": m["completed"], "failure": m["failure"],
         "safety_stop": m.get("safety_stop"),
         "safety_trips": [t["reason"] for t in m.get("safety_trips", [])],
@@ -448,6 +449,10 @@ def Render(r: dict) -> str:
         "are upper bounds.",
         "",
     ]
+    first = (r.get("targets") or r.get("loopback") or [{}])[0]
+    if first.get("placement"):
+        text = DescribePlacement(first["placement"])
+        lines += [text[0].upper() + text[1:] + " (every run's is in the json).", ""]
     if r.get("targets"):
         lines += RenderTargets(r["targets"]) + [""]
     if r.get("loopback"):

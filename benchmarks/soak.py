@@ -54,7 +54,7 @@ import numpy as np
 from grinding.config import LoadScenario, RepeatPath
 from grinding.config.outputs import WriteText
 from grinding.control.trajectory import MakePath
-from grinding.diagrams.free_running import FreeRunningLoopback, RssMb
+from grinding.diagrams.free_running import DescribePlacement, FreeRunningLoopback, RssMb
 from grinding.evaluation.metrics import ComputeMetrics, StrictJson
 from grinding.evaluation.run import MakeLog
 from grinding.hardware.latency import GcPauses, LatencyHistogram
@@ -210,8 +210,7 @@ def Run(minutes: float, window_minutes: float, out: Path) -> dict:
         "krc": {"cycles": krc["cycles"], "misses": krc["misses"], "late_answers": krc["late"],
                 "overruns": krc["overruns"], "overrun_max_s": krc["overrun_max_s"],
                 "quality": krc["quality"], "round_trip": _Summary(krc["round_trip"])},
-        "priorities": {"bridge": chain.bridge.ready.get("priority"),
-                       "krc": chain.krc.ready.get("priority")},
+        "placement": chain.placement,
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "load_average_end": os.getloadavg()},
         "command": REGENERATE,
@@ -351,7 +350,7 @@ def Render(r: dict) -> str:
         f"{r['controller']['foreign_commands']} foreign commands heard; tick p50 / p99 / max "
         f"{_ms(r['controller']['tick']['p50_s'])} / {_ms(r['controller']['tick']['p99_s'])} / "
         f"{_ms(r['controller']['tick']['max_s'])} ms",
-        f"- priorities: the bridge {r['priorities']['bridge']}, the KRC {r['priorities']['krc']}",
+        f"- {DescribePlacement(r['placement'])}",
         f"- events: {'; '.join(f'{u / 1e6:.3f} s {e}' for u, e in r['bridge_events']) or 'none'}",
         "",
     ]

@@ -22,7 +22,16 @@ process through a pipe: the bridge each of its events (armed, hold,
 re-armed) and, every ``report_every_s``, its statistics; the KRC, every
 ``report_every_s``, its counters and round-trip histogram, and at the end
 its log (the simulated cell's ground truth, in a file). Nothing here
-waits for another process in its cycle. The lockstep chain in one process
+waits for another process in its cycle.
+
+Where each process runs (``CpuPlan``), as on the cell's real-time computer:
+on a machine of two CPUs or more the controller gets a CPU of its own (the
+last one), at SCHED_FIFO below the bridge's priority, for the length of
+``Run``; the bridge (SCHED_FIFO) and the KRC share the others, the bridge
+preempting the KRC's physics when a packet comes. What each got is in
+``placement``. Without pinning (``pin_cpus=False``, or one CPU) the kernel
+places them, and the controller's tick shares its core with the KRC's
+physics. The lockstep chain in one process
 (``grinding.diagrams.hardware_loopback``) stays for deterministic tests.
 """
 
@@ -64,14 +73,18 @@ def RssMb() -> float:
     return math.nan
 
 
-def RaisePriority(realtime: bool) -> str:
+BRIDGE_FIFO_PRIORITY = 10  # the bridge answers the KRC: it preempts everything else
+CONTROLLER_FIFO_PRIORITY = 5
+
+
+def RaisePriority(realtime: bool, fifo_priority: int = BRIDGE_FIFO_PRIORITY) -> str:
     """Raises this process's scheduling priority, as a real-time part of the chain
-    gets on the cell's computer: SCHED_FIFO (``realtime``, for a process that only
-    ever blocks between its cycles) or nice -10. Returns what it got ("fifo",
-    "nice -10" or "none": not permitted)."""
+    gets on the cell's computer: SCHED_FIFO at ``fifo_priority`` (``realtime``, for a
+    process that only ever blocks between its cycles) or nice -10. Returns what it
+    got ("fifo", "nice -10" or "none": not permitted)."""
     if realtime:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo_priority))
             return "fifo"
         except (OSError, AttributeError):
             pass
@@ -82,6 +95,78 @@ def RaisePriority(realtime: bool) -> str:
         return "none"
 
 
+def CpuPlan(cpus) -> tuple[set[int], set[int]] | None:
+    """(the controller's CPUs, the bridge's and the KRC's) from the CPUs this process
+    may use: the last one alone for the controller, the others for the two children;
+    None with fewer than two (nothing to pin)."""
+    cpus = sorted(set(cpus))
+    if len(cpus) < 2:
+        return None
+    return {cpus[-1]}, set(cpus[:-1])
+
+
+def PinTo(cpus: set[int] | None) -> str:
+    """Pins this process to ``cpus`` (None: leaves it); returns them as text
+    ("0,1"), or "any" (not pinned, or not permitted)."""
+    if not cpus:
+        return "any"
+    try:
+        os.sched_setaffinity(0, cpus)
+    except (OSError, AttributeError):
+        return "any"
+    return ",".join(str(c) for c in sorted(cpus))
+
+
+class ControllerPlacement:
+    """For the length of a ``with``: this process (the controller) on ``cpus`` at
+    SCHED_FIFO ``CONTROLLER_FIFO_PRIORITY`` (or nice -10); then back as it was.
+
+    Attributes:
+        priority, cpus: What it got ("fifo", "nice -10", "none"; the CPUs as text).
+    """
+
+    def __init__(self, cpus: set[int] | None):
+        self._cpus = cpus
+        self.priority, self.cpus = "none", "any"
+
+    def __enter__(self) -> ControllerPlacement:
+        self._affinity = _Try(os.sched_getaffinity, 0)
+        self._policy = _Try(os.sched_getscheduler, 0)
+        self._param = _Try(os.sched_getparam, 0)
+        self._nice = _Try(os.getpriority, os.PRIO_PROCESS, 0)
+        self.cpus = PinTo(self._cpus)
+        self.priority = RaisePriority(True, CONTROLLER_FIFO_PRIORITY)
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        if self._policy is not None and self._param is not None:
+            _Try(os.sched_setscheduler, 0, self._policy, self._param)
+        if self._nice is not None:
+            _Try(os.setpriority, os.PRIO_PROCESS, 0, self._nice)
+        if self._affinity is not None:
+            _Try(os.sched_setaffinity, 0, self._affinity)
+        return False
+
+
+def DescribePlacement(placement: dict) -> str:
+    """``FreeRunningLoopback.placement`` as a sentence for a report."""
+    def one(name: str, label: str) -> str:
+        p = placement.get(name) or {"priority": "none", "cpus": "any"}
+        where = "any CPU" if p["cpus"] == "any" else f"CPU {p['cpus']}"
+        priority = "normal priority" if p["priority"] == "none" else p["priority"]
+        return f"{label} {priority} on {where}"
+    return "placement: " + ", ".join((one("controller", "the controller"),
+                                      one("bridge", "the bridge"), one("krc", "the KRC")))
+
+
+def _Try(function, *args):
+    """``function(*args)``, or None if the system refuses (or lacks) it."""
+    try:
+        return function(*args)
+    except (OSError, AttributeError):
+        return None
+
+
 def _Send(conn, message) -> None:
     try:
         conn.send(message)
@@ -90,14 +175,15 @@ def _Send(conn, message) -> None:
 
 
 def _BridgeMain(scenario: str, controller_lcm: tuple[str, int], conn, stop,
-                report_every_s: float, freeze_gc: bool) -> None:
+                report_every_s: float, freeze_gc: bool, cpus: set[int] | None) -> None:
     """The bridge's process: a core on the wall clock, its UDP server and its bus
-    (``scenario``: the scenario file's path)."""
+    (``scenario``: the scenario file's path; ``cpus``: where it runs, None anywhere)."""
     from grinding.hardware.fri_bridge import BridgeConfig, FriBridgeCore, FriBridgeUdp
     from grinding.hardware.simulated_krc import PreciseSleeps
 
     scenario = LoadScenario(scenario, name=_NAME)
     PreciseSleeps()
+    pinned = PinTo(cpus)
     priority = RaisePriority(realtime=True)
     config = BridgeConfig.FromScenario(scenario)
     lcm = UdpLcm("127.0.0.1", 0, peers=(controller_lcm,))
@@ -106,7 +192,7 @@ def _BridgeMain(scenario: str, controller_lcm: tuple[str, int], conn, stop,
     signal.signal(signal.SIGUSR1, lambda *_: core.Rearm())
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _Send(conn, ("ready", {"fri": udp.address, "lcm": lcm.address, "pid": os.getpid(),
-                           "priority": priority}))
+                           "priority": priority, "cpus": pinned}))
     done = threading.Event()
     state = {"events": 0, "report": time.monotonic() + report_every_s}
 
@@ -154,9 +240,9 @@ class _Nothing:
 
 def _KrcMain(scenario: str, bridge: tuple[str, int], conn, go, stop, end_s: float,
              out_dir: str, link: dict | None, report_every_s: float, freeze_gc: bool,
-             finish: Callable | None) -> None:
+             finish: Callable | None, cpus: set[int] | None) -> None:
     """The simulated KRC's process: its cell, free-running, then its log in ``out_dir``
-    (``scenario``: the scenario file's path)."""
+    (``scenario``: the scenario file's path; ``cpus``: where it runs, None anywhere)."""
     from grinding.diagrams.station import InitializeContext, MakeGrindingStation
     from grinding.hardware.simulated_krc import LinkImpairment, SimulatedKrc
 
@@ -165,7 +251,9 @@ def _KrcMain(scenario: str, bridge: tuple[str, int], conn, go, stop, end_s: floa
                        lambda station, context: InitializeContext(station, context, scenario),
                        logged=KRC_LOGGED, host=scenario.hardware.krc_address, spool_dir=out_dir)
     impairment = LinkImpairment(**link) if link else None
-    _Send(conn, ("ready", {"pid": os.getpid(), "priority": RaisePriority(realtime=False)}))
+    pinned = PinTo(cpus)
+    _Send(conn, ("ready", {"pid": os.getpid(), "priority": RaisePriority(realtime=False),
+                           "cpus": pinned}))
     go.wait()
     every = max(1, round(report_every_s / scenario.hardware.fri_cycle_s))
 
@@ -284,11 +372,16 @@ class FreeRunningLoopback:
         finish: A module-level function the KRC's process calls with (station,
             station context) at the end; its arrays come back in ``krc_extra``.
         status_timeout_s: The run ends if no status comes for this long [s].
+        pin_cpus: Give the controller a CPU of its own, the children the others
+            (``CpuPlan``; module docstring). False: the kernel places them.
 
     Attributes:
         scenario, lcm, runner: The scenario as run, the controller's bus and loop.
         bridge, krc: The children (their reports: ``stats``, ``events``, ``final``).
         bridge_pid: The bridge's process id (SIGUSR1 re-arms it).
+        placement: Each process's priority and CPUs ({"controller": {"priority":
+            ..., "cpus": ...}, "bridge": ..., "krc": ...}; the controller's once
+            ``Run`` has begun).
 
     Raises:
         ScenarioError: If the scenario's timing does not suit the LCM interface.
@@ -299,7 +392,8 @@ class FreeRunningLoopback:
                  controller: str = "smooth", link: dict | None = None,
                  spool_dir: str | os.PathLike | None = None, progress: bool = False,
                  freeze_gc: bool = True, report_every_s: float = 1.0,
-                 finish: Callable | None = None, status_timeout_s: float = 5.0):
+                 finish: Callable | None = None, status_timeout_s: float = 5.0,
+                 pin_cpus: bool = True):
         scenario = copy.deepcopy(scenario)
         h = scenario.hardware
         h.interface = "lcm"
@@ -312,6 +406,9 @@ class FreeRunningLoopback:
         self.spool_dir.mkdir(parents=True, exist_ok=True)
         self._freeze_gc = freeze_gc
         self._status_timeout = status_timeout_s
+        plan = CpuPlan(os.sched_getaffinity(0)) if pin_cpus else None
+        self._controller_cpus, children_cpus = plan if plan is not None else (None, None)
+        self.placement = {"controller": {"priority": "none", "cpus": "any"}}
         scenario_file = str(self.spool_dir / "free_running_scenario.yaml")
         WriteScenario(scenario_file, scenario, _NAME)
         self.lcm = UdpLcm("127.0.0.1", 0)
@@ -319,7 +416,8 @@ class FreeRunningLoopback:
             _SPAWN.Event()
         self.bridge = _Child(_BridgeMain, "fri-bridge", scenario=scenario_file,
                              controller_lcm=self.lcm.address, stop=self._bridge_stop,
-                             report_every_s=report_every_s, freeze_gc=freeze_gc)
+                             report_every_s=report_every_s, freeze_gc=freeze_gc,
+                             cpus=children_cpus)
         self.krc = None
         try:
             ready = self.bridge.Await("ready", 120.0)
@@ -332,8 +430,11 @@ class FreeRunningLoopback:
                               end_s=self.runner.end_s + 10 * h.fri_cycle_s,
                               out_dir=str(self.spool_dir), link=link,
                               report_every_s=report_every_s, freeze_gc=freeze_gc,
-                              finish=finish)
+                              finish=finish, cpus=children_cpus)
             self.krc.Await("ready", 120.0)
+            for name, child in (("bridge", self.bridge), ("krc", self.krc)):
+                self.placement[name] = {"priority": child.ready["priority"],
+                                        "cpus": child.ready["cpus"]}
         except BaseException:
             self.Close()
             raise
@@ -352,7 +453,9 @@ class FreeRunningLoopback:
         """
         runner, lcm = self.runner, self.lcm
         silence = None
-        with FrozenGc() if self._freeze_gc else _Nothing():  # (its collection before the go)
+        with (ControllerPlacement(self._controller_cpus) as placed,
+              FrozenGc() if self._freeze_gc else _Nothing()):  # (its collection before the go)
+            self.placement["controller"] = {"priority": placed.priority, "cpus": placed.cpus}
             wall_start = time.perf_counter()
             self._go.set()
             last = time.monotonic() + 1.0  # the KRC's first cycle comes after its start

@@ -539,8 +539,7 @@ def FreeRunningChainMetrics(chain: FreeRunningLoopback) -> dict:
         "krc_link_delay": None if krc["delay"] is None else krc["delay"].Summary(),
         "controller_commands": runner.commands, "controller_statuses": runner.statuses,
         "controller_foreign_commands": runner.foreign_commands,
-        "priorities": {"bridge": chain.bridge.ready.get("priority"),
-                       "krc": chain.krc.ready.get("priority")},
+        "placement": chain.placement,
     }
     out.update(LatencyMetrics((("bridge_reply_latency", bridge["latency"]),
                                ("controller_tick", runner.tick),

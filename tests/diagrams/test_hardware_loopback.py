@@ -5,6 +5,7 @@ controller -> LCM (memq) -> bridge -> FRI UDP on 127.0.0.1 -> simulated KRC.
 
 import json
 import math
+import os
 
 import lcm
 import numpy as np
@@ -227,6 +228,7 @@ def test_the_free_running_chain_runs_in_three_processes(tmp_path):
     from grinding.evaluation.hardware_runs import RunFreeRunningLoopback
 
     s = quiet_scenario(name="Short")
+    before, policy = os.sched_getaffinity(0), os.sched_getscheduler(0)
     m, log = RunFreeRunningLoopback(s, tmp_path, figures=False, progress=False,
                                     duration_s=0.5)
     assert m["free_running"] and m["krc_cycles"] >= 250  # 0.5 s of 2 ms cycles, and more
@@ -239,7 +241,15 @@ def test_the_free_running_chain_runs_in_three_processes(tmp_path):
     assert m["controller_statuses"] > 0 and m["controller_commands"] > 0
     assert sum(m["krc_quality"].values()) == m["krc_cycles"]
     assert 0 <= m["bridge_stale_fraction"] <= 1 and 0 <= m["krc_miss_fraction"] <= 1
-    assert m["priorities"]["bridge"] in ("fifo", "nice -10", "none")
+    placement = m["placement"]
+    assert placement["bridge"]["priority"] in ("fifo", "nice -10", "none")
+    assert placement["controller"]["priority"] in ("fifo", "nice -10", "none")
+    if len(os.sched_getaffinity(0)) >= 2 and placement["controller"]["cpus"] != "any":
+        # The controller alone on its CPU, the children on the others.
+        assert placement["controller"]["cpus"] not in placement["krc"]["cpus"].split(",")
+        assert placement["bridge"]["cpus"] == placement["krc"]["cpus"]
+    # The placement ends with the run: this process runs where it did before.
+    assert os.sched_getaffinity(0) == before and os.sched_getscheduler(0) == policy
     for name in ("metrics.json", "log.npz", "lcm.log", "scenario.yaml"):
         assert (tmp_path / name).is_file(), name
     assert not (tmp_path / ".signals").exists()
