@@ -69,7 +69,7 @@ from drake import lcmt_iiwa_status
 from grinding.config import LoadScenario, RepeatPath
 from grinding.config.outputs import WriteText
 from grinding.control.trajectory import MakePath
-from grinding.diagrams.free_running import DescribePlacement
+from grinding.diagrams.free_running import DescribePlacement, RearmingOperator
 from grinding.evaluation.hardware_runs import CompareMetrics, RunFreeRunningLoopback
 from grinding.evaluation.metrics import StrictJson
 from grinding.evaluation.run import RunScenario
@@ -107,33 +107,6 @@ def Cases(cycle_s: float) -> list[tuple[str, dict, bool]]:
     ]
 
 
-class Operator:
-    """Re-arms the bridge ``rearm_after_s`` after each hold (SIGUSR1), from the
-    bridge's events as they come; ``pauses`` (GcPauses) is reset at its first call
-    (the run's start: not the set-up's collections)."""
-
-    def __init__(self, rearm_after_s: float, pauses: GcPauses | None = None):
-        self.rearm_after_s = rearm_after_s
-        self.rearms = 0
-        self._seen = 0
-        self._held_at: float | None = None
-        self._pauses = pauses
-
-    def __call__(self, chain) -> None:
-        if self._pauses is not None:
-            self._pauses.Take()
-            self._pauses = None
-        events = chain.bridge.events
-        while self._seen < len(events):
-            event = events[self._seen]
-            self._seen += 1
-            self._held_at = event["t"] if event["state"] == "HOLD" else None
-        if self._held_at is not None and time.monotonic() - self._held_at >= self.rearm_after_s:
-            chain.Rearm()
-            self.rearms += 1
-            self._held_at = None
-
-
 def NotArmedSeconds(events: list, end_s: float) -> float:
     """The bridge's time not armed after it first armed [s of the KRC's time], from its
     events ((status utime, what happened): "armed", "hold: ...", "re-armed: ...")."""
@@ -160,7 +133,7 @@ def Run(scenario, name: str, link: dict, freeze_gc: bool, rearm_after_s: float,
         duration_s: float | None, rate_hz: float, cycle_s: float) -> dict:
     """One free-running run's figures (and its metrics, for the comparison)."""
     pauses = GcPauses()
-    operator = Operator(rearm_after_s, pauses)
+    operator = RearmingOperator(rearm_after_s, pauses.Take)
     load_start = os.getloadavg()[0]
     try:
         m, _ = RunFreeRunningLoopback(scenario, None, figures=False, progress=False,

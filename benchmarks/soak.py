@@ -14,7 +14,10 @@ path repeated back and forth (``grinding.config.RepeatPath``, as
 Every LCM message the controller's bus carries is recorded to
 ``DIR/lcm.log``; the controller's and the KRC's signal logs are spooled to
 ``DIR/.signals`` as the run goes (``grinding.hardware.signal_spool``); the
-garbage collector is frozen around each process's loop (``FrozenGc``).
+garbage collector is frozen around each process's loop (``FrozenGc``). An
+operator re-arms the bridge ``REARM_AFTER_S`` after each hold
+(``RearmingOperator``, as in ``hardware_latency.py``), so one hold does not
+end the soak's grinding; the holds and re-arms are counted.
 
 Measured, per window of ``--window-minutes`` simulated minutes: each
 process's resident memory, the controller's tracked Python objects and open
@@ -54,7 +57,12 @@ import numpy as np
 from grinding.config import LoadScenario, RepeatPath
 from grinding.config.outputs import WriteText
 from grinding.control.trajectory import MakePath
-from grinding.diagrams.free_running import DescribePlacement, FreeRunningLoopback, RssMb
+from grinding.diagrams.free_running import (
+    DescribePlacement,
+    FreeRunningLoopback,
+    RearmingOperator,
+    RssMb,
+)
 from grinding.evaluation.metrics import ComputeMetrics, StrictJson
 from grinding.evaluation.run import MakeLog
 from grinding.hardware.latency import GcPauses, LatencyHistogram
@@ -87,6 +95,9 @@ def _Since(now: LatencyHistogram | None, then: LatencyHistogram | None) -> dict:
     return _Summary(now if then is None else now.Since(then))
 
 
+REARM_AFTER_S = 0.2  # the operator's re-arm after a hold, as in hardware_latency.py
+
+
 def Run(minutes: float, window_minutes: float, out: Path) -> dict:
     """Runs the soak; returns every figure."""
     base = LoadScenario(name="Paper", overrides=["camera.enabled=false"])
@@ -105,7 +116,10 @@ def Run(minutes: float, window_minutes: float, out: Path) -> dict:
              "log_bytes": 0, "minute": 1, "window": 1, "misses": 0, "overruns": 0,
              "stale": 0}
 
+    operator = RearmingOperator(REARM_AFTER_S)
+
     def on_tick(chain) -> None:
+        operator(chain)
         t = runner.time_s
         if state["wall"] is None:
             state["wall"] = time.perf_counter()
@@ -203,6 +217,7 @@ def Run(minutes: float, window_minutes: float, out: Path) -> dict:
         "lcm_all_accounted": all(v["published"] == v["recorded"] == v["in_lcm_log"]
                                  for v in accounting.values()),
         "bridge_statistics": stats, "bridge_final_state": bridge["state"],
+        "rearm_after_s": REARM_AFTER_S, "rearms": operator.rearms,
         "bridge_events": [list(e) for e in bridge["events"]],
         "controller": {"statuses": runner.statuses, "commands": runner.commands,
                        "foreign_commands": runner.foreign_commands,
@@ -263,7 +278,8 @@ def Render(r: dict) -> str:
         " %)",
         f"- path completed: {'yes' if r['path_completed'] else 'no'}; failure: "
         f"{r['failure'] or 'none'}; bridge final state {r['bridge_final_state']}, holds "
-        f"{r['bridge_statistics']['holds']}",
+        f"{r['bridge_statistics']['holds']}, re-armed {r.get('rearms', 0)} times by the "
+        f"operator ({r.get('rearm_after_s', REARM_AFTER_S):g} s after each hold)",
         f"- every LCM message accounted for (published = recorded = in lcm.log): "
         f"{'yes' if r['lcm_all_accounted'] else 'NO'}",
         f"- resident memory of the controller's process: "

@@ -510,6 +510,44 @@ class FreeRunningLoopback:
             self._temp.cleanup()
 
 
+class RearmingOperator:
+    """An operator who re-arms the bridge ``rearm_after_s`` after each hold (SIGUSR1),
+    from the bridge's events as they come: ``FreeRunningLoopback.Run``'s ``on_tick``.
+
+    Args:
+        rearm_after_s: Wall time from a hold to the re-arm [s].
+        on_start: Called once, at the first call (the run's start), e.g. to reset
+            a measurement that must not count the set-up.
+        clock: The wall clock the bridge stamps its events with [s] (monotonic).
+
+    Attributes:
+        rearms: Re-arms sent.
+    """
+
+    def __init__(self, rearm_after_s: float, on_start: Callable[[], object] | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.rearm_after_s = rearm_after_s
+        self.rearms = 0
+        self._seen = 0
+        self._held_at: float | None = None
+        self._on_start = on_start
+        self._clock = clock
+
+    def __call__(self, chain) -> None:
+        if self._on_start is not None:
+            self._on_start()
+            self._on_start = None
+        events = chain.bridge.events
+        while self._seen < len(events):
+            event = events[self._seen]
+            self._seen += 1
+            self._held_at = event["t"] if event["state"] == "HOLD" else None
+        if self._held_at is not None and self._clock() - self._held_at >= self.rearm_after_s:
+            chain.Rearm()
+            self.rearms += 1
+            self._held_at = None
+
+
 def MergeHistograms(a: LatencyHistogram | None, b: LatencyHistogram) -> LatencyHistogram:
     """``b`` (a later copy of the same histogram) when ``a`` is None, else ``b.Since(a)``."""
     return b if a is None else b.Since(a)

@@ -9,6 +9,7 @@ from grinding.diagrams.free_running import (
     CpuPlan,
     DescribePlacement,
     PinTo,
+    RearmingOperator,
 )
 
 
@@ -53,3 +54,39 @@ def test_a_placement_reads_as_a_sentence():
     assert text == ("placement: the controller fifo on CPU 1, the bridge fifo on CPU 0, "
                     "the KRC normal priority on any CPU")
     assert "the KRC normal priority on any CPU" in DescribePlacement({})
+
+
+class _Chain:
+    """What RearmingOperator reads and calls: the bridge's events and Rearm."""
+
+    def __init__(self):
+        self.bridge = type("Bridge", (), {"events": []})()
+        self.rearms = 0
+
+    def Rearm(self):
+        self.rearms += 1
+
+
+def test_the_operator_rearms_once_per_hold_after_its_delay():
+    now = [100.0]
+    started = []
+    chain = _Chain()
+    operator = RearmingOperator(0.2, on_start=lambda: started.append(now[0]),
+                                clock=lambda: now[0])
+    operator(chain)
+    assert started == [100.0] and chain.rearms == 0
+    chain.bridge.events.append({"t": 100.0, "state": "ARMED"})
+    chain.bridge.events.append({"t": 100.5, "state": "HOLD"})
+    now[0] = 100.6
+    operator(chain)
+    assert chain.rearms == 0  # 0.1 s after the hold: not yet
+    now[0] = 100.71
+    operator(chain)
+    operator(chain)
+    assert chain.rearms == 1 and operator.rearms == 1 and started == [100.0]
+    # A hold the bridge left by itself (armed again) is not re-armed.
+    chain.bridge.events.append({"t": 101.0, "state": "HOLD"})
+    chain.bridge.events.append({"t": 101.05, "state": "ARMED"})
+    now[0] = 102.0
+    operator(chain)
+    assert chain.rearms == 1
