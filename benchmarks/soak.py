@@ -63,7 +63,7 @@ from grinding.diagrams.free_running import (
     RearmingOperator,
     RssMb,
 )
-from grinding.evaluation.metrics import ComputeMetrics, StrictJson
+from grinding.evaluation.metrics import ComputeMetrics, SafetyMetrics, StrictJson
 from grinding.evaluation.run import MakeLog
 from grinding.hardware.latency import GcPauses, LatencyHistogram
 from grinding.hardware.lcm_log import ReadLcmLog, StartRunRecording
@@ -167,6 +167,7 @@ def Run(minutes: float, window_minutes: float, out: Path) -> dict:
         rss_end_of_run = RssMb()
         truth, t_krc, _ = chain.KrcLog()
         signals, t_ctrl = runner.Log(mmap=True)
+        safety = SafetyMetrics({"safety_status": signals["safety_status"]})
     finally:
         chain.Close()
     # The force and path errors per window, from the logs (a window at a time).
@@ -207,7 +208,11 @@ def Run(minutes: float, window_minutes: float, out: Path) -> dict:
         "chain_wall_time_s": wall, "realtime_factor": krc["time_s"] / wall,
         "fri_cycle_s": h.fri_cycle_s, "control_rate_hz": chain.scenario.control.rate_hz,
         "window_minutes": window_minutes, "failure": failure,
-        "path_completed": failure is None and runner.time_s >= path.duration - 1e-6,
+        "stopped_by_safety": runner.monitor.stopped_by_safety,
+        "safety_stop": safety["safety_stop"], "safety_trip_time_s": safety["safety_trip_time_s"],
+        "safety_trips": len(safety["safety_trips"]),
+        "path_completed": (failure is None and not runner.monitor.stopped_by_safety
+                           and runner.time_s >= min(path.duration, runner.end_s) - 1e-6),
         "logs_aligned": aligned, "rss_end_of_run_mb": rss_end_of_run,
         "rss_after_analysis_mb": RssMb(),
         "lcm_log_bytes": recorder.path.stat().st_size,
@@ -230,6 +235,16 @@ def Run(minutes: float, window_minutes: float, out: Path) -> dict:
                     "load_average_end": os.getloadavg()},
         "command": REGENERATE,
     }
+
+
+def _Failure(r: dict) -> str:
+    """Why the run ended early: the chain's failure, or the supervisor's safety stop."""
+    if r["failure"]:
+        return r["failure"]
+    if r.get("stopped_by_safety"):
+        return (f"the safety stop after the supervisor's trip ({r['safety_stop']} at "
+                f"{r['safety_trip_time_s']:.3f} s; {r['safety_trips']} trips in all)")
+    return "none"
 
 
 def _Spread(values) -> float:
@@ -277,7 +292,7 @@ def Render(r: dict) -> str:
         f"({100 * r['bridge_statistics']['stale'] / max(1, r['bridge_statistics']['replies']):.3f}"
         " %)",
         f"- path completed: {'yes' if r['path_completed'] else 'no'}; failure: "
-        f"{r['failure'] or 'none'}; bridge final state {r['bridge_final_state']}, holds "
+        f"{_Failure(r)}; bridge final state {r['bridge_final_state']}, holds "
         f"{r['bridge_statistics']['holds']}, re-armed {r.get('rearms', 0)} times by the "
         f"operator ({r.get('rearm_after_s', REARM_AFTER_S):g} s after each hold)",
         f"- every LCM message accounted for (published = recorded = in lcm.log): "
