@@ -41,7 +41,13 @@ import numpy as np
 from grinding.config import LoadScenario
 from grinding.config.outputs import AtomicPath, WriteText
 from grinding.evaluation.metrics import IMPACT_WINDOW_S, WriteStrictJson
-from grinding.evaluation.studies import FailedToRun, Finite, ReadResultsCsv, RunPoints, SweepPoint
+from grinding.evaluation.studies import (
+    Finite,
+    ReadResultsCsv,
+    ReusableRows,
+    RunPoints,
+    SweepPoint,
+)
 
 SCENARIO = "Short"
 SPEEDS_MM_S = (5.0, 15.0, 50.0, 100.0)
@@ -179,13 +185,10 @@ def RunImpactStudy(out_dir: Path, rows=ROWS, speeds_mm_s=SPEEDS_MM_S, noises_mm=
 
 
 def FinishedRows(folder: Path, points: Sequence[SweepPoint]) -> dict[str, dict]:
-    """The rows of ``folder``'s results.csv that are these points' (same settings) and ran."""
+    """The rows of ``folder``'s results.csv that are these points' (same settings) and ran
+    (grinding.evaluation.studies.ReusableRows)."""
     csv_file = Path(folder) / "results.csv"
-    settings = {p.name: "; ".join(p.sets) for p in points}
-    rows = ReadResultsCsv(csv_file) if csv_file.is_file() else []
-    return {str(r["point"]): r for r in rows
-            if settings.get(str(r.get("point"))) == str(r.get("settings") or "")
-            and not FailedToRun(r)}
+    return ReusableRows(ReadResultsCsv(csv_file) if csv_file.is_file() else [], points)
 
 
 def _Stats(values: list[float], worst: str = "max") -> dict:

@@ -844,9 +844,9 @@ def ResumedRows(spec: SweepSpec, out_dir: Path, digest: str,
                 points: Sequence[SweepPoint]) -> dict[str, dict]:
     """The finished rows of an interrupted study in ``out_dir``, by point name.
 
-    A row is finished if it is of this spec (``spec_hash``) and of the point's
-    settings, and the point ran or was refused (not :func:`FailedToRun`: a
-    point whose workers were lost runs again).
+    A row is finished if it is of this spec (``spec_hash``) and
+    :func:`ReusableRows` keeps it (the point's settings, and it ran or was
+    refused).
 
     Raises:
         ScenarioError: ``out_dir`` holds another spec's study (its spec.yaml's
@@ -862,19 +862,33 @@ def ResumedRows(spec: SweepSpec, out_dir: Path, digest: str,
                 "with the spec it was started with, or pass --overwrite to start again")
     csv_file = out_dir / "results.csv"
     rows = ReadResultsCsv(csv_file) if csv_file.is_file() else []
-    settings = {p.name: "; ".join(p.sets) for p in points}
-    finished = {}
     for row in rows:
         if row.get("spec_hash") != digest:
             raise ScenarioError(
                 f"--resume: {csv_file} holds rows of another spec (spec_hash "
                 f"{row.get('spec_hash') or 'missing'}, this spec's {digest}); pass --overwrite "
                 "to start again, or another --out")
+    return ReusableRows(rows, points)
+
+
+def ReusableRows(rows: Sequence[dict], points: Sequence[SweepPoint]) -> dict[str, dict]:
+    """The rows a resumed study keeps instead of running their points again, by point name.
+
+    A row is kept if it is one of ``points`` (its ``point``), with that point's
+    settings (its ``--set`` overrides, as the row's ``settings`` records them),
+    and the point ran or was refused (not :func:`FailedToRun`: a point whose
+    workers were lost runs again). Of two rows of a point the later is kept.
+    Used by :func:`ResumedRows` (``grinding-sweep --resume``) and the impact
+    study's resume (grinding.evaluation.impact_study.FinishedRows).
+    """
+    settings = {p.name: "; ".join(p.sets) for p in points}
+    kept = {}
+    for row in rows:
         name = str(row.get("point"))
         if (name in settings and str(row.get("settings") or "") == settings[name]
                 and not FailedToRun(row)):
-            finished[name] = row
-    return finished
+            kept[name] = row
+    return kept
 
 
 def Finite(value) -> float:

@@ -221,6 +221,37 @@ def test_a_results_csv_reads_back_typed_and_reports_the_same(tmp_path):
     assert "| point-000 |  | True | meets the bounds |" in text
 
 
+def test_a_resumed_study_keeps_only_the_rows_of_its_points_that_ran(tmp_path):
+    """ReusableRows, the check grinding-sweep --resume and the impact study share."""
+    from grinding.evaluation.studies import (
+        ReadResultsCsv,
+        ReusableRows,
+        SweepPoint,
+        WriteResultsCsv,
+    )
+
+    points = [SweepPoint("point-000", ["task.force_N=60"]), SweepPoint("point-001", []),
+              SweepPoint("point-002", ["task.force_N=80"]),
+              SweepPoint("point-003", ["task.force_N=90"])]
+    rows = [{"point": "point-000", "settings": "task.force_N=60", "exit_code": 1, "error": None},
+            # The scenario as it is: its empty settings read back as an empty cell.
+            {"point": "point-001", "settings": "", "exit_code": 2, "error": "reach"},
+            # Another study's run of that name: other settings, run again.
+            {"point": "point-002", "settings": "task.force_N=60", "exit_code": 0, "error": None},
+            # Its worker lost: run again.
+            {"point": "point-003", "settings": "task.force_N=90", "exit_code": -1,
+             "error": "its worker was lost"},
+            # Not a point of this study.
+            {"point": "point-004", "settings": "", "exit_code": 0, "error": None}]
+    WriteResultsCsv(tmp_path / "results.csv", rows)
+    kept = ReusableRows(ReadResultsCsv(tmp_path / "results.csv"), points)
+    assert set(kept) == {"point-000", "point-001"}
+    assert kept["point-000"]["exit_code"] == 1
+    # The point's settings decide, not its name: the same row under changed overrides is refused.
+    changed = [SweepPoint("point-000", ["task.force_N=61"])]
+    assert ReusableRows(rows, changed) == {}
+
+
 def test_a_spec_with_bad_columns_is_refused(tmp_path):
     spec = tmp_path / "spec.yaml"
     spec.write_text(SHORT + "grid: {task.force_N: [60]}\ncolumns: removal_uniformity\n")
