@@ -629,143 +629,187 @@ def RunPoints(points: Sequence[SweepPoint], out_dir: Path, *, scenario_name: str
         client: A Dask client to use (and leave open); default one from
             :func:`MakeClient` (``scheduler``, ``workers``), closed at the end.
     """
-    from dask.distributed import Event
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    csv_file = out_dir / "results.csv" if csv_path is None else csv_path
     names = [p.name for p in points] + [str(r.get("point")) for r in finished]
     if len(set(names)) != len(names):
         raise ValueError("every sweep point needs its own name")
     own = client is None
     client = MakeClient(scheduler, workers) if own else client
-    study = uuid.uuid4().hex[:12]
-    topic = f"grinding-sweep-{study}"
-    reports = _Reports()
-    rows: dict[str, dict] = {str(r["point"]): r for r in finished}
-    total = len(points) + len(finished)
-    attempts: list[_Attempt] = []
-    submissions: dict[str, int] = {}
-    avoided: dict[str, set[str]] = {}
-    serial = itertools.count()
-
-    def Submit(point: SweepPoint) -> None:
-        stop = f"{topic}-stop-{next(serial)}"
-        avoid = avoided.get(point.name, set())
-        live = [w for w in client.scheduler_info(n_workers=-1).get("workers", {})
-                if w not in avoid]
-        options = dict(workers=live, allow_other_workers=False) if avoid and live else {}
-        future = client.submit(RunPoint, point, str(out_dir), scenario_name, scenario,
-                               list(common_sets), figures, replay, summarize,
-                               Engine(topic, stop), pure=False, retries=0,
-                               key=f"{point.name}-{study}-{uuid.uuid4().hex[:8]}", **options)
-        submissions[point.name] = submissions.get(point.name, 0) + 1
-        attempts.append(_Attempt(point, future, stop, len(reports.Runs(point.name))))
-
-    def Record(row: dict, point: SweepPoint) -> None:
-        row = {**row, **(tag or {})}
-        rows[point.name] = row
-        if echo is not None:
-            echo(_Line(row, len(rows), total, point.values))
-        if csv_file:
-            WriteResultsCsv(csv_file, list(rows.values()))
-
-    def Again(attempt: _Attempt, why: str, worker: str | None) -> None:
-        """Gives the attempt up: the point runs again away from ``worker``, or is a row."""
-        attempts.remove(attempt)
-        point = attempt.point
-        Event(attempt.stop, client=client).set()  # its run, if it lives after all, ends
-        attempt.future.cancel()
-        if worker:
-            avoided.setdefault(point.name, set()).add(worker)
-        ran = reports.Runs(point.name)
-        if len(ran) < MAX_RUNS and submissions[point.name] < MAX_RUNS:
-            if echo is not None:
-                echo(f"{point.name}: {why}; running it again on another worker")
-            Submit(point)
-            return
-        seen = f" (on {', '.join(w for _, w in ran)})" if ran else ""
-        Record({"point": point.name, **point.values, "settings": "; ".join(point.sets),
-                "exit_code": -1, "error": f"{why}, after {len(ran)} runs{seen}"}, point)
-
-    def Look(now: float, live: set[str], assigned: dict[str, str],
-             no_worker_since: float | None) -> None:
-        """One look at every attempt: record, run again or leave it."""
-        for attempt in list(attempts):
-            point, future = attempt.point, attempt.future
-            began = reports.Runs(point.name)[attempt.runs_before:]
-            worker = began[-1][1] if began else None
-            if future.done():
-                try:
-                    row = future.result()
-                except Exception as e:  # noqa: BLE001 (the scheduler gave the point up)
-                    Again(attempt, f"its worker was lost ({type(e).__name__})", worker)
-                else:
-                    attempts.remove(attempt)
-                    Record(row, point)
-                continue
-            if worker is None:  # not begun: given to a worker, or waiting for one
-                given = assigned.get(future.key)
-                if given is not None and (attempt.assigned is None
-                                          or attempt.assigned[0] != given):
-                    attempt.assigned = (given, now)
-                if given is not None:
-                    heard = max(attempt.assigned[1], reports.WorkerBeat(given) or -math.inf)
-                    if now - heard > heartbeat_timeout_s:
-                        Again(attempt, f"its worker {given} did not begin it nor report for "
-                                       f"{heartbeat_timeout_s:g} s", given)
-                elif no_worker_since is not None and now - no_worker_since > heartbeat_timeout_s:
-                    Again(attempt, f"no worker to run it for {heartbeat_timeout_s:g} s", None)
-                continue
-            if worker not in live and worker not in attempt.lost:
-                attempt.lost.append(worker)
-                if len(reports.Runs(point.name)) >= MAX_RUNS:  # its last run: a row
-                    Again(attempt, f"its worker {worker} was lost", worker)
-                    continue
-                if echo is not None:  # the scheduler runs it again, or gives it up
-                    echo(f"{point.name}: its worker {worker} was lost; the scheduler runs it "
-                         "again on another worker")
-            if len(reports.Runs(point.name)) > MAX_RUNS:  # the scheduler's third run
-                Again(attempt, "its workers were lost", worker)
-                continue
-            beat = reports.PointBeat(point.name)
-            if beat is not None and now - beat > heartbeat_timeout_s:
-                Again(attempt, f"no report of it from its worker {worker} for "
-                               f"{heartbeat_timeout_s:g} s", worker)
-
-    client.subscribe_topic(topic, reports.OnEvent)
+    study = _Study(client, out_dir, (scenario_name, scenario, list(common_sets), figures,
+                                     replay, summarize),
+                   echo=echo, csv_file=out_dir / "results.csv" if csv_path is None else csv_path,
+                   tag=tag, total=len(points) + len(finished), finished=finished,
+                   heartbeat_timeout_s=heartbeat_timeout_s)
+    client.subscribe_topic(study.topic, study.reports.OnEvent)
     try:
         for point in points:
-            Submit(point)
-        no_worker_since = None
+            study.Submit(point)
         try:
-            with NotedInterrupts():
-                while attempts:
-                    time.sleep(POLL_S)
-                    RaisePending()  # an interrupt a destructor swallowed
-                    now = time.monotonic()
-                    live = set(client.scheduler_info(n_workers=-1).get("workers", {}))
-                    no_worker_since = None if live else (no_worker_since or now)
-                    waiting = any(len(reports.Runs(a.point.name)) == a.runs_before
-                                  for a in attempts)
-                    assigned = ({key: w for w, keys in client.processing().items()
-                                 for key in keys} if waiting else {})
-                    Look(now, live, assigned, no_worker_since)
+            study.Wait()
         except KeyboardInterrupt:
-            for attempt in attempts:  # SIGTERM to each running point's run
-                Event(attempt.stop, client=client).set()
-            _AwaitQuietly([a.future for a in attempts], STOP_GRACE_S)
-            for attempt in attempts:
-                attempt.future.cancel()
+            study.Stop()
             raise
     finally:
         try:
-            client.unsubscribe_topic(topic)
+            client.unsubscribe_topic(study.topic)
         finally:
             if own:
                 CloseClient(client)
     # The points' order (the finished rows of a resumed study after them).
-    return [rows[name] for name in names if name in rows]
+    return [study.rows[name] for name in names if name in study.rows]
+
+
+class _Study:
+    """The client's side of one :func:`RunPoints`: its points' attempts, their rows so far,
+    and the workers each point is to avoid."""
+
+    def __init__(self, client, out_dir: Path, run_args: tuple, *,
+                 echo: Callable[[str], None] | None, csv_file, tag: dict | None, total: int,
+                 finished: Sequence[dict], heartbeat_timeout_s: float):
+        self.client = client
+        self.out_dir = out_dir
+        self.run_args = run_args  # RunPoint's arguments between out_dir and the Engine
+        self.echo = echo
+        self.csv_file = csv_file
+        self.tag = tag or {}
+        self.total = total
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.id = uuid.uuid4().hex[:12]
+        self.topic = f"grinding-sweep-{self.id}"
+        self.reports = _Reports()
+        self.rows: dict[str, dict] = {str(r["point"]): r for r in finished}
+        self.attempts: list[_Attempt] = []
+        self.submissions: dict[str, int] = {}
+        self.avoided: dict[str, set[str]] = {}
+        self.serial = itertools.count()
+
+    def Submit(self, point: SweepPoint) -> None:
+        """Submits a run of the point, away from the workers it avoids (if any other lives)."""
+        stop = f"{self.topic}-stop-{next(self.serial)}"
+        avoid = self.avoided.get(point.name, set())
+        live = [w for w in self.client.scheduler_info(n_workers=-1).get("workers", {})
+                if w not in avoid]
+        options = dict(workers=live, allow_other_workers=False) if avoid and live else {}
+        future = self.client.submit(
+            RunPoint, point, str(self.out_dir), *self.run_args, Engine(self.topic, stop),
+            pure=False, retries=0, key=f"{point.name}-{self.id}-{uuid.uuid4().hex[:8]}",
+            **options)
+        self.submissions[point.name] = self.submissions.get(point.name, 0) + 1
+        self.attempts.append(_Attempt(point, future, stop, len(self.reports.Runs(point.name))))
+
+    def Record(self, row: dict, point: SweepPoint) -> None:
+        """Keeps the point's row (tagged), echoes it and writes the CSV again."""
+        row = {**row, **self.tag}
+        self.rows[point.name] = row
+        if self.echo is not None:
+            self.echo(_Line(row, len(self.rows), self.total, point.values))
+        if self.csv_file:
+            WriteResultsCsv(self.csv_file, list(self.rows.values()))
+
+    def Again(self, attempt: _Attempt, why: str, worker: str | None) -> None:
+        """Gives the attempt up: the point runs again away from ``worker``, or is a row."""
+        from dask.distributed import Event
+
+        self.attempts.remove(attempt)
+        point = attempt.point
+        Event(attempt.stop, client=self.client).set()  # its run, if it lives after all, ends
+        attempt.future.cancel()
+        if worker:
+            self.avoided.setdefault(point.name, set()).add(worker)
+        ran = self.reports.Runs(point.name)
+        if len(ran) < MAX_RUNS and self.submissions[point.name] < MAX_RUNS:
+            if self.echo is not None:
+                self.echo(f"{point.name}: {why}; running it again on another worker")
+            self.Submit(point)
+            return
+        seen = f" (on {', '.join(w for _, w in ran)})" if ran else ""
+        self.Record({"point": point.name, **point.values, "settings": "; ".join(point.sets),
+                     "exit_code": -1, "error": f"{why}, after {len(ran)} runs{seen}"}, point)
+
+    def Wait(self) -> None:
+        """Looks at the points every ``POLL_S`` until each has its row."""
+        no_worker_since = None
+        with NotedInterrupts():
+            while self.attempts:
+                time.sleep(POLL_S)
+                RaisePending()  # an interrupt a destructor swallowed
+                now = time.monotonic()
+                live = set(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+                no_worker_since = None if live else (no_worker_since or now)
+                waiting = any(len(self.reports.Runs(a.point.name)) == a.runs_before
+                              for a in self.attempts)
+                assigned = ({key: w for w, keys in self.client.processing().items()
+                             for key in keys} if waiting else {})
+                self.Look(now, live, assigned, no_worker_since)
+
+    def Stop(self) -> None:
+        """Sends SIGTERM to each running point's run and waits ``STOP_GRACE_S`` for them."""
+        from dask.distributed import Event
+
+        for attempt in self.attempts:
+            Event(attempt.stop, client=self.client).set()
+        _AwaitQuietly([a.future for a in self.attempts], STOP_GRACE_S)
+        for attempt in self.attempts:
+            attempt.future.cancel()
+
+    def Look(self, now: float, live: set[str], assigned: dict[str, str],
+             no_worker_since: float | None) -> None:
+        """One look at every attempt: record, run again or leave it."""
+        for attempt in list(self.attempts):
+            began = self.reports.Runs(attempt.point.name)[attempt.runs_before:]
+            worker = began[-1][1] if began else None
+            if attempt.future.done():
+                self._LookDone(attempt, worker)
+            elif worker is None:
+                self._LookNotBegun(attempt, now, assigned, no_worker_since)
+            else:
+                self._LookRunning(attempt, now, live, worker)
+
+    def _LookDone(self, attempt: _Attempt, worker: str | None) -> None:
+        """A finished attempt: its row, or (the scheduler gave the point up) a run again."""
+        try:
+            row = attempt.future.result()
+        except Exception as e:  # noqa: BLE001 (the scheduler gave the point up)
+            self.Again(attempt, f"its worker was lost ({type(e).__name__})", worker)
+        else:
+            self.attempts.remove(attempt)
+            self.Record(row, attempt.point)
+
+    def _LookNotBegun(self, attempt: _Attempt, now: float, assigned: dict[str, str],
+                      no_worker_since: float | None) -> None:
+        """An attempt not begun: given to a worker that must begin it or report in time, or
+        waiting for a worker that must come in time."""
+        timeout_s = self.heartbeat_timeout_s
+        given = assigned.get(attempt.future.key)
+        if given is not None and (attempt.assigned is None or attempt.assigned[0] != given):
+            attempt.assigned = (given, now)
+        if given is not None:
+            heard = max(attempt.assigned[1], self.reports.WorkerBeat(given) or -math.inf)
+            if now - heard > timeout_s:
+                self.Again(attempt, f"its worker {given} did not begin it nor report for "
+                                    f"{timeout_s:g} s", given)
+        elif no_worker_since is not None and now - no_worker_since > timeout_s:
+            self.Again(attempt, f"no worker to run it for {timeout_s:g} s", None)
+
+    def _LookRunning(self, attempt: _Attempt, now: float, live: set[str], worker: str) -> None:
+        """A running attempt: its worker lost (run again or a row), or silent too long."""
+        point = attempt.point
+        if worker not in live and worker not in attempt.lost:
+            attempt.lost.append(worker)
+            if len(self.reports.Runs(point.name)) >= MAX_RUNS:  # its last run: a row
+                self.Again(attempt, f"its worker {worker} was lost", worker)
+                return
+            if self.echo is not None:  # the scheduler runs it again, or gives it up
+                self.echo(f"{point.name}: its worker {worker} was lost; the scheduler runs it "
+                          "again on another worker")
+        if len(self.reports.Runs(point.name)) > MAX_RUNS:  # the scheduler's third run
+            self.Again(attempt, "its workers were lost", worker)
+            return
+        beat = self.reports.PointBeat(point.name)
+        if beat is not None and now - beat > self.heartbeat_timeout_s:
+            self.Again(attempt, f"no report of it from its worker {worker} for "
+                                f"{self.heartbeat_timeout_s:g} s", worker)
 
 
 def _AwaitQuietly(futures: list, timeout_s: float) -> None:
