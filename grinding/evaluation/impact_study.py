@@ -9,10 +9,14 @@ has. A comparison that can show it shares everything but the transition:
   pose) at the same approach speed, reached at that speed (the path's
   ApproachDepth), the same seeds (the F/T noise, the distance's noise);
 - the same force law after the switch (the row's gains, through the same
-  ``MakeForceLoop``) and the same trigger for the ramp: in the default row
-  both ramp from the felt contact (the filtered F/T force crossing the
-  contact threshold), which is when the hard switch's S_f steps to 1. The
-  paper's law as printed ramps from S_f reaching 1, as printed;
+  ``MakeForceLoop``) and the same felt contact (the filtered F/T force
+  crossing the same contact threshold, when the hard switch's S_f steps to
+  1). What starts F_d's ramp is the row's (``gains.force_ramp_start``): in
+  the default row both ramp from the felt contact, the same trigger; in
+  the rows "as printed" and "previous default" each ramps from its own
+  t_impact, the hard switch's at its switch (the felt contact) and the
+  smooth transition's when its S_f reaches 1 (Eq. 9 on the measured D_wall)
+  or, in the previous default, at the felt contact if that is sooner;
 - a metric that can see an impact (grinding.evaluation.metrics.ImpactMetrics):
   the contact speed, the force's excess over F_d in the first 100 ms, its
   impulse, the contact losses in the touch-down, and where the ramp began.
@@ -374,12 +378,16 @@ def Claim(results: dict, report: str = "benchmarks/impact.md") -> str:
     targets = {t["key"]: t for t in results["targets"]}
     met = all(t["met"] for t in results["targets"])
     return (
-        f"**The paper's claim under a fair test** ([{Path(report).name}]({report})): both "
-        f"controllers on the same trigger and the same force law, at "
+        f"**The paper's claim under a fair test** ([{Path(report).name}]({report})): at "
         f"{', '.join(f'{v:g}' for v in speeds)} mm/s, D_wall noises of "
         f"{' and '.join(f'{n:g}' for n in noises)} mm, {seeds} seed{'s' if seeds != 1 else ''} "
-        f"each. As printed "
-        f"(`PaperAsPrinted`), the smooth transition touches down harder than the hard switch "
+        f"each, the two controllers of a row share the path, the speed, the seeds, the row's "
+        f"force law and the felt contact (the filtered F/T force crossing the same threshold, "
+        f"where the hard switch's S_f steps to 1); they differ in the transition and, as "
+        f"printed, in what starts F_d's ramp. As printed (`PaperAsPrinted`), each ramps from "
+        f"its own S_f reaching 1: the smooth transition's where the measured D_wall reaches "
+        f"D_final (Eq. 9), the hard switch's at its switch; the smooth transition touches down "
+        f"harder than the hard switch "
         f"in {len(harder)} of {len(printed)} cells"
         + (f", by up to {abs(Finite(worst['excess_reduction_N'])):.1f} N (an excess over F_d "
            f"of {Finite(worst['smooth_impact_excess_N']):.1f} N against "
@@ -389,8 +397,8 @@ def Claim(results: dict, report: str = "benchmarks/impact.md") -> str:
         + (": the distance's noise latches t_impact before the disc touches, and F_d ramps "
            "in free space" if harder else "")
         + ". The default "
-        f"transition (D_wall fused with the kinematics, the approach scheduled to a creep, "
-        f"F_d ramping from the felt touch) meets the wall at "
+        f"transition (D_wall fused with the kinematics, the approach scheduled to a creep) "
+        f"ramps F_d from the felt contact, as the hard switch does, and meets the wall at "
         f"{targets['contact_speed_mm_s']['worst']:.1f} mm/s at most and "
         f"{_Signless(targets['impact_excess_N']['worst'])} N over F_d at most, at every speed, "
         f"noise and seed, against the hard switch's "

@@ -80,6 +80,11 @@ def test_the_claim_says_what_the_numbers_say():
     assert "by up to 15.1 N (an excess over F_d of 25.5 N against 10.4 N at 15 mm/s" in text
     assert "0.4 N over F_d at most" in text and "the hard switch's 60.0 N at 50 mm/s" in text
     assert "0.50 s of approach time" in text and "Every target of the default is met" in text
+    # What the rows share and where their ramps start: as printed, each controller's own
+    # S_f reaching 1 (not a shared trigger); the default's, the felt contact for both.
+    assert "same trigger" not in text
+    assert "As printed (`PaperAsPrinted`), each ramps from its own S_f reaching 1" in text
+    assert "ramps F_d from the felt contact, as the hard switch does" in text
     # A default that misses a bound says which.
     runs[4]["impact_excess_N"] = 2.5
     assert "Not every target of the default is met: excess over F_d" in Claim(
