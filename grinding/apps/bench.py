@@ -69,9 +69,10 @@ def _parser() -> argparse.ArgumentParser:
                        "under runs/ablation/")
     study.add_argument("--impact", action="store_true",
                        help="instead: the fair impact study, the smooth transition against "
-                       "the hard switch on the same trigger and law, at 5-100 mm/s, two D_wall "
-                       "noises, 10 seeds or --seeds (impact.md, impact.json, impact.png; runs "
-                       "under runs/impact/; with --quick one speed, noise and seed)")
+                       "the hard switch on the same felt contact and force law, at 5-100 mm/s, "
+                       "two D_wall noises, 10 seeds or --seeds (impact.md, impact.json, "
+                       "impact.png; runs under runs/impact/; with --quick one speed, noise and "
+                       "seed)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="with --impact: seeds 0..N-1 per cell (default: 10)")
     p.add_argument("--resume", action="store_true",

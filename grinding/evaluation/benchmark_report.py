@@ -51,7 +51,8 @@ def _Quality(rows: list[dict]) -> list[str]:
     return ["", "## 1. Contact quality", "",
             "The `Short` scenario, every variant on the same path at each approach speed "
             "(grinding/evaluation/contact_quality.py says how). The fair comparison of the "
-            "smooth transition with the hard switch (the same trigger and law, ten seeds, two "
+            "smooth transition with the hard switch (the same felt contact and force law, ten "
+            "seeds, two "
             "D_wall noises) is [impact.md](impact.md).", "",
             *QualityMarkdown(rows),
             "", "![the impact's excess over F_d against approach speed](impact_vs_speed.png)",

@@ -11,7 +11,7 @@ previous default (without the approach schedule, the distance estimate, the
 ramp from the felt contact and the wrist's lead:
 grinding.evaluation.impact_study's row), the hard switch, the impedance and
 the admittance baselines. The fair comparison of the smooth transition with
-the hard switch, on the same trigger and law, over seeds and noise levels,
+the hard switch, on the same felt contact and force law, over seeds and noise levels,
 is the impact study (grinding.evaluation.impact_study,
 benchmarks/impact.md); this one shows where every strategy stands.
 

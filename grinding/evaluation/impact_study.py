@@ -12,7 +12,7 @@ has. A comparison that can show it shares everything but the transition:
   ``MakeForceLoop``) and the same felt contact (the filtered F/T force
   crossing the same contact threshold, when the hard switch's S_f steps to
   1). What starts F_d's ramp is the row's (``gains.force_ramp_start``): in
-  the default row both ramp from the felt contact, the same trigger; in
+  the default row both ramp from the felt contact; in
   the rows "as printed" and "previous default" each ramps from its own
   t_impact, the hard switch's at its switch (the felt contact) and the
   smooth transition's when its S_f reaches 1 (Eq. 9 on the measured D_wall)
