@@ -17,8 +17,9 @@ Inputs:
 
 Outputs:
     joint_position_measured, joint_velocity_estimated, joint_torque_measured,
-    joint_torque_external  <- ``lcmt_iiwa_status`` (IiwaStatusReceiver) on
-        ``hardware.status_channel``
+    joint_torque_external  <- ``lcmt_iiwa_status`` on ``hardware.status_channel``
+        (``StatusSerializer`` and ``StatusReceiver``: zeros before the first
+        message, NaN from one that is not of 7 joints)
     ft_wrench_S  <- ``lcmt_force_torque`` on ``hardware.ft_channel``
         ([tx ty tz fx fy fz] in S; see ``grinding.hardware.lcm_messages``)
     camera_rgb   <- ``lcmt_image`` on ``hardware.camera_channel`` (only if
@@ -35,9 +36,9 @@ the bridge in the same process, calls ``HandleSubscriptions``).
 from __future__ import annotations
 
 import numpy as np
-from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status, lcmt_image
+from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_image
 from pydrake.common.value import Value
-from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, IiwaStatusReceiver
+from pydrake.manipulation import IiwaCommandSender, IiwaControlMode
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, TriggerType
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem, SerializerInterface
 from pydrake.systems.sensors import ImageRgba8U
@@ -45,7 +46,15 @@ from pydrake.systems.sensors import ImageRgba8U
 from grinding.config import Scenario
 from grinding.control.wrist_impedance import JointImpedanceCommands
 from grinding.framework.callback_times import StationBlock, Timed
-from grinding.hardware.lcm_messages import DecodeImageToRgba, WrenchFromLcm, WrenchToLcm
+from grinding.framework.selectors import AddSelectors
+from grinding.hardware.lcm_messages import (
+    STATUS_MEASUREMENTS,
+    DecodeImageToRgba,
+    EncodeStatus,
+    StatusMeasurements,
+    WrenchFromLcm,
+    WrenchToLcm,
+)
 
 
 class WrenchSerializer(SerializerInterface):
@@ -68,6 +77,55 @@ class WrenchSerializer(SerializerInterface):
 
     def Serialize(self, abstract_value) -> bytes:
         return WrenchToLcm(abstract_value.get_value(), 0).encode()
+
+
+class StatusSerializer(SerializerInterface):
+    """An ``lcmt_iiwa_status``'s serializer that keeps what the controller reads of it.
+
+    The subscriber decodes each message once, on arrival, into
+    ``StatusMeasurements`` (28 numbers: q, v, tau_measured, tau_external; NaN
+    from a message that is not of 7 joints; zeros before the first).
+    """
+
+    def __init__(self):
+        super().__init__()
+
+    def CreateDefaultValue(self):
+        return Value[object](np.zeros(28))
+
+    def Deserialize(self, buffer, abstract_value) -> None:
+        abstract_value.set_value(StatusMeasurements(buffer))
+
+    def Serialize(self, abstract_value) -> bytes:
+        q, v, tau, tau_ext = np.split(np.asarray(abstract_value.get_value(), float), 4)
+        return EncodeStatus(0, q, v, q, q, tau, tau, tau_ext)
+
+
+@StationBlock
+class StatusReceiver(LeafSystem):
+    """The status's measurements as one vector, from the subscriber's value.
+
+    Its output depends on its input alone, so it is computed once per status
+    message. (pydrake's IiwaStatusReceiver declares its outputs on every
+    source, time among them: each step of the controller's Simulator, the
+    F/T filter's too, computed it again, and the arm's kinematics after it.)
+    A C++ Selector hands out the four ports (``STATUS_MEASUREMENTS``).
+
+    .. pydrake_system::
+
+        name: StatusReceiver
+        input_ports:
+        - status
+        output_ports:
+        - measurements
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._msg = self.DeclareAbstractInputPort("status", Value[object](np.zeros(28)))
+        self.DeclareVectorOutputPort(
+            "measurements", 28, Timed(self, lambda c, o: o.SetFromVector(self._msg.Eval(c))),
+            prerequisites_of_calc={self._msg.ticket()})
 
 
 @StationBlock
@@ -180,14 +238,12 @@ def MakeLcmStation(scenario: Scenario, lcm) -> Diagram:
     """
     h = scenario.hardware
     builder = DiagramBuilder()
-    status_sub = builder.AddNamedSystem("status_subscriber", LcmSubscriberSystem.Make(
-        h.status_channel, lcmt_iiwa_status, lcm, use_cpp_serializer=True))
-    status = builder.AddNamedSystem("status_receiver", IiwaStatusReceiver(7))
+    status_sub = builder.AddNamedSystem("status_subscriber", LcmSubscriberSystem(
+        h.status_channel, StatusSerializer(), lcm))
+    status = builder.AddNamedSystem("status_receiver", StatusReceiver())
     builder.Connect(status_sub.get_output_port(), status.get_input_port())
-    for port, name in ((status.get_position_measured_output_port(), "joint_position_measured"),
-                       (status.get_velocity_estimated_output_port(), "joint_velocity_estimated"),
-                       (status.get_torque_measured_output_port(), "joint_torque_measured"),
-                       (status.get_torque_external_output_port(), "joint_torque_external")):
+    for name, port in AddSelectors(builder, status.get_output_port(), STATUS_MEASUREMENTS,
+                                   name="status_slices").items():
         builder.ExportOutput(port, name)
 
     ft_sub = builder.AddNamedSystem("ft_subscriber", LcmSubscriberSystem(

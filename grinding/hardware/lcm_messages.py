@@ -124,6 +124,22 @@ def StatusProblem(data: bytes) -> tuple[int | None, str | None]:
     return utime, None
 
 
+# What the controller reads of a status, in StatusMeasurements' order: (port, size).
+STATUS_MEASUREMENTS = (("joint_position_measured", 7), ("joint_velocity_estimated", 7),
+                       ("joint_torque_measured", 7), ("joint_torque_external", 7))
+_MEASURED_SLICES = (slice(3, 10), slice(10, 17), slice(31, 38), slice(45, 52))
+
+
+def StatusMeasurements(data: bytes) -> np.ndarray:
+    """[q, v, tau_measured, tau_external] (28) of an encoded ``lcmt_iiwa_status`` of 7
+    joints (``STATUS_MEASUREMENTS``); all NaN for any other message (the safety
+    supervisor then holds: ``non_finite``)."""
+    if StatusProblem(data)[1] is not None:
+        return np.full(28, np.nan)
+    fields = _STATUS.unpack(data)
+    return np.array([x for part in _MEASURED_SLICES for x in fields[part]], float)
+
+
 def WrenchIsWellFormed(data: bytes) -> bool:
     """Whether ``data`` is an encoded ``lcmt_force_torque``."""
     return len(data) == _WRENCH_SIZE and data[:8] == _WRENCH_FINGERPRINT

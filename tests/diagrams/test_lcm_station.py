@@ -349,18 +349,43 @@ def _commands_on(lcm, s):
     return got
 
 
-def test_a_six_joint_status_would_end_the_process_unchecked():
-    """pydrake's IiwaStatusReceiver exits (SystemExit passes ``except Exception``)."""
+def test_a_six_joint_status_reaching_the_station_unchecked_is_nan_not_an_exit():
+    """(pydrake's IiwaStatusReceiver, which the station used before, exited the process:
+    SystemExit passes ``except Exception``.) NaN measurements make the supervisor hold."""
     s = quiet_scenario(name="Short")
     lcm = DrakeLcm("memq://")
     station, simulator, context = _fixed_station(s, lcm)
-    _, k, d = JointImpedanceCommands(s)
-    station.GetInputPort("joint_stiffness").FixValue(context, k)
     lcm.Publish(s.hardware.status_channel, _six_joint_status(0))
     lcm.HandleSubscriptions(0)
     simulator.Initialize()
-    with pytest.raises(SystemExit):
-        station.GetOutputPort("joint_position_measured").Eval(context)
+    for name in ("joint_position_measured", "joint_velocity_estimated",
+                 "joint_torque_measured", "joint_torque_external"):
+        assert np.all(np.isnan(station.GetOutputPort(name).Eval(context))), name
+
+
+def test_the_measurements_read_zero_before_the_first_status():
+    s = quiet_scenario(name="Short")
+    station, simulator, context = _fixed_station(s, DrakeLcm("memq://"))
+    simulator.Initialize()
+    np.testing.assert_array_equal(
+        station.GetOutputPort("joint_position_measured").Eval(context), np.zeros(7))
+
+
+def test_the_arm_kinematics_are_computed_once_per_status():
+    """The status's outputs depend on the message alone, not on time: the F/T filter's
+    step between two statuses (1 kHz against 500 Hz) computes nothing of the arm again."""
+    from grinding.framework.callback_times import CallbackTimes
+
+    s = quiet_scenario(name="Short")
+    lcm = DrakeLcm("memq://")
+    with CallbackTimes(clock=None) as times:
+        loop = LcmControllerLoop(s, lcm)
+    for k in range(6):
+        lcm.Publish(s.hardware.status_channel, _status(2000 * k))
+        lcm.HandleSubscriptions(0)
+    assert loop.statuses == 6 and loop.failure is None
+    assert times.calls["controller:DirectKinematics"] == 6
+    assert times.calls["station:StatusReceiver"] == 6
 
 
 def test_a_six_joint_status_stops_the_controller_cleanly_and_asks_for_a_hold():
