@@ -238,7 +238,7 @@ class LcmControllerLoop:
             self._inner.HandleSubscriptions(0)  # the station's subscribers latch it
             self._Tick(utime)
         except (Exception, SystemExit) as e:  # noqa: BLE001 (an LCM handler must not throw,
-            # nor end the process: pydrake's receivers exit on some malformed messages)
+            # nor end the process: some of pydrake's receivers exit on a malformed message)
             self._Fault(f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
 
     def _Fault(self, reason: str) -> None:
