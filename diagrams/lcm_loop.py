@@ -17,12 +17,17 @@ controller's Simulator monitor (``grinding.diagrams.closed_loop.RunMonitor``),
 as in a simulated run.
 
 Only checked messages reach the diagram. The loop listens to the bus itself
-and hands the station (on a private in-process bus of its own) only a
-status that is an ``lcmt_iiwa_status`` of 7 joints, no more than
-``hardware.max_status_gap_s`` after the last one (an older or repeated one is
-ignored), and F/T messages that decode (any other becomes a NaN wrench: the
-supervisor holds). A malformed status or a jump in time stops the loop with
-the reason in ``failure``; a non-finite value reaches the safety supervisor,
+and hands the station only a status that is an ``lcmt_iiwa_status`` of 7
+joints, no more than ``hardware.max_status_gap_s`` after the last one (an
+older or repeated one is ignored), and F/T messages that decode (any other
+becomes a NaN wrench: the supervisor holds). It latches each into its
+subscriber's value in the Context (``StatusMeasurements``, the wrench)
+itself, as the subscriber would on the message's arrival: a message
+published to the station's own subscribers would be latched by an
+unrestricted update, which copies the whole diagram's state (about 0.15 ms
+a tick). Camera frames go through the station's private in-process bus.
+A malformed status or a jump in time stops the loop with the reason in
+``failure``; a non-finite value reaches the safety supervisor,
 which holds (its reason ``non_finite``). Nothing a message holds ends the
 process: the run's outputs are written. The commands the station publishes
 on the private bus go out on the bus with the ``utime`` of the status they
@@ -49,7 +54,7 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from drake import lcmt_iiwa_command
+from drake import lcmt_force_torque, lcmt_iiwa_command
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder
@@ -71,11 +76,12 @@ from grinding.diagrams.lcm_station import MakeLcmStation
 from grinding.diagrams.station import InitializeContext
 from grinding.hardware.latency import LatencyHistogram
 from grinding.hardware.lcm_messages import (
-    EncodeWrench,
     IsHoldRequest,
     MakeHoldRequest,
+    StatusMeasurements,
     StatusProblem,
     WithUtime,
+    WrenchFromLcm,
     WrenchIsWellFormed,
 )
 from grinding.hardware.signal_spool import SignalSpool
@@ -158,6 +164,9 @@ class LcmControllerLoop:
         InitializeContext(self.loop.diagram, context, scenario)
         self._publisher = self.loop.station.GetSubsystemByName("command_publisher")
         self._publisher_context = self._publisher.GetMyContextFromRoot(context)
+        self._latched = {name: self.loop.station.GetSubsystemByName(name)
+                         .GetMyMutableContextFromRoot(context)
+                         for name in ("status_subscriber", "ft_subscriber")}
         self.end_s = (self.loop.path.duration + scenario.settle_time_s
                       if duration_s is None else duration_s)
         self.monitor = RunMonitor(self.loop.controller, context, scenario, self.end_s,
@@ -205,10 +214,13 @@ class LcmControllerLoop:
         """The utime of the status its time starts at (None before the first)."""
         return self._utime0
 
+    def _Latch(self, subscriber: str, value: np.ndarray) -> None:
+        """Sets the station's ``subscriber``'s latched value (what its serializer keeps)."""
+        self._latched[subscriber].get_mutable_abstract_state(0).set_value(value)
+
     def _OnWrench(self, data: bytes) -> None:
-        channel = self.scenario.hardware.ft_channel
-        self._inner.Publish(channel, data if WrenchIsWellFormed(data)
-                            else EncodeWrench([math.nan] * 6, 0))
+        self._Latch("ft_subscriber", WrenchFromLcm(lcmt_force_torque.decode(data))
+                    if WrenchIsWellFormed(data) else np.full(6, math.nan))
 
     def _OnStatus(self, data: bytes) -> None:
         if self.done:
@@ -234,8 +246,9 @@ class LcmControllerLoop:
                                 f"{(utime - self._last_utime) / 1e6:.3f} s after the last "
                                 f"({self._last_utime}), beyond hardware.max_status_gap_s")
                     return
-            self._inner.Publish(self.scenario.hardware.status_channel, data)
-            self._inner.HandleSubscriptions(0)  # the station's subscribers latch it
+            self._Latch("status_subscriber", StatusMeasurements(data))
+            if self.scenario.camera.enabled:
+                self._inner.HandleSubscriptions(0)  # the camera's subscriber latches a frame
             self._Tick(utime)
         except (Exception, SystemExit) as e:  # noqa: BLE001 (an LCM handler must not throw,
             # nor end the process: some of pydrake's receivers exit on a malformed message)
