@@ -21,7 +21,10 @@ import numpy as np
 from pydrake.systems.framework import Context
 from pydrake.systems.primitives import VectorLogSink
 
-SPOOL_PERIOD_S = 1.0  # logged time between drains [s]
+# Logged time between drains [s]: short, so that each drain is small (50 rows at
+# 500 Hz take about 0.03 ms to write, 500 rows 0.5 ms: in the controller's loop a
+# drain delays the next status's tick, and one of 0.5 ms makes a stale answer).
+SPOOL_PERIOD_S = 0.1
 
 
 class SignalSpool:
