@@ -54,7 +54,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from pydrake.common import RandomDistribution
-from pydrake.systems.framework import Diagram, DiagramBuilder, System
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort, System
 from pydrake.systems.primitives import Adder, MatrixGain, RandomSource, Saturation
 
 from grinding.config import ContactThreshold, CreepSpeed, Scenario, ScenarioError, TouchForce
@@ -147,112 +147,31 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     if distance not in DISTANCE_SOURCES:
         raise ScenarioError(f"distance must be one of {DISTANCE_SOURCES}, got '{distance}'")
     builder = DiagramBuilder()
-    rate = scenario.control.rate_hz
-    period = 1.0 / rate
-    g = scenario.gains
     model = ArmModel(scenario) if model is None else model
     path = MakePath(scenario, model) if path is None else path
 
     # One exported port per measurement, fanned out to the blocks that use it.
     raw = AddMeasurementInputs(builder)
     q, v = GuardMeasurements(builder, scenario, raw[0], raw[1])
-
     kin = builder.AddNamedSystem("kinematics", ArmKinematics(model))
     builder.Connect(q, kin.GetInputPort("q"))
     builder.Connect(v, kin.GetInputPort("v"))
 
+    traj, pos = _AddPathAndPositionLoop(builder, scenario, path, kin, runtime_inputs)
     tr = scenario.transition
-    traj = builder.AddNamedSystem("trajectory", TrajectoryGenerator(
-        path, rate, hold_input=True, speed_input=runtime_inputs,
-        limit_input=tr.approach_schedule))
-    pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
-    for name in ("r_d", "r_d_dot", "r_d_ddot"):
-        builder.Connect(traj.GetOutputPort(name), pos.GetInputPort(name))
-    P_res, V_res = PositionResponse(builder, scenario, kin)
-    builder.Connect(P_res, pos.GetInputPort("P_res"))
-    builder.Connect(V_res, pos.GetInputPort("V_res"))
-
     selector = builder.AddNamedSystem("transition", TransitionSelector(
-        tr.S_f_final, tr.D_final_m, tr.D_initial_m, ContactThreshold(scenario), rate,
-        reset_input=True, contact_latch=tr.contact_latch))
-    if distance == "camera":
-        dist = builder.AddNamedSystem("wall_distance", CameraWallDistance(
-            scenario, CameraCalibrationFor(scenario.camera)))
-        builder.ExportInput(dist.GetInputPort("camera_rgb"), "camera_rgb")
-        builder.Connect(kin.GetOutputPort("p_disc_W"), dist.GetInputPort("p_disc_W"))
-        # The tool frame T is welded to S without rotation: R_WT = R_WS.
-        builder.Connect(kin.GetOutputPort("R_WS"), dist.GetInputPort("R_WT"))
-        builder.Connect(selector.GetOutputPort("t_impact"), dist.GetInputPort("t_impact"))
-        for port in CAMERA_OUTPUTS:
-            builder.ExportOutput(dist.GetOutputPort(port), port)
-    else:
-        noise = builder.AddNamedSystem(
-            "distance_noise", RandomSource(RandomDistribution.kGaussian, 1, period))
-        dist = builder.AddNamedSystem("wall_distance", GeometricWallDistance(scenario))
-        builder.Connect(kin.GetOutputPort("p_disc_W"), dist.GetInputPort("p_disc_W"))
-        builder.Connect(kin.GetOutputPort("tool_axis_W"), dist.GetInputPort("tool_axis_W"))
-        builder.Connect(noise.get_output_port(), dist.GetInputPort("noise"))
-
-    force = builder.AddNamedSystem("normal_force", NormalForceEstimate(scenario))
-    builder.Connect(raw[2], force.GetInputPort("wrench_S"))
-    builder.Connect(kin.GetOutputPort("R_WS"), force.GetInputPort("R_WS"))
-    builder.Connect(kin.GetOutputPort("v_disc_W"), force.GetInputPort("v_disc_W"))
-
-    # The transition's D_wall: the measured one, or (ours) fused with the motion.
-    D_wall = dist.GetOutputPort("D_wall")
-    if tr.distance_filter_time_s > 0.0:
-        estimate = builder.AddNamedSystem("wall_distance_estimate", WallDistanceEstimate(
-            scenario, tr.distance_filter_time_s, rate))
-        builder.Connect(D_wall, estimate.GetInputPort("D_measured"))
-        builder.Connect(kin.GetOutputPort("p_disc_W"), estimate.GetInputPort("p_disc_W"))
-        builder.Connect(kin.GetOutputPort("tool_axis_W"), estimate.GetInputPort("tool_axis_W"))
-        D_wall = estimate.GetOutputPort("D_wall")
-    builder.Connect(D_wall, selector.GetInputPort("D_wall"))
-    if tr.approach_schedule:  # ours: the path slows to the creep speed near the wall
-        limit = builder.AddNamedSystem("approach_speed_limit", ApproachSpeedLimit(
-            CreepSpeed(scenario), tr.approach_deceleration_m_per_s2, tr.creep_distance_m))
-        builder.Connect(D_wall, limit.GetInputPort("D_wall"))
-        builder.Connect(selector.GetOutputPort("t_contact"), limit.GetInputPort("t_contact"))
-        builder.Connect(limit.GetOutputPort("speed_limit"), traj.GetInputPort("speed_limit"))
-
+        tr.S_f_final, tr.D_final_m, tr.D_initial_m, ContactThreshold(scenario),
+        scenario.control.rate_hz, reset_input=True, contact_latch=tr.contact_latch))
+    dist = _AddWallDistance(builder, scenario, distance, kin, selector)
+    force = _AddNormalForce(builder, scenario, raw, kin)
+    D_wall = _ConnectTransitionDistance(builder, scenario, dist, kin, selector, traj)
     filt = AddWallForceFilter(builder, scenario, force.GetOutputPort("F_wall_W"))
     builder.Connect(filt.GetOutputPort("F_filtered"), selector.GetInputPort("F_normal"))
-    law = (MakeForceLoop(scenario, target_input=runtime_inputs) if force_law is None
-           else force_law(scenario))
-    CheckForceLaw(law, target_input=runtime_inputs)
-    loop = builder.AddNamedSystem("force_loop", law)
-    if runtime_inputs:
-        builder.ExportInput(loop.GetInputPort("F_final"), "F_final")
-        builder.ExportInput(traj.GetInputPort("speed_scale"), "speed_scale")
-    builder.Connect(selector.GetOutputPort("t_impact"), loop.GetInputPort("t_impact"))
-    builder.Connect(selector.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
-    builder.Connect(filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
-    builder.Connect(force.GetOutputPort("v_normal"), loop.GetInputPort("v_normal"))
-    if tr.approach_schedule and loop.HasInputPort("v_ref"):
-        # The path's speed toward the wall, which the approach's damping is relative to.
-        n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
-        toward = builder.AddNamedSystem("path_normal_speed", MatrixGain(-n_W.reshape(1, 3)))
-        builder.Connect(traj.GetOutputPort("r_d_dot"), toward.get_input_port())
-        builder.Connect(toward.get_output_port(), loop.GetInputPort("v_ref"))
-
-    combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario, model))
-    builder.Connect(kin.GetOutputPort("dynamics"), combiner.GetInputPort("dynamics"))
-    builder.Connect(pos.GetOutputPort("alpha_v"), combiner.GetInputPort("alpha_v"))
-    builder.Connect(selector.GetOutputPort("S_f"), combiner.GetInputPort("S_f"))
-    builder.Connect(loop.GetOutputPort("F_cmd"), combiner.GetInputPort("F_cmd"))
-
-    wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario, model))
-    builder.Connect(q, wrist.GetInputPort("q"))
-    builder.Connect(kin.GetOutputPort("R_WB"), wrist.GetInputPort("R_WB"))
-    if wrist.HasInputPort("w_WB_W"):
-        builder.Connect(kin.GetOutputPort("w_WB_W"), wrist.GetInputPort("w_WB_W"))
-
-    tau = combiner.GetOutputPort("tau")
-    if g.wrist_moment_compensation:
-        total = builder.AddNamedSystem("tau_total", Adder(2, 7))
-        builder.Connect(tau, total.get_input_port(0))
-        builder.Connect(AddWristMoment(builder, scenario, filt, kin), total.get_input_port(1))
-        tau = total.get_output_port()
+    loop = _AddForceLaw(builder, scenario, force_law, runtime_inputs, traj, selector, force,
+                        filt)
+    combiner = _AddOpspaceCombiner(builder, scenario, model, kin, pos, selector, loop)
+    wrist = _AddWristImpedance(builder, scenario, model, q, kin)
+    tau = _TotalTorque(builder, scenario, combiner, filt, kin)
 
     # The commands are sent once per control period and held in between, by
     # the safety supervisor, which replaces them on a trip.
@@ -267,17 +186,8 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
         {"position_command": wrist.GetOutputPort("position_command"), "torque_command": tau,
          "stiffness": wrist.GetOutputPort("stiffness"), "damping": wrist.GetOutputPort("damping")},
         reapproach=True, approach_stop=stop)
-    hold = safety.GetOutputPort("hold_path")
-    if stop is not None:
-        # The camera's stop reaches the path on its own tick: max(hold, stop)
-        # of two 0/1 signals, in C++.
-        either = builder.AddNamedSystem("hold_or_stop", Adder(2, 1))
-        builder.Connect(hold, either.get_input_port(0))
-        builder.Connect(stop, either.get_input_port(1))
-        clip = builder.AddNamedSystem("hold_path", Saturation([0.0], [1.0]))
-        builder.Connect(either.get_output_port(), clip.get_input_port())
-        hold = clip.get_output_port()
-    builder.Connect(hold, traj.GetInputPort("hold"))
+    builder.Connect(_HoldOrStop(builder, safety.GetOutputPort("hold_path"), stop),
+                    traj.GetInputPort("hold"))
     builder.Connect(safety.GetOutputPort("reset_transition"), selector.GetInputPort("reset"))
 
     for name, port in (
@@ -293,6 +203,153 @@ def MakeSmoothController(scenario: Scenario, path: PathTrajectory | None = None,
     diagram = builder.Build()
     diagram.set_name("grinding_controller")
     return diagram
+
+
+def _AddPathAndPositionLoop(builder: DiagramBuilder, scenario: Scenario, path: PathTrajectory,
+                            kin: System, runtime_inputs: bool) -> tuple[System, System]:
+    """Adds the trajectory generator and the position loop (Eq. 8), wired to the kinematics."""
+    g, tr = scenario.gains, scenario.transition
+    traj = builder.AddNamedSystem("trajectory", TrajectoryGenerator(
+        path, scenario.control.rate_hz, hold_input=True, speed_input=runtime_inputs,
+        limit_input=tr.approach_schedule))
+    pos = builder.AddNamedSystem("position_loop", PositionLoopSystem(g.K_Pr, g.K_Dr))
+    for name in ("r_d", "r_d_dot", "r_d_ddot"):
+        builder.Connect(traj.GetOutputPort(name), pos.GetInputPort(name))
+    P_res, V_res = PositionResponse(builder, scenario, kin)
+    builder.Connect(P_res, pos.GetInputPort("P_res"))
+    builder.Connect(V_res, pos.GetInputPort("V_res"))
+    return traj, pos
+
+
+def _AddWallDistance(builder: DiagramBuilder, scenario: Scenario, distance: str, kin: System,
+                     selector: System) -> System:
+    """Adds the D_wall source: the camera's (exporting its input and CAMERA_OUTPUTS) or the
+    geometric one with its noise."""
+    if distance == "camera":
+        dist = builder.AddNamedSystem("wall_distance", CameraWallDistance(
+            scenario, CameraCalibrationFor(scenario.camera)))
+        builder.ExportInput(dist.GetInputPort("camera_rgb"), "camera_rgb")
+        builder.Connect(kin.GetOutputPort("p_disc_W"), dist.GetInputPort("p_disc_W"))
+        # The tool frame T is welded to S without rotation: R_WT = R_WS.
+        builder.Connect(kin.GetOutputPort("R_WS"), dist.GetInputPort("R_WT"))
+        builder.Connect(selector.GetOutputPort("t_impact"), dist.GetInputPort("t_impact"))
+        for port in CAMERA_OUTPUTS:
+            builder.ExportOutput(dist.GetOutputPort(port), port)
+        return dist
+    noise = builder.AddNamedSystem("distance_noise", RandomSource(
+        RandomDistribution.kGaussian, 1, 1.0 / scenario.control.rate_hz))
+    dist = builder.AddNamedSystem("wall_distance", GeometricWallDistance(scenario))
+    builder.Connect(kin.GetOutputPort("p_disc_W"), dist.GetInputPort("p_disc_W"))
+    builder.Connect(kin.GetOutputPort("tool_axis_W"), dist.GetInputPort("tool_axis_W"))
+    builder.Connect(noise.get_output_port(), dist.GetInputPort("noise"))
+    return dist
+
+
+def _AddNormalForce(builder: DiagramBuilder, scenario: Scenario, raw, kin: System) -> System:
+    """Adds the normal force estimate from the raw F/T wrench (``raw[2]``) and the kinematics."""
+    force = builder.AddNamedSystem("normal_force", NormalForceEstimate(scenario))
+    builder.Connect(raw[2], force.GetInputPort("wrench_S"))
+    builder.Connect(kin.GetOutputPort("R_WS"), force.GetInputPort("R_WS"))
+    builder.Connect(kin.GetOutputPort("v_disc_W"), force.GetInputPort("v_disc_W"))
+    return force
+
+
+def _ConnectTransitionDistance(builder: DiagramBuilder, scenario: Scenario, dist: System,
+                               kin: System, selector: System, traj: System) -> OutputPort:
+    """Feeds the transition its D_wall (the measured one, or with
+    ``transition.distance_filter_time_s`` the estimate) and, with
+    ``transition.approach_schedule``, the path its speed limit; returns that D_wall."""
+    tr = scenario.transition
+    D_wall = dist.GetOutputPort("D_wall")
+    if tr.distance_filter_time_s > 0.0:  # ours: fused with the motion
+        estimate = builder.AddNamedSystem("wall_distance_estimate", WallDistanceEstimate(
+            scenario, tr.distance_filter_time_s, scenario.control.rate_hz))
+        builder.Connect(D_wall, estimate.GetInputPort("D_measured"))
+        builder.Connect(kin.GetOutputPort("p_disc_W"), estimate.GetInputPort("p_disc_W"))
+        builder.Connect(kin.GetOutputPort("tool_axis_W"), estimate.GetInputPort("tool_axis_W"))
+        D_wall = estimate.GetOutputPort("D_wall")
+    builder.Connect(D_wall, selector.GetInputPort("D_wall"))
+    if tr.approach_schedule:  # ours: the path slows to the creep speed near the wall
+        limit = builder.AddNamedSystem("approach_speed_limit", ApproachSpeedLimit(
+            CreepSpeed(scenario), tr.approach_deceleration_m_per_s2, tr.creep_distance_m))
+        builder.Connect(D_wall, limit.GetInputPort("D_wall"))
+        builder.Connect(selector.GetOutputPort("t_contact"), limit.GetInputPort("t_contact"))
+        builder.Connect(limit.GetOutputPort("speed_limit"), traj.GetInputPort("speed_limit"))
+    return D_wall
+
+
+def _AddForceLaw(builder: DiagramBuilder, scenario: Scenario,
+                 force_law: Callable[[Scenario], System] | None, runtime_inputs: bool,
+                 traj: System, selector: System, force: System, filt: System) -> System:
+    """Adds the force law ("force_loop": the paper's, or ``force_law``'s), checked for
+    ForceLoop's ports, with its inputs and (``runtime_inputs``) the exported ones."""
+    law = (MakeForceLoop(scenario, target_input=runtime_inputs) if force_law is None
+           else force_law(scenario))
+    CheckForceLaw(law, target_input=runtime_inputs)
+    loop = builder.AddNamedSystem("force_loop", law)
+    if runtime_inputs:
+        builder.ExportInput(loop.GetInputPort("F_final"), "F_final")
+        builder.ExportInput(traj.GetInputPort("speed_scale"), "speed_scale")
+    builder.Connect(selector.GetOutputPort("t_impact"), loop.GetInputPort("t_impact"))
+    builder.Connect(selector.GetOutputPort("t_contact"), loop.GetInputPort("t_contact"))
+    builder.Connect(filt.GetOutputPort("F_filtered"), loop.GetInputPort("F_filtered"))
+    builder.Connect(force.GetOutputPort("v_normal"), loop.GetInputPort("v_normal"))
+    if scenario.transition.approach_schedule and loop.HasInputPort("v_ref"):
+        # The path's speed toward the wall, which the approach's damping is relative to.
+        n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
+        toward = builder.AddNamedSystem("path_normal_speed", MatrixGain(-n_W.reshape(1, 3)))
+        builder.Connect(traj.GetOutputPort("r_d_dot"), toward.get_input_port())
+        builder.Connect(toward.get_output_port(), loop.GetInputPort("v_ref"))
+    return loop
+
+
+def _AddOpspaceCombiner(builder: DiagramBuilder, scenario: Scenario, model: ArmModel,
+                        kin: System, pos: System, selector: System, loop: System) -> System:
+    """Adds the operational-space combiner (Eq. 1-6) of the position and force commands."""
+    combiner = builder.AddNamedSystem("opspace", OperationalSpaceCombiner(scenario, model))
+    builder.Connect(kin.GetOutputPort("dynamics"), combiner.GetInputPort("dynamics"))
+    builder.Connect(pos.GetOutputPort("alpha_v"), combiner.GetInputPort("alpha_v"))
+    builder.Connect(selector.GetOutputPort("S_f"), combiner.GetInputPort("S_f"))
+    builder.Connect(loop.GetOutputPort("F_cmd"), combiner.GetInputPort("F_cmd"))
+    return combiner
+
+
+def _AddWristImpedance(builder: DiagramBuilder, scenario: Scenario, model: ArmModel,
+                       q: OutputPort, kin: System) -> System:
+    """Adds the wrist impedance (Eq. 14) on the guarded q and the kinematics."""
+    wrist = builder.AddNamedSystem("wrist_impedance", WristImpedance(scenario, model))
+    builder.Connect(q, wrist.GetInputPort("q"))
+    builder.Connect(kin.GetOutputPort("R_WB"), wrist.GetInputPort("R_WB"))
+    if wrist.HasInputPort("w_WB_W"):
+        builder.Connect(kin.GetOutputPort("w_WB_W"), wrist.GetInputPort("w_WB_W"))
+    return wrist
+
+
+def _TotalTorque(builder: DiagramBuilder, scenario: Scenario, combiner: System, filt: System,
+                 kin: System) -> OutputPort:
+    """The combiner's torques, plus (``gains.wrist_moment_compensation``) the wrist moment's."""
+    tau = combiner.GetOutputPort("tau")
+    if scenario.gains.wrist_moment_compensation:
+        total = builder.AddNamedSystem("tau_total", Adder(2, 7))
+        builder.Connect(tau, total.get_input_port(0))
+        builder.Connect(AddWristMoment(builder, scenario, filt, kin), total.get_input_port(1))
+        tau = total.get_output_port()
+    return tau
+
+
+def _HoldOrStop(builder: DiagramBuilder, hold: OutputPort,
+                stop: OutputPort | None) -> OutputPort:
+    """The path's hold: the supervisor's, or with the camera's stop max(hold, stop)."""
+    if stop is None:
+        return hold
+    # The camera's stop reaches the path on its own tick: max(hold, stop)
+    # of two 0/1 signals, in C++.
+    either = builder.AddNamedSystem("hold_or_stop", Adder(2, 1))
+    builder.Connect(hold, either.get_input_port(0))
+    builder.Connect(stop, either.get_input_port(1))
+    clip = builder.AddNamedSystem("hold_path", Saturation([0.0], [1.0]))
+    builder.Connect(either.get_output_port(), clip.get_input_port())
+    return clip.get_output_port()
 
 
 def CheckForceLaw(law: System, target_input: bool = False) -> None:

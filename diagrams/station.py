@@ -100,6 +100,50 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+    handles, X_WP, limits = _AddArmToolAndWall(plant, scene_graph, scenario)
+    driver = _AddKukaDriver(builder, scenario, plant, handles.arm, limits)
+    _ExportArmState(builder, plant, handles.arm, driver)
+    truth = _AddGrindingProcess(builder, scenario, plant, handles, X_WP, faults)
+    builder.Connect(plant.get_generalized_contact_forces_output_port(handles.arm),
+                    driver.GetInputPort("contact_torque"))
+    builder.Connect(truth["process_force_W"], driver.GetInputPort("process_force_W"))
+    builder.Connect(truth["process_torque_W"], driver.GetInputPort("process_torque_W"))
+    builder.ExportOutput(driver.GetOutputPort("joint_torque_external"), "joint_torque_external")
+    _AddForceTorqueSensor(builder, scenario, plant, handles)
+
+    # The tool-mounted camera: rendered when read (the distance block samples
+    # it at camera.rate_hz), with its lighting, lens, blur and noise.
+    if scenario.camera.enabled:
+        X_BC = _CameraPose_BC(scenario, handles.tool_frame.GetFixedPoseInBodyFrame())
+        optics = AddCamera(builder, scene_graph, scenario.camera,
+                           plant.GetBodyFrameIdOrThrow(handles.tool_body.index()), X_BC)
+        builder.ExportOutput(optics.GetOutputPort("rgba"), "camera_rgb")
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat,
+            MeshcatVisualizerParams(role=Role.kIllustration, prefix="illustration"))
+        ContactVisualizer.AddToBuilder(
+            builder, plant, meshcat,
+            ContactVisualizerParams(newtons_per_meter=400.0, newton_meters_per_meter=20.0,
+                                    radius=0.004))
+        AimCamera(meshcat, scenario)
+
+    diagram = builder.Build()
+    diagram.set_name("grinding_station")
+    return diagram
+
+
+def _AddArmToolAndWall(plant: MultibodyPlant, scene_graph, scenario: Scenario):
+    """Adds the arm (its joint friction, its start pose checked against its limits), the tool
+    and the wall to ``plant`` and finalizes it.
+
+    Returns:
+        (the arm and tool handles, X_WP the wall face's pose, the arm's JointLimits).
+
+    Raises:
+        ScenarioError: The start pose outside the joint limits (naming the joint).
+    """
     handles = AddArmAndTool(plant, scenario)
     arm = handles.arm
     HideFromCamera(plant, scene_graph, arm)
@@ -117,9 +161,13 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
             "deg is outside the joint's limits"
         )
     plant.SetDefaultPositions(arm, q0)
+    return handles, X_WP, limits
 
-    # The KUKA controller's joint-impedance law and external torques, with its own
-    # dynamic model.
+
+def _AddKukaDriver(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant, arm,
+                   limits: dict) -> EmulatedKukaDriver:
+    """Adds the KUKA controller's joint-impedance law and external torques, with its own
+    dynamic model, and exports its command inputs."""
     model, model_handles = MakeArmModel(scenario)
     driver = builder.AddNamedSystem("kuka_driver", EmulatedKukaDriver(
         model, model_handles, limits["effort"], scenario.driver.dynamics,
@@ -131,7 +179,12 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
                        ("stiffness", "joint_stiffness"),
                        ("damping", "joint_damping")):
         builder.ExportInput(driver.GetInputPort(port), name)
+    return driver
 
+
+def _ExportArmState(builder: DiagramBuilder, plant: MultibodyPlant, arm,
+                    driver: EmulatedKukaDriver) -> None:
+    """Exports q, v, the drives' torques and the plant's state."""
     # q and v as selections of the state (MatrixGains, not a Demultiplexer:
     # its outputs depend on time, so everything computed from them would be
     # computed again at every event, not only at plant steps).
@@ -141,7 +194,11 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
     builder.ExportOutput(driver.GetOutputPort("actuation"), "joint_torque_measured")
     builder.ExportOutput(plant.get_state_output_port(arm), "plant_state")
 
-    # Grinding process force and contact truth.
+
+def _AddGrindingProcess(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant,
+                        handles, X_WP: RigidTransform, faults) -> dict:
+    """Adds the grinding process force (with the cell's faults), exports the contact truth
+    and (``removal.enabled``) the removal map; returns the truth's ports by name."""
     cell_faults = [f for f in faults if f.layer == "station"]
     stiffness = None
     if cell_faults:
@@ -169,14 +226,13 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
         builder.Connect(process.GetOutputPort("contact_elements"),
                         removal.GetInputPort("contact_elements"))
         builder.ExportOutput(removal.GetOutputPort("depth_m"), "true_removal_depth_m")
+    return truth
 
-    builder.Connect(plant.get_generalized_contact_forces_output_port(arm),
-                    driver.GetInputPort("contact_torque"))
-    builder.Connect(truth["process_force_W"], driver.GetInputPort("process_force_W"))
-    builder.Connect(truth["process_torque_W"], driver.GetInputPort("process_torque_W"))
-    builder.ExportOutput(driver.GetOutputPort("joint_torque_external"), "joint_torque_external")
 
-    # The F/T sensor: the reaction at the sensor-tool weld, sampled, with noise.
+def _AddForceTorqueSensor(builder: DiagramBuilder, scenario: Scenario, plant: MultibodyPlant,
+                          handles) -> None:
+    """Adds the F/T sensor: the reaction at the sensor-tool weld, sampled, with noise and
+    the spindle's vibration; exports ``ft_wrench_S``."""
     ft = scenario.ft_sensor
     ft_period = 1.0 / ft.rate_hz
     noise = builder.AddNamedSystem(
@@ -197,28 +253,6 @@ def MakeGrindingStation(scenario: Scenario, meshcat: Meshcat | None = None,
         disturbance = total.get_output_port()
     builder.Connect(disturbance, sensor.GetInputPort("noise"))
     builder.ExportOutput(sensor.GetOutputPort("wrench_S"), "ft_wrench_S")
-
-    # The tool-mounted camera: rendered when read (the distance block samples
-    # it at camera.rate_hz), with its lighting, lens, blur and noise.
-    if scenario.camera.enabled:
-        X_BC = _CameraPose_BC(scenario, handles.tool_frame.GetFixedPoseInBodyFrame())
-        optics = AddCamera(builder, scene_graph, scenario.camera,
-                           plant.GetBodyFrameIdOrThrow(handles.tool_body.index()), X_BC)
-        builder.ExportOutput(optics.GetOutputPort("rgba"), "camera_rgb")
-
-    if meshcat is not None:
-        MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat,
-            MeshcatVisualizerParams(role=Role.kIllustration, prefix="illustration"))
-        ContactVisualizer.AddToBuilder(
-            builder, plant, meshcat,
-            ContactVisualizerParams(newtons_per_meter=400.0, newton_meters_per_meter=20.0,
-                                    radius=0.004))
-        AimCamera(meshcat, scenario)
-
-    diagram = builder.Build()
-    diagram.set_name("grinding_station")
-    return diagram
 
 
 def HideFromCamera(plant: MultibodyPlant, scene_graph, instance) -> None:
