@@ -94,34 +94,12 @@ def _parser() -> OneLineParser:
 
 def main(argv=None) -> int:
     """Entry point of ``grinding-fri-bridge`` (exit 2: bad input)."""
-    from grinding.config import Ipv4Problem, LoadScenario, ScenarioError, ValidateScenario
+    from grinding.config import ScenarioError
 
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     try:
-        scenario = LoadScenario(args.scenario, name=args.scenario_name,
-                                overrides=args.overrides)
-        h = scenario.hardware
-        for option, value, field, interface in (
-                ("--host", args.host, "bridge_host", True),
-                ("--krc-address", args.krc_address, "krc_address", False)):
-            if value is not None:
-                problem = Ipv4Problem(value, interface)
-                if problem is not None:
-                    raise ScenarioError(f"{option}: {problem}")
-                setattr(h, field, value.strip())
-        if args.lcm_url is not None:  # checked as the scenario's (e.g. its multicast TTL)
-            h.lcm_url = args.lcm_url
-        ValidateScenario(scenario)
-        if args.check is not None and not (math.isfinite(args.check) and args.check > 0):
-            raise ScenarioError(f"--check must be a time > 0 [s], got {args.check}")
-        url = h.lcm_url
-        if args.check is None and url.startswith("memq"):
-            raise ScenarioError(f"LCM URL '{url}' stays inside this process; pass --lcm-url "
-                                "(e.g. a udpm:// URL the controller uses too)")
-        port = args.port if args.port is not None else h.fri_port
-        if not 1 <= port <= 65535:
-            raise ScenarioError(f"--port must be 1..65535, got {port}")
+        scenario, port = _CheckedInput(args)
     except ScenarioError as e:
         print(f"grinding-fri-bridge: error: {e}", file=sys.stderr)
         return 2
@@ -129,6 +107,8 @@ def main(argv=None) -> int:
 
     from grinding.hardware.lcm_log import LcmLogRecorder
 
+    h = scenario.hardware
+    url = h.lcm_url
     config = BridgeConfig.FromScenario(scenario)
     if args.check is not None:  # nobody commands: hold at once, do not wait
         config = dataclasses.replace(config, command_wait_s=0.0)
@@ -142,6 +122,47 @@ def main(argv=None) -> int:
         print(f"grinding-fri-bridge: error: cannot listen on {h.bridge_host}:{port}: {e}",
               file=sys.stderr)
         return 2
+    _Serve(args, core, udp, config, url, recorder)
+    return _Report(args, core, udp, config)
+
+
+def _CheckedInput(args) -> tuple:
+    """The scenario with the options applied, and the UDP port, every option checked.
+
+    Raises:
+        ScenarioError: Bad input (the message names the option or field).
+    """
+    from grinding.config import Ipv4Problem, LoadScenario, ScenarioError, ValidateScenario
+
+    scenario = LoadScenario(args.scenario, name=args.scenario_name, overrides=args.overrides)
+    h = scenario.hardware
+    for option, value, field, interface in (
+            ("--host", args.host, "bridge_host", True),
+            ("--krc-address", args.krc_address, "krc_address", False)):
+        if value is not None:
+            problem = Ipv4Problem(value, interface)
+            if problem is not None:
+                raise ScenarioError(f"{option}: {problem}")
+            setattr(h, field, value.strip())
+    if args.lcm_url is not None:  # checked as the scenario's (e.g. its multicast TTL)
+        h.lcm_url = args.lcm_url
+    ValidateScenario(scenario)
+    if args.check is not None and not (math.isfinite(args.check) and args.check > 0):
+        raise ScenarioError(f"--check must be a time > 0 [s], got {args.check}")
+    url = h.lcm_url
+    if args.check is None and url.startswith("memq"):
+        raise ScenarioError(f"LCM URL '{url}' stays inside this process; pass --lcm-url "
+                            "(e.g. a udpm:// URL the controller uses too)")
+    port = args.port if args.port is not None else h.fri_port
+    if not 1 <= port <= 65535:
+        raise ScenarioError(f"--port must be 1..65535, got {port}")
+    return scenario, port
+
+
+def _Serve(args, core: FriBridgeCore, udp: FriBridgeUdp, config: BridgeConfig, url: str,
+           recorder) -> None:
+    """Answers the KRC until SIGTERM, Ctrl-C or (``--check``) the check's time; SIGUSR1
+    re-arms. Closes the socket and the LCM log."""
     stop = threading.Event()
     signal.signal(signal.SIGUSR1, lambda *_: core.Rearm())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -163,6 +184,11 @@ def main(argv=None) -> int:
         udp.Close()
         if recorder is not None:
             recorder.Close()
+
+
+def _Report(args, core: FriBridgeCore, udp: FriBridgeUdp, config: BridgeConfig) -> int:
+    """Prints the link's statistics (``--check``: its report); the exit code (1: ``--check``
+    never heard the KRC)."""
     if args.check is not None:
         print(LinkReport(core, udp.address, args.check))
         if core.stats.replies == 0:

@@ -149,52 +149,11 @@ def main(argv=None) -> int:
 def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     """main's job; ``hold`` keeps the output folder until main returns."""
     try:
-        overrides = list(args.overrides)
-        if args.distance == "geometric":
-            overrides.insert(0, "camera.enabled=false")  # nothing needs images
-        else:
-            overrides.insert(0, "camera.enabled=true")
-        scenario = RepeatPath(LoadScenario(args.scenario, name=args.scenario_name,
-                                           overrides=overrides), args.repeat)
-        name = args.scenario_name or DefaultScenarioName(ScenarioNames(args.scenario))
-        if args.distance == "camera":
-            if (args.controller != "smooth" or args.hardware_loopback
-                    or scenario.hardware.interface != "simulation"):
-                raise ScenarioError("--distance camera runs the smooth controller on the "
-                                    "simulated cell only")
-            from grinding.perception.camera_calibration import CameraCalibrationFor
-
-            CameraCalibrationFor(scenario.camera)  # a bad calibration file fails here
-        from grinding.model.reach import CheckPathReachable, CheckWristHoldsTheForce
-
-        CheckPathReachable(scenario)  # the start pose, then the whole path
-        CheckWristHoldsTheForce(scenario)
-        if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-            raise ScenarioError(f"--duration must be > 0, got {args.duration}")
-        if args.meshcat_wait is not None and not (args.meshcat_wait >= 0
-                                                  and math.isfinite(args.meshcat_wait)):
-            raise ScenarioError(f"--meshcat-wait must be >= 0 seconds, got {args.meshcat_wait}")
-        if ((args.meshcat or args.meshcat_wait is not None) and not args.hardware_loopback
-                and scenario.hardware.interface != "simulation"):
-            raise ScenarioError("--meshcat shows the simulated cell; the LCM interface "
-                                "(hardware.interface: lcm) has none")
-        if args.out is not None and args.out.exists() and not args.out.is_dir():
-            raise ScenarioError(f"--out {args.out}: exists and is not a folder")
-        if args.overwrite and args.out is None:
-            raise ScenarioError("--overwrite replaces an earlier run in --out: name the folder")
-        from grinding.cell.faults import CheckFaults, ParseFault
-        from grinding.model.aruco_marker import EnsureMarkerTexture
-
-        EnsureMarkerTexture(scenario.wall.marker)  # a missing texture fails here
-        faults = [ParseFault(text) for text in args.faults]
-        if faults and (args.hardware_loopback or scenario.hardware.interface != "simulation"):
-            raise ScenarioError("--fault: faults are injected into the simulated cell only")
-        CheckFaults(faults, scenario, args.distance, args.controller)
+        scenario, name, faults = _CheckedInput(args)
     except ScenarioError as e:
         print(f"grinding-sim: error: {e}", file=sys.stderr)
         return 2
     from grinding.evaluation.folders import RUN_OUTPUTS
-    from grinding.evaluation.run import RunScenario
 
     # Before anything is built: a folder this run cannot have is bad input.
     folder = HoldFolder("grinding-sim", hold, args.out or NewRunFolder(), RUN_OUTPUTS,
@@ -210,25 +169,7 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
         meshcat = LocalMeshcat() if args.meshcat or args.meshcat_wait is not None else None
         if meshcat is not None:
             print(f"Meshcat: {meshcat.web_url()} (the run, live)", file=sys.stderr)
-        if args.hardware_loopback:
-            from grinding.evaluation.hardware_runs import RunHardwareLoopback
-
-            metrics, _ = RunHardwareLoopback(
-                scenario, out, meshcat=meshcat, replay=not args.no_replay,
-                figures=not args.no_figures, progress=not args.quiet, duration_s=args.duration,
-                controller=args.controller, scenario_name=name)
-        elif scenario.hardware.interface == "lcm":  # a real arm, through the bridge
-            from grinding.evaluation.hardware_runs import RunOnLcm
-
-            metrics, _ = RunOnLcm(scenario, out, progress=not args.quiet,
-                                  figures=not args.no_figures, controller=args.controller,
-                                  scenario_name=name)
-        else:
-            metrics, _ = RunScenario(scenario, out_dir=out, meshcat=meshcat,
-                                     replay=not args.no_replay, figures=not args.no_figures,
-                                     progress=not args.quiet, duration_s=args.duration,
-                                     controller=args.controller, distance=args.distance,
-                                     faults=faults, scenario_name=name)
+        metrics = _Run(args, scenario, name, faults, out, meshcat)
     except ScenarioError as e:  # refused by the run itself (the hardware path's checks)
         folder.Release(discard=True)
         print(f"grinding-sim: error: {e}", file=sys.stderr)
@@ -237,7 +178,94 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
         print(f"grinding-sim: interrupted ({SignalName(e)}); wrote {out}/: "
               f"{DescribeFiles(WrittenSince(out, before))}", file=sys.stderr)
         return ExitCode(e)
-    print(f"scenario {name}, controller {args.controller}: completed={metrics['completed']}")
+    _PrintSummary(metrics, name, args.controller)
+    print(f"wrote {out}/: {DescribeFiles(WrittenSince(out, before))}")
+    if meshcat is not None:
+        _Serve(meshcat, args.meshcat_wait, replayed=not args.no_replay)
+    return 0 if metrics["completed"] else 1
+
+
+def _CheckedInput(args: argparse.Namespace):
+    """The run's scenario, its name and its faults, every option checked before a run.
+
+    Raises:
+        ScenarioError: Bad input (the message names the field or option).
+    """
+    overrides = list(args.overrides)
+    if args.distance == "geometric":
+        overrides.insert(0, "camera.enabled=false")  # nothing needs images
+    else:
+        overrides.insert(0, "camera.enabled=true")
+    scenario = RepeatPath(LoadScenario(args.scenario, name=args.scenario_name,
+                                       overrides=overrides), args.repeat)
+    name = args.scenario_name or DefaultScenarioName(ScenarioNames(args.scenario))
+    if args.distance == "camera":
+        if (args.controller != "smooth" or args.hardware_loopback
+                or scenario.hardware.interface != "simulation"):
+            raise ScenarioError("--distance camera runs the smooth controller on the "
+                                "simulated cell only")
+        from grinding.perception.camera_calibration import CameraCalibrationFor
+
+        CameraCalibrationFor(scenario.camera)  # a bad calibration file fails here
+    from grinding.model.reach import CheckPathReachable, CheckWristHoldsTheForce
+
+    CheckPathReachable(scenario)  # the start pose, then the whole path
+    CheckWristHoldsTheForce(scenario)
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise ScenarioError(f"--duration must be > 0, got {args.duration}")
+    if args.meshcat_wait is not None and not (args.meshcat_wait >= 0
+                                              and math.isfinite(args.meshcat_wait)):
+        raise ScenarioError(f"--meshcat-wait must be >= 0 seconds, got {args.meshcat_wait}")
+    if ((args.meshcat or args.meshcat_wait is not None) and not args.hardware_loopback
+            and scenario.hardware.interface != "simulation"):
+        raise ScenarioError("--meshcat shows the simulated cell; the LCM interface "
+                            "(hardware.interface: lcm) has none")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise ScenarioError(f"--out {args.out}: exists and is not a folder")
+    if args.overwrite and args.out is None:
+        raise ScenarioError("--overwrite replaces an earlier run in --out: name the folder")
+    from grinding.cell.faults import CheckFaults, ParseFault
+    from grinding.model.aruco_marker import EnsureMarkerTexture
+
+    EnsureMarkerTexture(scenario.wall.marker)  # a missing texture fails here
+    faults = [ParseFault(text) for text in args.faults]
+    if faults and (args.hardware_loopback or scenario.hardware.interface != "simulation"):
+        raise ScenarioError("--fault: faults are injected into the simulated cell only")
+    CheckFaults(faults, scenario, args.distance, args.controller)
+    return scenario, name, faults
+
+
+def _Run(args: argparse.Namespace, scenario, name: str, faults: list, out: Path,
+         meshcat) -> dict:
+    """Runs the scenario into ``out``: through the hardware loopback, on a real arm over LCM,
+    or on the simulated cell; returns its metrics."""
+    from grinding.evaluation.run import RunScenario
+
+    if args.hardware_loopback:
+        from grinding.evaluation.hardware_runs import RunHardwareLoopback
+
+        metrics, _ = RunHardwareLoopback(
+            scenario, out, meshcat=meshcat, replay=not args.no_replay,
+            figures=not args.no_figures, progress=not args.quiet, duration_s=args.duration,
+            controller=args.controller, scenario_name=name)
+    elif scenario.hardware.interface == "lcm":  # a real arm, through the bridge
+        from grinding.evaluation.hardware_runs import RunOnLcm
+
+        metrics, _ = RunOnLcm(scenario, out, progress=not args.quiet,
+                              figures=not args.no_figures, controller=args.controller,
+                              scenario_name=name)
+    else:
+        metrics, _ = RunScenario(scenario, out_dir=out, meshcat=meshcat,
+                                 replay=not args.no_replay, figures=not args.no_figures,
+                                 progress=not args.quiet, duration_s=args.duration,
+                                 controller=args.controller, distance=args.distance,
+                                 faults=faults, scenario_name=name)
+    return metrics
+
+
+def _PrintSummary(metrics: dict, name: str, controller: str) -> None:
+    """Prints the run's outcome, its events in time order and the SUMMARY metrics."""
+    print(f"scenario {name}, controller {controller}: completed={metrics['completed']}")
     if metrics.get("safety_stop"):
         print(f"  safety stop: {metrics['safety_stop']} at "
               f"{metrics['safety_trip_time_s']:.3f} s (final mode "
@@ -253,10 +281,6 @@ def _Main(args: argparse.Namespace, hold: contextlib.ExitStack) -> int:
     for key, label, unit in SUMMARY:
         value = metrics.get(key, math.nan)
         print(f"  {label:34s} {math.nan if value is None else value:10.3f} {unit}")
-    print(f"wrote {out}/: {DescribeFiles(WrittenSince(out, before))}")
-    if meshcat is not None:
-        _Serve(meshcat, args.meshcat_wait, replayed=not args.no_replay)
-    return 0 if metrics["completed"] else 1
 
 
 def _Serve(meshcat, wait_s: float | None, replayed: bool) -> None:

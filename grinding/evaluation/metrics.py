@@ -311,16 +311,7 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
     before = t < first_contact if touching.size else np.ones(t.size, bool)
     far = log["D_wall"] > transition_start_m
     free_error = np.where(far, np.linalg.norm(error, axis=1), np.linalg.norm(in_plane, axis=1))
-    if touching.size:
-        window = (t >= first_contact) & (t <= first_contact + 0.5)
-        m["impact_overshoot_N"] = _NanMax(F_contact[window] - F_d[window])
-        touchdown = (t >= first_contact) & (t <= (ramp_end if math.isfinite(ramp_end)
-                                                  else math.inf))
-        m["touchdown_peak_N"] = _NanMax(F_contact[touchdown])
-        m["force_error_ramp_max_N"] = _NanMax(np.abs(F_contact[touchdown] - F_d[touchdown]))
-    else:
-        m["impact_overshoot_N"] = m["touchdown_peak_N"] = math.nan
-        m["force_error_ramp_max_N"] = math.nan
+    m.update(_TouchdownMetrics(t, F_contact, F_d, first_contact, ramp_end))
     m.update(ImpactMetrics(log, ramp_time_s, initial_force_N))
     m["free_space_error_max_mm"] = 1000 * _NanMax(free_error[before])
     m["contact_force_max_N"] = _NanMax(F_contact)
@@ -330,12 +321,38 @@ def ComputeMetrics(log: Mapping[str, np.ndarray], ramp_time_s: float,
     grinding = (t >= start) & (t <= grinding_end_s)
     filtered = grinding & (t >= start + 0.5)
     m["grinding_samples"] = int(grinding.sum())
-    radius = float(log["disc_radius"])
     if filtered.any():
         e_F = log["F_filtered"][filtered] - F_d[filtered]
         m.update({"force_error_rms_N": _rms(e_F), "force_error_max_N": _NanMax(np.abs(e_F))})
     else:
         m["force_error_rms_N"] = m["force_error_max_N"] = math.nan
+    m.update(_GrindingMetrics(log, grinding, F_contact, F_d, in_plane))
+    return m
+
+
+def _TouchdownMetrics(t: np.ndarray, F_contact: np.ndarray, F_d: np.ndarray,
+                      first_contact: float, ramp_end: float) -> dict:
+    """ComputeMetrics' touch-down window, [t_c, t_i + w] (NaN without a contact):
+    ``impact_overshoot_N`` (within 0.5 s of t_c), ``touchdown_peak_N`` and
+    ``force_error_ramp_max_N``."""
+    if math.isnan(first_contact):
+        return {"impact_overshoot_N": math.nan, "touchdown_peak_N": math.nan,
+                "force_error_ramp_max_N": math.nan}
+    window = (t >= first_contact) & (t <= first_contact + 0.5)
+    touchdown = (t >= first_contact) & (t <= (ramp_end if math.isfinite(ramp_end)
+                                              else math.inf))
+    return {"impact_overshoot_N": _NanMax(F_contact[window] - F_d[window]),
+            "touchdown_peak_N": _NanMax(F_contact[touchdown]),
+            "force_error_ramp_max_N": _NanMax(np.abs(F_contact[touchdown] - F_d[touchdown]))}
+
+
+def _GrindingMetrics(log: Mapping[str, np.ndarray], grinding: np.ndarray,
+                     F_contact: np.ndarray, F_d: np.ndarray, in_plane: np.ndarray) -> dict:
+    """ComputeMetrics' grinding window (the samples ``grinding``; NaN, and the contact
+    counted as lost, without any): the true force error, the path error, the wrist
+    torques, the centre of pressure and the undershoot."""
+    m: dict = {}
+    radius = float(log["disc_radius"])
     if grinding.any():
         e_true = F_contact[grinding] - F_d[grinding]
         e_p = np.linalg.norm(in_plane[grinding], axis=1)

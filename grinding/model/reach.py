@@ -166,36 +166,15 @@ def CheckPathReachable(scenario: Scenario, suggest: bool = True) -> None:
     """
     CheckStartPose(scenario)
     model = ArmModel(scenario)  # its gravity: the part the KUKA controller leaves to us
-    plant, handles, limits = model.plant, model.handles, model.limits
-    f = scenario.safety
-    margin = math.radians(f.joint_limit_margin_deg + EXTRA_JOINT_MARGIN_DEG)
-    lower, upper = limits["position_lower"] + margin, limits["position_upper"] - margin
-    v_max = HEADROOM * f.velocity_limit_fraction * limits["velocity"]
-    tau_max = HEADROOM * f.torque_limit_fraction * limits["effort"]
+    plant, handles = model.plant, model.handles
+    bounds = _PathBounds.FromScenario(scenario, model.limits)
     context = plant.CreateDefaultContext()
-    X_WP = WallFacePose(scenario.wall)
-    n_W = X_WP.rotation().matrix()[:, 2]
-    world = plant.world_frame()
-    task = scenario.task
     q = StartPose(scenario)
     # The wrist's setpoints hold joint 7 at the start pose's angle along the
     # path (with Eq. 14's fixed setpoints, the whole wrist).
     roll = float(q[6])
-    plant.SetPositions(context, q)
-    p0_W = plant.CalcRelativeTransform(context, world, handles.tool_frame).translation()
-    start_P = X_WP.inverse().multiply(p0_W)
-    # A raster is checked as the waypoints it expands into (its corners).
-    waypoints = [np.array([x, y, 0.0]) for x, y in PathWaypoints(task)]
     path_field = PathField(scenario)
-    legs = [("the approach from the start pose to waypoint 0", "robot.initial_q_deg"
-             if scenario.robot.initial_q_deg is not None else "task.start_distance_m",
-             start_P, waypoints[0], task.approach_speed_m_per_s, False)]
-    legs += [(f"between waypoints {i} and {i + 1}", path_field, waypoints[i],
-              waypoints[i + 1], task.v_max_m_per_s, True) for i in range(len(waypoints) - 1)]
-    if len(waypoints) == 1:
-        legs.append(("at waypoint 0", path_field, waypoints[0], waypoints[0],
-                     task.v_max_m_per_s, True))
-    for what, field_name, a, b, speed, on_wall in legs:
+    for what, field_name, a, b, speed, on_wall in _PathLegs(scenario, model, context, q):
         points = _Samples(a, b, PATH_STEP_M) if np.linalg.norm(b - a) > 0 else [b]
         step = np.linalg.norm(b - a) / len(points)
         for p_P in points:
@@ -209,46 +188,119 @@ def CheckPathReachable(scenario: Scenario, suggest: bool = True) -> None:
                 raise ScenarioError(
                     f"scenario field '{field}': {where} is out of the arm's reach with the disc "
                     "facing the wall")
-            outside = np.flatnonzero((q_next < lower) | (q_next > upper))
-            if outside.size and int(outside[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
+            singular = _CheckJointPositions(bounds, field_name, where, q, q_next)
+            if not singular and step > 0:
+                singular = _CheckJointSpeeds(bounds, field_name, where, q, q_next,
+                                             np.abs(q_next - q) / step * speed, speed)
+            if singular:
                 raise _WristSingularity(scenario, field_name, where, p_P, q, (plant, handles),
                                         suggest)
-            if outside.size:
-                j = int(outside[0])
-                limit = limits["position_upper"][j] if q_next[j] > upper[j] else \
-                    limits["position_lower"][j]
-                raise ScenarioError(
-                    f"scenario field '{field_name}': {where}, joint {j + 1} reaches "
-                    f"{math.degrees(q_next[j]):.1f} deg, within safety.joint_limit_margin_deg "
-                    f"({f.joint_limit_margin_deg:g} deg) + {EXTRA_JOINT_MARGIN_DEG:g} deg of its "
-                    f"limit ({math.degrees(limit):.0f} deg)")
-            if step > 0:
-                qdot = np.abs(q_next - q) / step * speed
-                fast = np.flatnonzero(qdot > v_max)
-                if fast.size and int(fast[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
-                    raise _WristSingularity(scenario, field_name, where, p_P, q,
-                                            (plant, handles), suggest)
-                if fast.size:
-                    j = int(fast[0])
-                    raise ScenarioError(
-                        f"scenario field '{field_name}': {where}, joint {j + 1} turns at "
-                        f"{math.degrees(qdot[j]):.0f} deg/s at {speed} m/s, above "
-                        f"{HEADROOM:g} x safety.velocity_limit_fraction of its limit "
-                        f"({math.degrees(limits['velocity'][j]):.0f} deg/s)")
             q = q_next
-            if not on_wall:
-                continue
-            plant.SetPositions(context, q)
-            J = plant.CalcJacobianTranslationalVelocity(
-                context, JacobianWrtVariable.kV, handles.tool_frame, np.zeros(3), world, world)
-            # The arm pushes the wall with F along -n, and holds the tool's
-            # weight unless the KUKA controller does.
-            tau = J.T @ (-task.force_N * n_W) + model.UncompensatedGravity(context)
-            over = np.flatnonzero(np.abs(tau) > tau_max)
-            if over.size:
-                j = int(over[0])
-                raise ScenarioError(
-                    f"scenario field 'task.force_N': {task.force_N} N {where} needs "
-                    f"{abs(tau[j]):.0f} N.m on joint {j + 1}, above {HEADROOM:g} x "
-                    f"safety.torque_limit_fraction of its limit "
-                    f"({limits['effort'][j]:.0f} N.m)")
+            if on_wall:
+                _CheckHoldingTorques(scenario, model, context, bounds, where, q)
+
+
+@dataclasses.dataclass(frozen=True)
+class _PathBounds:
+    """What CheckPathReachable holds the path to: the supervisor's margins with room for the
+    run (joint positions [rad], speeds [rad/s] and additive torques [N.m]), and the limits."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    v_max: np.ndarray
+    tau_max: np.ndarray
+    limits: dict
+    joint_limit_margin_deg: float
+
+    @staticmethod
+    def FromScenario(scenario: Scenario, limits: dict) -> _PathBounds:
+        f = scenario.safety
+        margin = math.radians(f.joint_limit_margin_deg + EXTRA_JOINT_MARGIN_DEG)
+        return _PathBounds(
+            lower=limits["position_lower"] + margin, upper=limits["position_upper"] - margin,
+            v_max=HEADROOM * f.velocity_limit_fraction * limits["velocity"],
+            tau_max=HEADROOM * f.torque_limit_fraction * limits["effort"], limits=limits,
+            joint_limit_margin_deg=f.joint_limit_margin_deg)
+
+
+def _PathLegs(scenario: Scenario, model: ArmModel, context, q_start: np.ndarray) -> list:
+    """The nominal path's legs: (what, field, start and end in P [m], speed [m/s], on the
+    wall), the approach from the start pose first; a raster as its corners."""
+    plant, handles, task = model.plant, model.handles, scenario.task
+    X_WP = WallFacePose(scenario.wall)
+    plant.SetPositions(context, q_start)
+    p0_W = plant.CalcRelativeTransform(
+        context, plant.world_frame(), handles.tool_frame).translation()
+    start_P = X_WP.inverse().multiply(p0_W)
+    # A raster is checked as the waypoints it expands into (its corners).
+    waypoints = [np.array([x, y, 0.0]) for x, y in PathWaypoints(task)]
+    path_field = PathField(scenario)
+    legs = [("the approach from the start pose to waypoint 0", "robot.initial_q_deg"
+             if scenario.robot.initial_q_deg is not None else "task.start_distance_m",
+             start_P, waypoints[0], task.approach_speed_m_per_s, False)]
+    legs += [(f"between waypoints {i} and {i + 1}", path_field, waypoints[i],
+              waypoints[i + 1], task.v_max_m_per_s, True) for i in range(len(waypoints) - 1)]
+    if len(waypoints) == 1:
+        legs.append(("at waypoint 0", path_field, waypoints[0], waypoints[0],
+                     task.v_max_m_per_s, True))
+    return legs
+
+
+def _CheckJointPositions(bounds: _PathBounds, field_name: str, where: str, q: np.ndarray,
+                         q_next: np.ndarray) -> bool:
+    """Raises ScenarioError where a joint of ``q_next`` leaves the margins; True where that
+    is the wrist's singularity's doing (joint 5 or 7, near it at ``q``)."""
+    outside = np.flatnonzero((q_next < bounds.lower) | (q_next > bounds.upper))
+    if outside.size and int(outside[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
+        return True
+    if outside.size:
+        j = int(outside[0])
+        limits = bounds.limits
+        limit = limits["position_upper"][j] if q_next[j] > bounds.upper[j] else \
+            limits["position_lower"][j]
+        raise ScenarioError(
+            f"scenario field '{field_name}': {where}, joint {j + 1} reaches "
+            f"{math.degrees(q_next[j]):.1f} deg, within safety.joint_limit_margin_deg "
+            f"({bounds.joint_limit_margin_deg:g} deg) + {EXTRA_JOINT_MARGIN_DEG:g} deg of its "
+            f"limit ({math.degrees(limit):.0f} deg)")
+    return False
+
+
+def _CheckJointSpeeds(bounds: _PathBounds, field_name: str, where: str, q: np.ndarray,
+                      q_next: np.ndarray, qdot: np.ndarray, speed: float) -> bool:
+    """Raises ScenarioError where a joint speed ``qdot`` [rad/s] at the leg's ``speed`` is
+    over the bound; True where that is the wrist's singularity's doing."""
+    fast = np.flatnonzero(qdot > bounds.v_max)
+    if fast.size and int(fast[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
+        return True
+    if fast.size:
+        j = int(fast[0])
+        raise ScenarioError(
+            f"scenario field '{field_name}': {where}, joint {j + 1} turns at "
+            f"{math.degrees(qdot[j]):.0f} deg/s at {speed} m/s, above "
+            f"{HEADROOM:g} x safety.velocity_limit_fraction of its limit "
+            f"({math.degrees(bounds.limits['velocity'][j]):.0f} deg/s)")
+    return False
+
+
+def _CheckHoldingTorques(scenario: Scenario, model: ArmModel, context, bounds: _PathBounds,
+                         where: str, q: np.ndarray) -> None:
+    """Raises ScenarioError, naming ``task.force_N``, where pressing the wall at ``q`` needs
+    additive torques over the bound."""
+    plant, handles, task = model.plant, model.handles, scenario.task
+    n_W = WallFacePose(scenario.wall).rotation().matrix()[:, 2]
+    world = plant.world_frame()
+    plant.SetPositions(context, q)
+    J = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, handles.tool_frame, np.zeros(3), world, world)
+    # The arm pushes the wall with F along -n, and holds the tool's
+    # weight unless the KUKA controller does.
+    tau = J.T @ (-task.force_N * n_W) + model.UncompensatedGravity(context)
+    over = np.flatnonzero(np.abs(tau) > bounds.tau_max)
+    if over.size:
+        j = int(over[0])
+        raise ScenarioError(
+            f"scenario field 'task.force_N': {task.force_N} N {where} needs "
+            f"{abs(tau[j]):.0f} N.m on joint {j + 1}, above {HEADROOM:g} x "
+            f"safety.torque_limit_fraction of its limit "
+            f"({bounds.limits['effort'][j]:.0f} N.m)")
