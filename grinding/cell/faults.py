@@ -123,7 +123,7 @@ class Fault:
             return math.inf
         return self.start_s + float(self.params["duration_s"])
 
-    def active(self, t: float) -> bool:
+    def IsActive(self, t: float) -> bool:
         """Whether it acts at time t [s]."""
         return self.start_s <= t < self.end_s
 
@@ -329,20 +329,20 @@ class MeasurementFaults(LeafSystem):
 
     def _nan(self, context, value, signal: str):
         f = self._faults.get("measurement_nan")
-        if f is not None and f.params["signal"] == signal and f.active(context.get_time()):
+        if f is not None and f.params["signal"] == signal and f.IsActive(context.get_time()):
             return np.full(len(value), np.nan)
         return value
 
     def _sample(self, context, discrete_state) -> None:
         f = self._faults.get("ft_dropout")
-        if f is None or not f.active(context.get_time()):
+        if f is None or not f.IsActive(context.get_time()):
             discrete_state.get_mutable_vector(self._last).SetFromVector(self._ft.Eval(context))
 
     def _CalcFt(self, context, output: BasicVector) -> None:
         t = context.get_time()
         wrench = np.array(self._ft.Eval(context), float)
         f = self._faults.get("ft_dropout")
-        if f is not None and f.active(t):
+        if f is not None and f.IsActive(t):
             wrench = np.array(context.get_discrete_state(self._last).get_value(), float)
         f = self._faults.get("ft_spikes")
         if f is not None:
@@ -399,7 +399,7 @@ class CommandDelay(LeafSystem):
             np.vstack([ring[1:], now]).ravel())
 
     def _calc(self, context, i: int) -> np.ndarray:
-        if not self._fault.active(context.get_time()):
+        if not self._fault.IsActive(context.get_time()):
             return self._inputs[i].Eval(context)
         oldest = context.get_discrete_state(self._ring).get_value()[:28]
         return oldest[7 * i:7 * i + 7]
@@ -429,7 +429,7 @@ class ImageFault(LeafSystem):
         image = self._input.Eval(context)
         out = output.get_mutable_value()
         out.resize(image.width(), image.height())
-        if self._fault.active(context.get_time()):
+        if self._fault.IsActive(context.get_time()):
             out.mutable_data[:] = 128
             out.mutable_data[:, :, 3] = 255
         else:
@@ -466,8 +466,8 @@ def StationFaultValues(faults, t: float) -> np.ndarray:
         p = f.params
         if f.kind == "wall_bump":
             value[0] += BumpDepth(t, f.start_s, p["duration_s"], p["depth_m"], p["rise_s"])
-        elif f.kind == "wall_hole" and f.active(t):
+        elif f.kind == "wall_hole" and f.IsActive(t):
             value[0] -= p["depth_m"]
-        elif f.kind == "spindle_stall" and f.active(t):
+        elif f.kind == "spindle_stall" and f.IsActive(t):
             value[1] = p["factor"]
     return value

@@ -91,7 +91,7 @@ def ChoicesText(choices: Sequence[str]) -> str:
     return quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
 
 
-def _InBounds(value: float, meta: typing.Mapping) -> bool:
+def _IsInBounds(value: float, meta: typing.Mapping) -> bool:
     if isinstance(value, float) and not math.isfinite(value):
         return False
     checks = (("gt", lambda b: value > b), ("ge", lambda b: value >= b),
@@ -130,7 +130,7 @@ def _CheckScalar(value, hint, meta: typing.Mapping, name: str) -> None:
     Require(_IsNumber(value, hint), name, f"must be {kind}, got {value!r}")
     bounds = BoundsText(meta, hint is int)
     if bounds:
-        Require(_InBounds(value, meta), name, f"must be {bounds}, got {value}")
+        Require(_IsInBounds(value, meta), name, f"must be {bounds}, got {value}")
     else:
         Require(hint is int or math.isfinite(value), name, f"must be finite, got {value}")
 

@@ -62,7 +62,7 @@ CONTROLLER_NAMES = ("smooth", "hard-switch", "impedance", "admittance")
 # Pure laws.
 
 
-def ContactDetected(latched: bool, F_normal: float, threshold_N: float) -> bool:
+def IsContactDetected(latched: bool, F_normal: float, threshold_N: float) -> bool:
     """The hard switch's contact latch: True from the first F_normal >= threshold on.
 
     Args:
@@ -215,7 +215,7 @@ class ContactLatch(LeafSystem):
 
     def _calc(self, context, out) -> None:
         latched, t_impact = self._last.Eval(context).tolist()
-        if latched < 0.5 and ContactDetected(False, float(self._F.Eval(context)[0]),
+        if latched < 0.5 and IsContactDetected(False, float(self._F.Eval(context)[0]),
                                              self._threshold):
             latched, t_impact = 1.0, TickTime(context.get_time(), self._rate)
         t = t_impact if latched > 0.5 else math.inf
@@ -226,7 +226,7 @@ class ContactSwitch(Diagram):
     """The hard switch: S_f = 0 until the F/T sensor feels contact, then 1.
 
     At each tick of ``rate_hz`` (offset 0), from the tick's F_normal: on the
-    first tick where ``ContactDetected(F_normal >= contact_force_N)`` the
+    first tick where ``IsContactDetected(F_normal >= contact_force_N)`` the
     latch closes: S_f jumps to 1 and t_impact (= t_contact) is the tick's
     time; before, t_impact = t_contact = +inf. The outputs match
     ``TransitionSelector``'s so the paper's force loop and combiner run on

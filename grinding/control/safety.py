@@ -228,7 +228,7 @@ def WithFields(x: Sequence[float], **fields) -> list[float]:
     return STATE.With(x, **fields)
 
 
-def _outside(x: Sequence[float], lower: Sequence[float], upper: Sequence[float]) -> bool:
+def _IsOutside(x: Sequence[float], lower: Sequence[float], upper: Sequence[float]) -> bool:
     """Whether an element of x is below its lower or above its upper bound."""
     return any(v < lo or v > hi for v, lo, hi in zip(x, lower, upper, strict=True))
 
@@ -244,12 +244,12 @@ def Median3(values: Sequence[float]) -> float:
     return finite[1] if len(finite) == 3 else 0.5 * (finite[0] + finite[1])
 
 
-def Grinding(u: SupervisorInputs, lim: SafetyLimits) -> bool:
+def IsGrinding(u: SupervisorInputs, lim: SafetyLimits) -> bool:
     """Whether the disc is grinding: latched, and the force ramp (w) is over."""
     return math.isfinite(u.t_impact) and u.t >= u.t_impact + lim.ramp_time
 
 
-def DistanceInvalid(u: SupervisorInputs) -> bool:
+def IsDistanceInvalid(u: SupervisorInputs) -> bool:
     """Before contact, the camera stops the approach (or, without one, D_wall is not finite)."""
     if math.isfinite(u.t_impact):
         return False
@@ -274,7 +274,7 @@ def _NonFinite(x, u, lim, commands) -> bool:
 
 
 def _JointPosition(x, u, lim, commands) -> bool:
-    return _outside(u.q, lim.q_lower_list, lim.q_upper_list)
+    return _IsOutside(u.q, lim.q_lower_list, lim.q_upper_list)
 
 
 def _JointVelocity(x, u, lim, commands) -> bool:
@@ -291,7 +291,7 @@ def _Overforce(x, u, lim, commands) -> bool:
 
 
 def _ForceError(x, u, lim, commands) -> bool:
-    return (lim.force_error > 0 and Grinding(u, lim) and math.isfinite(u.F_d)
+    return (lim.force_error > 0 and IsGrinding(u, lim) and math.isfinite(u.F_d)
             and Median3(x[S.F_hist]) > u.F_d + lim.force_error)
 
 
@@ -306,11 +306,11 @@ def _FtMismatch(x, u, lim, commands) -> bool:
 
 
 def _ContactLost(x, u, lim, commands) -> bool:
-    return Grinding(u, lim) and u.t - x[S.low_since] >= lim.contact_loss_time - 1e-9
+    return IsGrinding(u, lim) and u.t - x[S.low_since] >= lim.contact_loss_time - 1e-9
 
 
 def _DistanceInvalid(x, u, lim, commands) -> bool:
-    return DistanceInvalid(u)
+    return IsDistanceInvalid(u)
 
 
 def _NoWall(x, u, lim, commands) -> bool:
@@ -409,11 +409,11 @@ def FirstFault(x: list[float], u: SupervisorInputs, lim: SafetyLimits, mode: Mod
     return None
 
 
-def Recovered(x: list[float], u: SupervisorInputs, lim: SafetyLimits) -> bool:
+def HasRecovered(x: list[float], u: SupervisorInputs, lim: SafetyLimits) -> bool:
     """Whether a recoverable mode goes back to ``run`` on this tick."""
     mode = x[S.mode]
     if mode == Mode.STOP_APPROACH:
-        return not DistanceInvalid(u)
+        return not IsDistanceInvalid(u)
     if mode == Mode.REAPPROACH:
         # Contact felt again under the new latch, the ramp over, and a real
         # contact force (the F/T also feels the tool's own acceleration).
@@ -436,7 +436,7 @@ def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits,
     Mode: the first fault of the table that trips a more severe mode than the
     current one (:func:`FirstFault`) trips it; in a latched mode nothing else
     changes. Otherwise a recoverable mode goes back to ``run``
-    (:func:`Recovered`). Every trip sets the reason and trip time and
+    (:func:`HasRecovered`). Every trip sets the reason and trip time and
     counts; the first one is kept. The path is held in every mode but
     ``run``; the transition's latch is reset in ``reapproach`` while the old
     latch remains or until the filtered force has dropped below the contact
@@ -485,7 +485,7 @@ def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits,
             x[S.first_reason], x[S.first_trip_time] = float(fault.code), t
         if new_mode in LATCHED:
             x[S.q_target] = x[S.q_valid]
-    elif mode in (Mode.STOP_APPROACH, Mode.REAPPROACH) and Recovered(x, u, lim):
+    elif mode in (Mode.STOP_APPROACH, Mode.REAPPROACH) and HasRecovered(x, u, lim):
         new_mode = Mode.RUN
         x[S.reason] = 0.0
         x[S.low_since] = math.inf

@@ -13,7 +13,9 @@ its tool by the target force, does not let the disc roll over on a soft wall.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -63,7 +65,7 @@ def _Changed(scenario: Scenario, field_name: str, delta: float) -> tuple[Scenari
         value
 
 
-def _ReachableThere(scenario: Scenario, p_P: np.ndarray, q: np.ndarray, model) -> bool:
+def _IsReachableThere(scenario: Scenario, p_P: np.ndarray, q: np.ndarray, model) -> bool:
     """Whether the disc can face the wall at ``p_P`` with the wrist on either side of its
     singularity (from q, and from q with the wrist flipped: q5 and q7 half a turn, q6 negated),
     its roll free."""
@@ -81,10 +83,10 @@ def _WristSingularity(scenario: Scenario, field_name: str, where: str, p_P: np.n
 
     Each change of ``_SINGULARITY_CHANGES`` is checked with the whole path
     (``CheckPathReachable``); the error names those that pass, and whether
-    the point itself is in reach (:func:`_ReachableThere`).
+    the point itself is in reach (:func:`_IsReachableThere`).
     """
     reach = (", not out of reach (the disc faces the wall there with the wrist flipped)"
-             if _ReachableThere(scenario, p_P, q, model) else "")
+             if _IsReachableThere(scenario, p_P, q, model) else "")
     passing = []
     if suggest:
         for name, delta in _SINGULARITY_CHANGES:
@@ -188,13 +190,12 @@ def CheckPathReachable(scenario: Scenario, suggest: bool = True) -> None:
                 raise ScenarioError(
                     f"scenario field '{field}': {where} is out of the arm's reach with the disc "
                     "facing the wall")
-            singular = _CheckJointPositions(bounds, field_name, where, q, q_next)
-            if not singular and step > 0:
-                singular = _CheckJointSpeeds(bounds, field_name, where, q, q_next,
-                                             np.abs(q_next - q) / step * speed, speed)
-            if singular:
-                raise _WristSingularity(scenario, field_name, where, p_P, q, (plant, handles),
-                                        suggest)
+            singularity = functools.partial(_WristSingularity, scenario, field_name, where, p_P,
+                                            q, (plant, handles), suggest)
+            _CheckJointPositions(bounds, field_name, where, q, q_next, singularity)
+            if step > 0:
+                _CheckJointSpeeds(bounds, field_name, where, q, np.abs(q_next - q) / step * speed,
+                                  speed, singularity)
             q = q_next
             if on_wall:
                 _CheckHoldingTorques(scenario, model, context, bounds, where, q)
@@ -247,12 +248,12 @@ def _PathLegs(scenario: Scenario, model: ArmModel, context, q_start: np.ndarray)
 
 
 def _CheckJointPositions(bounds: _PathBounds, field_name: str, where: str, q: np.ndarray,
-                         q_next: np.ndarray) -> bool:
-    """Raises ScenarioError where a joint of ``q_next`` leaves the margins; True where that
-    is the wrist's singularity's doing (joint 5 or 7, near it at ``q``)."""
+                         q_next: np.ndarray, singularity: Callable[[], ScenarioError]) -> None:
+    """Raises ScenarioError where a joint of ``q_next`` leaves the margins: ``singularity()``
+    where that is the wrist singularity's doing (joint 5 or 7, near it at ``q``)."""
     outside = np.flatnonzero((q_next < bounds.lower) | (q_next > bounds.upper))
     if outside.size and int(outside[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
-        return True
+        raise singularity()
     if outside.size:
         j = int(outside[0])
         limits = bounds.limits
@@ -263,16 +264,16 @@ def _CheckJointPositions(bounds: _PathBounds, field_name: str, where: str, q: np
             f"{math.degrees(q_next[j]):.1f} deg, within safety.joint_limit_margin_deg "
             f"({bounds.joint_limit_margin_deg:g} deg) + {EXTRA_JOINT_MARGIN_DEG:g} deg of its "
             f"limit ({math.degrees(limit):.0f} deg)")
-    return False
 
 
 def _CheckJointSpeeds(bounds: _PathBounds, field_name: str, where: str, q: np.ndarray,
-                      q_next: np.ndarray, qdot: np.ndarray, speed: float) -> bool:
-    """Raises ScenarioError where a joint speed ``qdot`` [rad/s] at the leg's ``speed`` is
-    over the bound; True where that is the wrist's singularity's doing."""
+                      qdot: np.ndarray, speed: float,
+                      singularity: Callable[[], ScenarioError]) -> None:
+    """Raises ScenarioError where a joint speed ``qdot`` [rad/s] at the leg's ``speed`` [m/s]
+    is over the bound: ``singularity()`` where that is the wrist singularity's doing."""
     fast = np.flatnonzero(qdot > bounds.v_max)
     if fast.size and int(fast[0]) in _WRIST_ROLLS and _NearWristSingularity(q):
-        return True
+        raise singularity()
     if fast.size:
         j = int(fast[0])
         raise ScenarioError(
@@ -280,7 +281,6 @@ def _CheckJointSpeeds(bounds: _PathBounds, field_name: str, where: str, q: np.nd
             f"{math.degrees(qdot[j]):.0f} deg/s at {speed} m/s, above "
             f"{HEADROOM:g} x safety.velocity_limit_fraction of its limit "
             f"({math.degrees(bounds.limits['velocity'][j]):.0f} deg/s)")
-    return False
 
 
 def _CheckHoldingTorques(scenario: Scenario, model: ArmModel, context, bounds: _PathBounds,

@@ -61,7 +61,7 @@ def test_parse_fills_in_the_defaults_and_reads_numbers():
     f = ParseFault("wall_bump:depth_m=0.003, start_s=4")
     assert f.kind == "wall_bump" and f.params["depth_m"] == 0.003 and f.start_s == 4.0
     assert f.params["rise_s"] == FAULT_KINDS["wall_bump"].defaults["rise_s"]
-    assert f.end_s == 4.0 + f.params["duration_s"] and f.active(4.0) and not f.active(f.end_s)
+    assert f.end_s == 4.0 + f.params["duration_s"] and f.IsActive(4.0) and not f.IsActive(f.end_s)
     assert ParseFault("command_delay:ticks=3").params["ticks"] == 3
     assert ParseFault("measurement_nan:signal=q").params["signal"] == "q"
     assert math.isinf(ParseFault("camera_offset").end_s)

@@ -18,9 +18,9 @@ from grinding.control.baselines import (
     AdmittanceStep,
     CartesianImpedance,
     CartesianImpedanceForce,
-    ContactDetected,
     ContactSwitch,
     DampedLeastSquaresStep,
+    IsContactDetected,
     NormalAdmittance,
     ResolvedRateIK,
     WallClampedSetpoint,
@@ -43,10 +43,10 @@ def _unit(v):
 
 
 def test_contact_latch():
-    assert not ContactDetected(False, 1.49, 1.5)
-    assert ContactDetected(False, 1.5, 1.5)
-    assert ContactDetected(True, 0.0, 1.5)  # latched: stays
-    assert not ContactDetected(False, math.nan, 1.5)
+    assert not IsContactDetected(False, 1.49, 1.5)
+    assert IsContactDetected(False, 1.5, 1.5)
+    assert IsContactDetected(True, 0.0, 1.5)  # latched: stays
+    assert not IsContactDetected(False, math.nan, 1.5)
 
 
 @pytest.mark.parametrize("n", [[-1.0, 0.0, 0.0], [-0.9, 0.3, 0.2]])
