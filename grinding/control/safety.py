@@ -101,31 +101,31 @@ MODE_NAMES = {m: m.name.lower() for m in Mode}
 class SafetyLimits:
     """What the supervisor checks against, in SI units (vectors over joints 1..7)."""
 
-    F_max: float  # [N]
-    F_final: float  # the target force [N]
-    force_error: float  # the band above F_d while grinding [N]
-    F_contact_loss: float  # [N]
-    contact_loss_time: float  # [s]
-    ramp_time: float  # w of Eq. 13 [s]
-    contact_force: float  # the transition's contact threshold [N]
-    max_penetration: float  # [m]
-    q_lower: np.ndarray  # [rad], the margin included
-    q_upper: np.ndarray
-    v_max: np.ndarray  # [rad/s], the fraction included
-    tau_max: np.ndarray  # [N.m], the fraction included
-    ft_stale_time: float = 0.0  # [s], 0: off
-    ft_mismatch: float = 0.0  # [N], 0: off
-    ft_mismatch_time: float = 0.0  # [s]
-    filter_window: float = 0.2  # the force filter's window [s]
+    F_max_N: float  # [N]
+    F_final_N: float  # the target force [N]
+    force_error_N: float  # the band above F_d while grinding [N]
+    F_contact_loss_N: float  # [N]
+    contact_loss_time_s: float  # [s]
+    ramp_time_s: float  # w of Eq. 13 [s]
+    contact_force_N: float  # the transition's contact threshold [N]
+    max_penetration_m: float  # [m]
+    q_lower_rad: np.ndarray  # [rad], the margin included
+    q_upper_rad: np.ndarray
+    v_max_rad_per_s: np.ndarray  # [rad/s], the fraction included
+    tau_max_Nm: np.ndarray  # [N.m], the fraction included
+    ft_stale_time_s: float = 0.0  # [s], 0: off
+    ft_mismatch_N: float = 0.0  # [N], 0: off
+    ft_mismatch_time_s: float = 0.0  # [s]
+    filter_window_s: float = 0.2  # the force filter's window [s]
     act: bool = True  # false: only record
     reapproach: bool = True  # false: contact loss holds
 
     def __post_init__(self):
         # The per-tick checks run on Python floats.
-        self.q_lower_list = np.asarray(self.q_lower, float).tolist()
-        self.q_upper_list = np.asarray(self.q_upper, float).tolist()
-        self.v_max_list = np.asarray(self.v_max, float).tolist()
-        self.tau_max_list = np.asarray(self.tau_max, float).tolist()
+        self.q_lower_rad_list = np.asarray(self.q_lower_rad, float).tolist()
+        self.q_upper_rad_list = np.asarray(self.q_upper_rad, float).tolist()
+        self.v_max_rad_per_s_list = np.asarray(self.v_max_rad_per_s, float).tolist()
+        self.tau_max_Nm_list = np.asarray(self.tau_max_Nm, float).tolist()
 
     @classmethod
     def FromScenario(cls, scenario: Scenario, reapproach: bool = True,
@@ -142,17 +142,17 @@ class SafetyLimits:
         q_lower, q_upper = SoftJointLimits(limits, f.joint_limit_margin_deg)
         F, noise = scenario.task.force_N, RawForceNoiseBand(scenario)
         return cls(
-            F_max=max(f.max_force_ratio * F, F + noise), F_final=F,
-            force_error=max(f.force_error_ratio * F, noise) if f.force_error_ratio > 0 else 0.0,
-            F_contact_loss=f.contact_loss_ratio * scenario.task.force_N,
-            contact_loss_time=f.contact_loss_time_s, ramp_time=scenario.task.ramp_time_s,
-            contact_force=ContactThreshold(scenario),
-            max_penetration=f.max_penetration_m, q_lower=q_lower, q_upper=q_upper,
-            v_max=f.velocity_limit_fraction * limits["velocity"],
-            tau_max=f.torque_limit_fraction * limits["effort"],
-            ft_stale_time=f.ft_stale_time_s, ft_mismatch=f.ft_mismatch_N,
-            ft_mismatch_time=f.ft_mismatch_time_s,
-            filter_window=scenario.gains.filter_samples / scenario.ft_sensor.rate_hz,
+            F_max_N=max(f.max_force_ratio * F, F + noise), F_final_N=F,
+            force_error_N=max(f.force_error_ratio * F, noise) if f.force_error_ratio > 0 else 0.0,
+            F_contact_loss_N=f.contact_loss_ratio * scenario.task.force_N,
+            contact_loss_time_s=f.contact_loss_time_s, ramp_time_s=scenario.task.ramp_time_s,
+            contact_force_N=ContactThreshold(scenario),
+            max_penetration_m=f.max_penetration_m, q_lower_rad=q_lower, q_upper_rad=q_upper,
+            v_max_rad_per_s=f.velocity_limit_fraction * limits["velocity"],
+            tau_max_Nm=f.torque_limit_fraction * limits["effort"],
+            ft_stale_time_s=f.ft_stale_time_s, ft_mismatch_N=f.ft_mismatch_N,
+            ft_mismatch_time_s=f.ft_mismatch_time_s,
+            filter_window_s=scenario.gains.filter_samples / scenario.ft_sensor.rate_hz,
             act=f.enabled, reapproach=reapproach)
 
 
@@ -246,7 +246,7 @@ def Median3(values: Sequence[float]) -> float:
 
 def IsGrinding(u: SupervisorInputs, lim: SafetyLimits) -> bool:
     """Whether the disc is grinding: latched, and the force ramp (w) is over."""
-    return math.isfinite(u.t_impact) and u.t >= u.t_impact + lim.ramp_time
+    return math.isfinite(u.t_impact) and u.t >= u.t_impact + lim.ramp_time_s
 
 
 def IsDistanceInvalid(u: SupervisorInputs) -> bool:
@@ -274,39 +274,39 @@ def _NonFinite(x, u, lim, commands) -> bool:
 
 
 def _JointPosition(x, u, lim, commands) -> bool:
-    return _IsOutside(u.q, lim.q_lower_list, lim.q_upper_list)
+    return _IsOutside(u.q, lim.q_lower_rad_list, lim.q_upper_rad_list)
 
 
 def _JointVelocity(x, u, lim, commands) -> bool:
-    return any(abs(v) > limit for v, limit in zip(u.v, lim.v_max_list, strict=True))
+    return any(abs(v) > limit for v, limit in zip(u.v, lim.v_max_rad_per_s_list, strict=True))
 
 
 def _JointTorque(x, u, lim, commands) -> bool:
     return commands and any(abs(tau) >= limit
-                            for tau, limit in zip(u.tau_cmd, lim.tau_max_list, strict=True))
+                            for tau, limit in zip(u.tau_cmd, lim.tau_max_Nm_list, strict=True))
 
 
 def _Overforce(x, u, lim, commands) -> bool:
-    return Median3(x[S.F_hist]) > lim.F_max
+    return Median3(x[S.F_hist]) > lim.F_max_N
 
 
 def _ForceError(x, u, lim, commands) -> bool:
-    return (lim.force_error > 0 and IsGrinding(u, lim) and math.isfinite(u.F_d)
-            and Median3(x[S.F_hist]) > u.F_d + lim.force_error)
+    return (lim.force_error_N > 0 and IsGrinding(u, lim) and math.isfinite(u.F_d)
+            and Median3(x[S.F_hist]) > u.F_d + lim.force_error_N)
 
 
 def _FtStale(x, u, lim, commands) -> bool:
     at_wall = math.isfinite(u.t_impact) or math.isfinite(u.t_contact)
-    return (lim.ft_stale_time > 0 and at_wall
-            and u.t - x[S.same_since] >= lim.ft_stale_time - 1e-9)
+    return (lim.ft_stale_time_s > 0 and at_wall
+            and u.t - x[S.same_since] >= lim.ft_stale_time_s - 1e-9)
 
 
 def _FtMismatch(x, u, lim, commands) -> bool:
-    return lim.ft_mismatch > 0 and u.t - x[S.mismatch_since] >= lim.ft_mismatch_time - 1e-9
+    return lim.ft_mismatch_N > 0 and u.t - x[S.mismatch_since] >= lim.ft_mismatch_time_s - 1e-9
 
 
 def _ContactLost(x, u, lim, commands) -> bool:
-    return IsGrinding(u, lim) and u.t - x[S.low_since] >= lim.contact_loss_time - 1e-9
+    return IsGrinding(u, lim) and u.t - x[S.low_since] >= lim.contact_loss_time_s - 1e-9
 
 
 def _DistanceInvalid(x, u, lim, commands) -> bool:
@@ -316,8 +316,8 @@ def _DistanceInvalid(x, u, lim, commands) -> bool:
 def _NoWall(x, u, lim, commands) -> bool:
     # Deep beyond the face with no real contact force (t_contact alone cannot
     # tell: the F/T also feels the arm's push on the tool).
-    return (math.isfinite(u.D_wall) and u.D_wall < -lim.max_penetration
-            and not Median3(x[S.F_hist]) >= lim.F_contact_loss)
+    return (math.isfinite(u.D_wall) and u.D_wall < -lim.max_penetration_m
+            and not Median3(x[S.F_hist]) >= lim.F_contact_loss_N)
 
 
 ALWAYS = tuple(Mode)  # a hard fault: checked in every mode
@@ -418,8 +418,8 @@ def HasRecovered(x: list[float], u: SupervisorInputs, lim: SafetyLimits) -> bool
         # Contact felt again under the new latch, the ramp over, and a real
         # contact force (the F/T also feels the tool's own acceleration).
         return (not x[S.reset] and math.isfinite(u.t_contact) and math.isfinite(u.t_impact)
-                and u.t_impact >= x[S.trip_time] and u.t >= u.t_impact + lim.ramp_time
-                and Median3(x[S.F_hist]) >= lim.F_contact_loss)
+                and u.t_impact >= x[S.trip_time] and u.t >= u.t_impact + lim.ramp_time_s
+                and Median3(x[S.F_hist]) >= lim.F_contact_loss_N)
     return False
 
 
@@ -466,11 +466,11 @@ def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits,
     wrench = list(u.wrench)
     if not (AllFinite(wrench) and wrench == x[S.ft_last]):
         x[S.same_since], x[S.ft_last] = t, wrench
-    x[S.low_since] = (min(x[S.low_since], t) if Median3(x[S.F_hist]) < lim.F_contact_loss
+    x[S.low_since] = (min(x[S.low_since], t) if Median3(x[S.F_hist]) < lim.F_contact_loss_N
                       else math.inf)
-    settled = in_contact and t >= u.t_contact + lim.filter_window
+    settled = in_contact and t >= u.t_contact + lim.filter_window_s
     off = (math.isfinite(u.F_cmd) and math.isfinite(u.F_filtered)
-           and abs(u.F_cmd - u.F_filtered) > lim.ft_mismatch)
+           and abs(u.F_cmd - u.F_filtered) > lim.ft_mismatch_N)
     x[S.mismatch_since] = min(x[S.mismatch_since], t) if (settled and off) else math.inf
 
     mode = Mode(int(x[S.mode]))
@@ -492,7 +492,7 @@ def SupervisorStep(x: Sequence[float], u: SupervisorInputs, lim: SafetyLimits,
     x[S.mode] = float(new_mode)
     act = lim.act
     x[S.hold_path] = act and new_mode != Mode.RUN
-    if not u.F_filtered >= lim.contact_force:
+    if not u.F_filtered >= lim.contact_force_N:
         x[S.flushed] = True
     old_latch = math.isfinite(u.t_impact) and u.t_impact < x[S.trip_time]
     x[S.reset] = act and new_mode == Mode.REAPPROACH and (old_latch or not x[S.flushed])

@@ -139,7 +139,7 @@ def test_joint_limits_are_the_models_less_the_margin(scenario, limits):
     plant, h = MakeArmModel(scenario, with_tool=False)
     upper = plant.GetJointByName("lwr_joint_2", h.arm).position_upper_limits()[0]
     margin = math.radians(scenario.safety.joint_limit_margin_deg)
-    assert limits.q_upper[1] == pytest.approx(upper - margin)
+    assert limits.q_upper_rad[1] == pytest.approx(upper - margin)
     q = StartPose(scenario)
     x = _settled(scenario, limits)
     inside = _grinding_inputs(scenario, q=np.where(np.arange(7) == 1, upper - 1.1 * margin, q))
@@ -148,7 +148,7 @@ def test_joint_limits_are_the_models_less_the_margin(scenario, limits):
 
 def test_a_single_spike_never_trips_two_samples_above_F_max_do(scenario, limits):
     x = _settled(scenario, limits)
-    F_max = limits.F_max
+    F_max = limits.F_max_N
     assert F_max == pytest.approx(1.5 * scenario.task.force_N)
     for k, F in enumerate((580.0, 80.0, -420.0, 80.0)):  # isolated outliers
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, F_normal=F), limits)
@@ -161,8 +161,8 @@ def test_a_single_spike_never_trips_two_samples_above_F_max_do(scenario, limits)
 
 
 def test_force_error_band_only_while_grinding(scenario, limits):
-    F = scenario.task.force_N + limits.force_error + 1.0  # above the band, below F_max
-    assert F < limits.F_max
+    F = scenario.task.force_N + limits.force_error_N + 1.0  # above the band, below F_max
+    assert F < limits.F_max_N
     x = _settled(scenario, limits)
     for k in range(2):
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, F_normal=F), limits)
@@ -188,20 +188,20 @@ def test_the_force_bands_stay_outside_the_raw_force_noise():
     s = LoadScenario(name="Paper", overrides=["task.force_N=30",
                                               "ft_sensor.force_noise_std_N=6.0"])
     lim = SafetyLimits.FromScenario(s)
-    assert lim.force_error == pytest.approx(24.0) and lim.F_max == pytest.approx(54.0)
+    assert lim.force_error_N == pytest.approx(24.0) and lim.F_max_N == pytest.approx(54.0)
     paper = SafetyLimits.FromScenario(LoadScenario(name="Paper"))
-    assert paper.force_error == pytest.approx(24.0) and paper.F_max == pytest.approx(120.0)
+    assert paper.force_error_N == pytest.approx(24.0) and paper.F_max_N == pytest.approx(120.0)
     F = 30.0 + np.random.default_rng(3).normal(scale=6.0, size=200_000)
     median = np.median(np.lib.stride_tricks.sliding_window_view(F, 3), axis=1)
-    assert (median > 30.0 + lim.force_error).sum() == 0 and (median > lim.F_max).sum() == 0
+    assert (median > 30.0 + lim.force_error_N).sum() == 0 and (median > lim.F_max_N).sum() == 0
     assert (median > 30.0 + 0.3 * 30.0).sum() > 500  # the ratio's band alone: noise trips it
     assert (median > 1.5 * 30.0).sum() > 0
 
 
 def test_contact_loss_needs_its_time_then_reapproaches(scenario, limits):
     x = _settled(scenario, limits)
-    low = 0.5 * limits.F_contact_loss
-    n = int(round(limits.contact_loss_time / PERIOD))
+    low = 0.5 * limits.F_contact_loss_N
+    n = int(round(limits.contact_loss_time_s / PERIOD))
     t = 5.0
     for _ in range(n + 3):  # the median needs 2 low samples; then the window
         x = SupervisorStep(x, _grinding_inputs(scenario, t=t, F_normal=low), limits)
@@ -210,7 +210,7 @@ def test_contact_loss_needs_its_time_then_reapproaches(scenario, limits):
         t += PERIOD
     assert Reason(int(f(x).reason)) == Reason.CONTACT_LOST
     assert Mode(int(f(x).mode)) == Mode.REAPPROACH
-    assert t - 5.0 == pytest.approx(limits.contact_loss_time + PERIOD, abs=1e-9)
+    assert t - 5.0 == pytest.approx(limits.contact_loss_time_s + PERIOD, abs=1e-9)
     assert f(x).hold_path == 1.0 and f(x).reset == 1.0  # the old latch must open
     # The same low force before the ramp is over is no contact loss (touch-down).
     early = _settled(scenario, limits, _grinding_inputs(scenario, t_impact=4.5))
@@ -238,7 +238,7 @@ def test_reapproach_resets_the_latch_once_then_waits_for_contact(scenario, limit
     assert f(x).reset == 0.0 and Mode(int(f(x).mode)) == Mode.REAPPROACH
     # The new ramp over, but no real contact force yet (the F/T feels the
     # tool's own acceleration too): still re-approaching.
-    t = 5.2 + limits.ramp_time
+    t = 5.2 + limits.ramp_time_s
     x = SupervisorStep(x, _grinding_inputs(scenario, t=t, **touch), limits)
     assert Mode(int(f(x).mode)) == Mode.REAPPROACH
     # Back to run once the force is real (2 of the last 3 ticks).
@@ -255,7 +255,7 @@ def test_no_wall_during_the_reapproach_holds(scenario, limits):
                 reason=float(Reason.CONTACT_LOST), trip_time=5.0, trips=1.0, flushed=1.0,
                 first_reason=float(Reason.CONTACT_LOST), first_trip_time=5.0,
                 F_hist=np.zeros(3))  # the contact has been lost for a while
-    deep = -1.5 * limits.max_penetration
+    deep = -1.5 * limits.max_penetration_m
     y = SupervisorStep(x, _grinding_inputs(scenario, t=6.0, F_normal=0.0, F_filtered=0.0,
                                            t_impact=5.2, t_contact=math.inf, D_wall=deep),
                        limits)
@@ -297,7 +297,7 @@ def test_distance_invalid_before_contact_stops_the_approach_until_valid(scenario
 def test_frozen_ft_in_contact_retracts(scenario, limits):
     x = _settled(scenario, limits)
     frozen = np.array([0.1, 0.2, 0.0, 1.0, 2.0, -80.0])
-    n = int(round(limits.ft_stale_time / PERIOD))
+    n = int(round(limits.ft_stale_time_s / PERIOD))
     for k in range(n + 1):
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, wrench=frozen),
                            limits)
@@ -315,8 +315,8 @@ def test_frozen_ft_in_contact_retracts(scenario, limits):
 
 def test_measured_force_off_the_command_retracts_after_its_time(scenario, limits):
     x = _settled(scenario, limits)
-    off = dict(F_filtered=80.0 - limits.ft_mismatch - 5.0)
-    n = int(round(limits.ft_mismatch_time / PERIOD))
+    off = dict(F_filtered=80.0 - limits.ft_mismatch_N - 5.0)
+    n = int(round(limits.ft_mismatch_time_s / PERIOD))
     for k in range(n + 1):
         x = SupervisorStep(x, _grinding_inputs(scenario, t=5.0 + k * PERIOD, **off), limits)
         if k < n:
@@ -676,8 +676,8 @@ def test_the_supervisor_and_the_bridge_share_the_soft_limits_and_the_hold(scenar
 
     model_limits = MakeArmModelLimits(scenario)
     lower, upper = SoftJointLimits(model_limits, scenario.safety.joint_limit_margin_deg)
-    np.testing.assert_array_equal(limits.q_lower, lower)
-    np.testing.assert_array_equal(limits.q_upper, upper)
+    np.testing.assert_array_equal(limits.q_lower_rad, lower)
+    np.testing.assert_array_equal(limits.q_upper_rad, upper)
     bridge = BridgeConfig.FromScenario(scenario)
     lower, upper = SoftJointLimits(model_limits, scenario.hardware.joint_limit_margin_deg)
     np.testing.assert_array_equal(bridge.q_lower, lower)
