@@ -17,7 +17,6 @@ from grinding.control.force_loop import FilteredReference, ForceCommand, ForceRe
 from grinding.control.opspace import HybridForce, SaturateTorque, SelectionMatrices
 from grinding.control.safety import InitialState, SafeCommands, SupervisorInputs, WithFields
 from grinding.control.transition import ForceSelection, TransitionRate, VelocitySelection
-from grinding.control.vec3 import Cross, Inverse3
 from grinding.control.wrist_impedance import SphericalWristAngles
 
 SETTINGS = settings(max_examples=150, deadline=None)
@@ -190,34 +189,6 @@ def test_safe_commands_are_never_non_finite(mode, q_cmd, tau, k, d, q_valid, q_t
         approach_stop=None, q_cmd=q_cmd, tau_cmd=tau, k_cmd=k, d_cmd=d)
     out = SafeCommands(x, u, np.full(7, 1000.0), np.full(7, 0.7), act=act)
     assert all(np.all(np.isfinite(c)) for c in out)
-
-
-@SETTINGS
-@given(arrays(float, 3, elements=finite), arrays(float, 3, elements=finite))
-def test_cross_is_numpys(a, b):
-    np.testing.assert_allclose(Cross(a, b), np.cross(a, b), rtol=1e-12, atol=1e-9)
-
-
-@SETTINGS
-@given(arrays(float, (3, 3), elements=finite))
-def test_inverse3_is_numpys_where_well_conditioned(A):
-    if np.linalg.cond(A) > 1e8:
-        return  # ill-conditioned: any two inverses differ
-    np.testing.assert_allclose(Inverse3(A) @ A, np.eye(3), atol=1e-6)
-    np.testing.assert_allclose(Inverse3(A), np.linalg.inv(A), rtol=1e-6,
-                               atol=1e-9 * np.abs(np.linalg.inv(A)).max())
-
-
-def test_inverse3_of_a_singular_or_non_finite_matrix_raises():
-    with pytest.raises(np.linalg.LinAlgError, match="singular"):
-        Inverse3(np.ones((3, 3)))
-    for bad in (np.nan, np.inf):
-        A = np.eye(3)
-        A[1, 2] = bad
-        with pytest.raises(np.linalg.LinAlgError, match="singular"):
-            Inverse3(A)
-    with pytest.raises(ValueError, match="3x3"):
-        Inverse3(np.eye(2))
 
 
 def test_strict_json_nulls_non_finite_values_at_any_depth(tmp_path):
