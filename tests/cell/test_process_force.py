@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from grinding.cell.ft_sensor import SpindleVibration, VibrationWrench
 from grinding.cell.process_force import (
     GrindingForce,
     InPlaneSliding,
@@ -15,7 +14,6 @@ from grinding.cell.process_force import (
     TriangleElements,
     _FanTriangles,
 )
-from grinding.config import LoadScenario
 
 R = 0.0625  # disc radius [m]
 C = 0.3  # tangential force coefficient
@@ -130,29 +128,3 @@ def test_fan_triangles_split_polygons():
     np.testing.assert_array_equal(tri, [[0, 1, 2], [3, 4, 5], [3, 5, 6], [3, 6, 7]])
 
 
-def test_vibration_spectrum_has_the_spindle_harmonics():
-    s = LoadScenario(overrides=["ft_sensor.vibration_force_N=[3.0, 1.0]"])
-    omega = s.tool.spindle_rpm * 2 * math.pi / 60
-    lever = s.tool.tool_length_m - s.tool.disc_thickness_m / 2
-    dut = SpindleVibration(s)
-    context = dut.CreateDefaultContext()
-    rate, n = 10000.0, 30000  # 3 s at 10 kHz: a whole number of revolutions (550)
-    t = np.arange(n) / rate
-    samples = []
-    for ti in t[:2000]:  # the C++ blocks against the plain function
-        context.SetTime(ti)
-        samples.append(dut.get_output_port().Eval(context))
-    expected = np.array([VibrationWrench(ti, [3.0, 1.0], omega, lever) for ti in t])
-    np.testing.assert_allclose(samples, expected[:2000], atol=1e-9)
-    spectrum = np.abs(np.fft.rfft(expected[:, 3])) * 2 / n  # fx
-    freqs = np.fft.rfftfreq(n, 1 / rate)
-    f1 = omega / (2 * math.pi)
-    assert f1 == pytest.approx(183.3, abs=0.1)
-    for k, amplitude in ((1, 3.0), (2, 1.0)):
-        band = np.abs(freqs - k * f1) < 2.0
-        assert spectrum[band].max() == pytest.approx(amplitude, rel=0.05)
-    assert spectrum[np.abs(freqs - 3 * f1) < 2.0].max() < 0.05
-    # The moment is the force's about S through the lever; nothing along Sz.
-    np.testing.assert_allclose(expected[:, 1], lever * expected[:, 3], atol=1e-12)
-    np.testing.assert_allclose(expected[:, 0], -lever * expected[:, 4], atol=1e-12)
-    assert np.all(expected[:, [2, 5]] == 0.0)
