@@ -107,16 +107,6 @@ def test_disc_wall_distance_is_the_face_height_less_the_near_rims_drop():
         0.05 - 0.0625 * math.sin(tilt))
 
 
-def test_average_offset_is_the_plain_mean_then_exponential():
-    from grinding.model.cell_model import AverageOffset
-
-    c = 0.0
-    for k, sample in enumerate([1.0, 2.0, 3.0]):
-        c = AverageOffset(c, sample, k, n=3)
-    assert c == pytest.approx(2.0)  # the mean of the first three
-    assert AverageOffset(c, 5.0, 3, n=3) == pytest.approx(2.0 + 3.0 / 3)
-
-
 def test_the_wall_faces_the_robot_and_the_tool_faces_the_wall():
     from grinding.model.cell_model import DesiredToolOrientation, WallFacePose
 
@@ -130,3 +120,17 @@ def test_the_wall_faces_the_robot_and_the_tool_faces_the_wall():
     yawed = dataclasses.replace(s.wall, yaw_deg=90.0)  # beyond what a scenario may ask
     np.testing.assert_allclose(WallFacePose(yawed).rotation().matrix()[:, 2],
                                [0.0, -1.0, 0.0], atol=1e-12)
+
+
+def test_average_offset_is_the_mean_then_exponential():
+    from grinding.model.cell_model import AverageOffset
+
+    values = [1.0, 2.0, 4.0, 5.0]
+    c = 0.0
+    for k, v in enumerate(values[:3]):
+        c = AverageOffset(c, v, k, 4)
+    assert c == pytest.approx(np.mean(values[:3]))
+    c = AverageOffset(c, 5.0, 3, 4)
+    assert c == pytest.approx(np.mean(values))
+    assert AverageOffset(c, 7.0, 10, 4) == pytest.approx(c + (7.0 - c) / 4)
+    assert AverageOffset(c, 7.0, 10, 1) == 7.0

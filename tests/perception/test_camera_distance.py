@@ -1,4 +1,5 @@
-"""The camera distance: calibration files, the simulated camera, the ArUco D_wall, the loop.
+"""The camera distance: the ArUco D_wall, the camera block and the loop (calibration files:
+tests/perception/test_camera_calibration.py; the simulated camera: tests/cell/test_camera_sim.py).
 
 Frames are rendered with grinding.cell.camera_sim.CameraRig (the wall, its marker
 and the tool as a free body: no arm to simulate) at the scenario's realistic
@@ -11,25 +12,16 @@ import math
 import cv2
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
 from conftest import quiet_scenario
-from grinding.apps.sim import main
-from grinding.cell.camera_sim import CameraRig, DegradeImage, LensDistortionMaps, ToolPoseOnWall
+from grinding.cell.camera_sim import CameraRig, ToolPoseOnWall
 from grinding.config import ScenarioError
 from grinding.control.trajectory import HoldClock, PathTrajectory, TrajectoryGenerator
 from grinding.evaluation.run import RunScenario
-from grinding.model.cell_model import AverageOffset, DiscWallDistance
-from grinding.perception.camera_calibration import (
-    CameraCalibration,
-    CameraCalibrationFor,
-    LoadCalibration,
-    RendererPrincipalPoint,
-    SimulatedCameraCalibration,
-    WriteCalibration,
-)
+from grinding.model.cell_model import DiscWallDistance
 from grinding.perception.camera_distance import (
     ApproachMustStop,
     CameraDistance,
@@ -37,10 +29,8 @@ from grinding.perception.camera_distance import (
     CameraWallDistance,
     DetectMarker,
     EdgePoints,
-    FitLine,
     Grey,
     MakeDetector,
-    MarkerObjectPoints,
     MeasureWallPlane,
 )
 
@@ -76,150 +66,22 @@ def _measure(rig, X_PT, t=0.0, refinement="edges", image=None):
 # Calibration files.
 
 
-@pytest.mark.parametrize("suffix", ["yaml", "xml"])
-def test_calibration_file_round_trip(tmp_path, suffix):
-    s = _scenario()
-    calibration = SimulatedCameraCalibration(s.camera)
-    path = WriteCalibration(tmp_path / f"camera.{suffix}", calibration)
-    assert "camera_matrix" in path.read_text()
-    loaded = LoadCalibration(path, (s.camera.width, s.camera.height))
-    assert np.allclose(loaded.camera_matrix, calibration.camera_matrix)
-    assert np.allclose(loaded.distortion_coefficients, s.camera.distortion_coefficients)
-    # The scenario names it: the controller loads it instead of its own.
-    s.camera.calibration_file = str(path)
-    assert np.allclose(CameraCalibrationFor(s.camera).camera_matrix, calibration.camera_matrix)
-    # The simulated pinhole: f = (h / 2) / tan(fov / 2).
-    f = s.camera.height / 2 / math.tan(math.radians(s.camera.fov_y_deg) / 2)
-    assert calibration.camera_matrix[0, 0] == pytest.approx(f)
 
 
-def test_calibration_file_in_opencv_4_layout_loads(tmp_path):
-    """A file as OpenCV 4.x's calibration sample writes it (a user's real camera)."""
-    path = _write_text(tmp_path / "camera.yml", """%YAML:1.0
----
-image_width: 640
-image_height: 480
-camera_matrix: !!opencv-matrix
-   rows: 3
-   cols: 3
-   dt: d
-   data: [ 600., 0., 321.5, 0., 601., 238.5, 0., 0., 1. ]
-distortion_coefficients: !!opencv-matrix
-   rows: 5
-   cols: 1
-   dt: d
-   data: [ -0.1, 0.05, 0.001, -0.002, 0. ]
-""")
-    c = LoadCalibration(path, (640, 480))
-    assert np.allclose(c.camera_matrix, [[600, 0, 321.5], [0, 601, 238.5], [0, 0, 1]])
-    assert np.allclose(c.distortion_coefficients, [-0.1, 0.05, 0.001, -0.002, 0.0])
 
 
-def _write_text(path, text):
-    path.write_text(text)
-    return path
 
 
-@pytest.mark.parametrize("case, expected", [
-    ("missing", "file not found"),
-    ("garbage", "not an OpenCV FileStorage file"),
-    ("no_matrix", "no 'camera_matrix'"),
-    ("bad_matrix", "camera_matrix"),
-    ("bad_distortion", "distortion_coefficients"),
-    ("wrong_size", "is for 1280 x 960 images, the camera gives 640 x 480"),
-])
-def test_wrong_calibration_file_is_a_clear_error(tmp_path, case, expected):
-    s = _scenario()
-    good = SimulatedCameraCalibration(s.camera)
-    path = tmp_path / "camera.yaml"
-    if case == "garbage":
-        _write_text(path, "this is: [not, a calibration\n")
-    elif case == "no_matrix":
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-        fs.write("image_width", 640)
-        fs.release()
-    elif case == "bad_matrix":
-        WriteCalibration(path, CameraCalibration(np.eye(2), good.distortion_coefficients,
-                                                 640, 480))
-    elif case == "bad_distortion":
-        WriteCalibration(path, CameraCalibration(good.camera_matrix, np.zeros(3), 640, 480))
-    elif case == "wrong_size":
-        WriteCalibration(path, CameraCalibration(good.camera_matrix * [[2], [2], [1]],
-                                                 good.distortion_coefficients, 1280, 960))
-    with pytest.raises(ScenarioError) as error:
-        LoadCalibration(path, (s.camera.width, s.camera.height))
-    message = str(error.value)
-    assert "camera.calibration_file" in message and expected in message
-    assert "\n" not in message
 
 
-def test_cli_rejects_a_wrong_calibration_file_with_exit_2(tmp_path, capsys):
-    bad = _write_text(tmp_path / "camera.yaml", "%YAML:1.0\n---\nimage_width: 640\n")
-    code = main(["--scenario-name", "Short", "--distance", "camera", "--quiet",
-                 "--set", f"camera.calibration_file={bad}", "--out", str(tmp_path / "run")])
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "camera.calibration_file" in err[0]
 
 
 # ---------------------------------------------------------------------------
 # The simulated camera.
 
 
-def test_lens_distortion_maps_invert_opencv_projection():
-    """A point OpenCV projects to u_d (with distortion) comes from its ideal pixel."""
-    s = _scenario()
-    calibration = SimulatedCameraCalibration(s.camera)
-    K, dist = calibration.camera_matrix, calibration.distortion_coefficients
-    map_x, map_y = LensDistortionMaps(calibration)
-    rng = np.random.default_rng(1)
-    p_C = np.column_stack([rng.uniform(-0.35, 0.35, 50), rng.uniform(-0.27, 0.27, 50),
-                           np.ones(50)])
-    u_d, _ = cv2.projectPoints(p_C, np.zeros(3), np.zeros(3), K, dist)
-    u_d = u_d.reshape(-1, 2)
-    ideal = (K @ p_C.T).T[:, :2]
-    # Bilinear interpolation of the maps at u_d.
-    sample = np.column_stack([
-        cv2.remap(m, u_d[:, 0].astype(np.float32)[None], u_d[:, 1].astype(np.float32)[None],
-                  cv2.INTER_LINEAR).ravel() for m in (map_x, map_y)])
-    assert np.abs(sample - ideal).max() < 0.01
-    assert np.abs(u_d - ideal).max() > 1.0  # the lens really distorts
 
 
-def test_simulated_calibration_matches_the_render():
-    """The marker's edges fall where the calibration projects them (to 0.15 px).
-
-    An ideal camera (no lens, blur, noise, headlight) sees the marker
-    frontally: its black square's four edges, located from sub-pixel edge
-    points, against the projection of the true corners with the simulated
-    calibration, whose principal point is half a pixel off Drake's
-    CameraInfo (w/2 - 0.5, h/2 - 0.5).
-    """
-    s = _scenario("camera.distortion_coefficients=[0, 0, 0, 0, 0]", "camera.blur_sigma_px=0",
-                  "camera.image_noise_std=0", "camera.lighting=headlight")
-    rig = CameraRig(s)
-    # Slightly rolled, so the edges are not aligned with the pixel grid.
-    X_PT = ToolPoseOnWall(s, 0.03) @ RigidTransform(RotationMatrix.MakeZRotation(
-        np.radians(7.0)), np.zeros(3))
-    grey = Grey(rig.Image(X_PT))
-    m = s.wall.marker
-    X_CM = (X_PT @ CameraPose_TC(s.camera)).inverse() @ RigidTransform(
-        [m.position_m[0], m.position_m[1], m.thickness_m])
-    K = rig.calibration.camera_matrix
-    p = np.array([X_CM.multiply(q) for q in MarkerObjectPoints(m.side_m)])
-    corners = (K @ p.T).T
-    corners = corners[:, :2] / corners[:, 2:]
-    centre = corners.mean(axis=0)
-    offsets = []
-    for i in range(4):
-        a, b = corners[i], corners[(i + 1) % 4]
-        pts = EdgePoints(grey, a, b, centre)
-        assert len(pts) > 50
-        n, c, _ = FitLine(pts)
-        offsets.append(np.mean(np.abs(n @ np.array([a, b]).T - c)))
-    assert max(offsets) < 0.15
-    assert RendererPrincipalPoint(640, 480) == (319.0, 239.0)
-    assert RendererPrincipalPoint(640, 480, 2) == (319.25, 239.25)
 
 
 def test_edge_points_locate_a_synthetic_blurred_edge():
@@ -242,36 +104,6 @@ def test_edge_points_locate_a_synthetic_blurred_edge():
     assert np.abs(pts @ normal - c).max() < 0.03
 
 
-def test_degrade_image_pixel_area_blur_and_noise():
-    """DegradeImage against numpy: block means, the blur, the noise's statistics."""
-    rng = np.random.default_rng(4)
-    render = rng.integers(0, 256, size=(96, 128, 3), dtype=np.uint8)
-    # Ideal optics: the image itself, never the caller's array.
-    out = DegradeImage(render, 1, None, 0.0, 0.0, seed=1)
-    np.testing.assert_array_equal(out, render)
-    assert out is not render
-    # Pixel area: 2 x 2 block means (to the nearest grey level).
-    means = render.reshape(48, 2, 64, 2, 3).astype(float).mean(axis=(1, 3))
-    area = DegradeImage(render, 2, None, 0.0, 0.0, seed=1)
-    assert area.shape == (48, 64, 3) and area.dtype == np.uint8
-    assert np.abs(area - means).max() <= 0.5 + 1e-9
-    # Blur: a Gaussian kernel by hand, away from the borders.
-    flat = np.full((64, 64, 3), 100, np.uint8)
-    flat[32, 32] = 200
-    blurred = DegradeImage(flat, 1, None, 1.0, 0.0, seed=1).astype(float)
-    x = np.arange(-4, 5)
-    g = np.exp(-x**2 / 2.0)
-    g /= g.sum()
-    np.testing.assert_allclose(blurred[28:37, 28:37, 0], 100 + 100 * np.outer(g, g), atol=0.51)
-    # Noise: zero mean, the std asked for, saturated at 0 and 255, repeatable by seed.
-    grey = np.full((240, 320, 3), 128, np.uint8)
-    noisy = DegradeImage(grey, 1, None, 0.0, 3.0, seed=7).astype(float)
-    assert abs(noisy.mean() - 128.0) < 0.05
-    assert abs(noisy.std() - math.sqrt(9.0 + 1.0 / 12.0)) < 0.05  # + the rounding's
-    np.testing.assert_array_equal(DegradeImage(grey, 1, None, 0.0, 3.0, seed=7), noisy)
-    assert not np.array_equal(DegradeImage(grey, 1, None, 0.0, 3.0, seed=8), noisy)
-    edges = DegradeImage(np.array([[[0, 255, 1]]] * 400, np.uint8), 1, None, 0.0, 3.0, 2)
-    assert edges[..., 0].min() == 0 and edges[..., 1].max() == 255 and edges.dtype == np.uint8
 
 
 # ---------------------------------------------------------------------------
@@ -423,16 +255,6 @@ def test_approach_must_stop(t_impact, valid, D_wall, stop):
     assert ApproachMustStop(t_impact, valid, D_wall, 0.005) is stop
 
 
-def test_average_offset_is_the_mean_then_exponential():
-    values = [1.0, 2.0, 4.0, 5.0]
-    c = 0.0
-    for k, v in enumerate(values[:3]):
-        c = AverageOffset(c, v, k, 4)
-    assert c == pytest.approx(np.mean(values[:3]))
-    c = AverageOffset(c, 5.0, 3, 4)
-    assert c == pytest.approx(np.mean(values))
-    assert AverageOffset(c, 7.0, 10, 4) == pytest.approx(c + (7.0 - c) / 4)
-    assert AverageOffset(c, 7.0, 10, 1) == 7.0
 
 
 def test_hold_clock_slows_to_a_stop_and_restarts():
