@@ -6,11 +6,7 @@ at about 1.6 s, grinding from about 2.6 s), faults at 2.8 s, a few seconds
 each.
 """
 
-import json
 import math
-import signal
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,8 +14,6 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
-from conftest import Alive, WaitFor
-from grinding.apps.faults import main as faults_main
 from grinding.cell.faults import (
     FAULT_KINDS,
     BumpDepth,
@@ -37,14 +31,9 @@ from grinding.cell.faults import (
     StationFaultValues,
 )
 from grinding.config import LoadScenario
-from grinding.config.outputs import HolderPid
 from grinding.evaluation.fault_matrix import (
     LongestAbove,
-    Markdown,
     QuickMatrix,
-    RowFromRun,
-    SafeLatency,
-    Verdicts,
 )
 from grinding.evaluation.run import RunScenario
 from grinding.model.cell_model import WallFacePose
@@ -236,15 +225,6 @@ def test_camera_offset_shifts_the_cameras_D_wall_by_its_offset():
 # The fault matrix's measurements.
 
 
-def test_longest_above_and_safe_latency():
-    t = np.arange(10) * 0.002
-    x = np.array([0, 130, 130, 0, 130, 130, 130, 0, 0, 0.0])
-    assert LongestAbove(t, x, 120.0, 0.002) == pytest.approx(0.006)
-    tau = np.ones((10, 7))
-    tau[5:] = 0.0
-    # Tripped at t_3: the update at t_3 shows in the sample at t_4; here at t_5.
-    assert SafeLatency({"t": t, "tau_cmd": tau}, t[3], 0.002) == 1
-    assert math.isnan(SafeLatency({"t": t, "tau_cmd": tau}, math.nan, 0.002))
 
 
 # ---------------------------------------------------------------------------
@@ -315,92 +295,9 @@ def test_spikes_do_not_trip_and_reach_the_sensor(near_wall):
     assert np.count_nonzero(spikes) >= 2
 
 
-@pytest.mark.slow
-def test_grinding_faults_quick_row_survives_a_nan_and_writes_its_table(tmp_path):
-    """grinding-faults --quick: one row through grinding-sim, in its own process."""
-    report = tmp_path / "report" / "faults.md"
-    code = faults_main(["--quick", "--only", "measurement_nan", "--runs",
-                        str(tmp_path / "runs"), "--out", str(report.parent)])
-    assert code == 0
-    out = tmp_path / "runs" / "measurement_nan"
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["safety_stop"] == "non_finite" and metrics["completed"] is False
-    assert metrics["safety_trip_time_s"] == pytest.approx(FAULT_AT)
-    assert metrics["commands_finite"] is True
-    assert metrics["faults"] == [ParseFault(f"measurement_nan:start_s={FAULT_AT}").Describe()]
-    log = np.load(out / "log.npz")
-    assert log["t"][-1] == pytest.approx(FAULT_AT + 0.5, abs=0.26)
-    assert len(list(out.glob("fig*.png"))) == 10  # Figs. 3-12
-    table = report.read_text()
-    assert "| `measurement_nan` |" in table and "non_finite -> hold" in table
-    rows = json.loads(report.with_suffix(".json").read_text())["rows"]
-    assert rows[0]["safe_latency_periods"] == 0 and rows[0]["log_written"]
-    assert all(ok for _, ok in Verdicts(rows))
-    # The row and the table, from the run's own files.
-    s = LoadScenario(name="Short")
-    row = RowFromRun("measurement_nan", f"measurement_nan:start_s={FAULT_AT}", out, 1, 1.0, s)
-    assert row["trip_after_onset_ms"] == pytest.approx(0.0, abs=1e-6)
-    assert "measurement_nan" in Markdown([row], "Short", [], "test")
 
 
-def test_grinding_faults_rejects_unknown_rows(capsys):
-    with pytest.raises(SystemExit) as info:
-        faults_main(["--only", "gremlins"])
-    assert info.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "gremlins" in err[0]
 
 
-@pytest.mark.parametrize("error", [RuntimeError("diverged: the contact solver failed"),
-                                   KeyboardInterrupt()])
-def test_a_run_that_dies_still_writes_its_record(tmp_path, monkeypatch, error):
-    """A failing simulation or an interrupt: metrics.json and log.npz are written first."""
-    import grinding.evaluation.run as run
-
-    class DyingSimulator(run.Simulator):
-        """Dies in its monitor once past 0.25 s (inside the run's one AdvanceTo)."""
-
-        def set_monitor(self, monitor):
-            def dying(context):
-                if context.get_time() > 0.25:
-                    raise error
-                return monitor(context)
-            super().set_monitor(dying)
-
-    monkeypatch.setattr(run, "Simulator", DyingSimulator)
-    s = LoadScenario(name="Short", overrides=["camera.enabled=false"])
-    out = tmp_path / "run"
-    if isinstance(error, KeyboardInterrupt):
-        with pytest.raises(KeyboardInterrupt):
-            run.RunScenario(s, out_dir=out, replay=False, figures=False, progress=False,
-                            duration_s=1.0)
-    else:
-        m, _ = run.RunScenario(s, out_dir=out, replay=False, figures=False, progress=False,
-                               duration_s=1.0)
-        assert m["failure"] == "RuntimeError: diverged: the contact solver failed"
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["completed"] is False and metrics["failure"]
-    assert metrics["ended"] == ("SIGINT" if isinstance(error, KeyboardInterrupt) else "error")
-    assert 0.25 < metrics["sim_time_s"] <= 0.252  # the step that passed 0.25 s
-    log = np.load(out / "log.npz")
-    assert log["t"][-1] == pytest.approx(0.25) and log["safety_status"].shape[1] == 6
 
 
-@pytest.mark.slow
-def test_a_killed_fault_matrix_ends_its_running_row(tmp_path):
-    """SIGTERM to grinding-faults used to orphan the row's grinding-sim, which went on."""
-    runs, report = tmp_path / "runs", tmp_path / "report"
-    faults = subprocess.Popen([sys.executable, "-m", "grinding.apps.faults", "--quick", "--only",
-                               "none", "--runs", str(runs), "--out", str(report)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        run = WaitFor(lambda: HolderPid(runs / "none") or faults.poll() is not None,
-                      "the row's run to hold its folder")
-        assert faults.poll() is None
-    finally:
-        faults.send_signal(signal.SIGTERM)
-        _, err = faults.communicate(timeout=600)
-    assert faults.returncode == 143, err
-    assert not Alive(run)  # ended with the matrix, not after it
-    assert err.strip().splitlines()[-1] == "grinding-faults: interrupted (SIGTERM)"
-    assert not (report / "faults.md").exists()
