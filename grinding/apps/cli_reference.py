@@ -1,7 +1,7 @@
 """``python -m grinding.apps.cli_reference``: docs/cli.md, every console script's ``--help``.
 
 The page is generated from the parsers themselves (at 90 columns), so it
-cannot drift from them; ``tests/apps/test_help_texts.py`` fails when the committed
+cannot drift from them; ``tests/apps/test_cli_reference.py`` fails when the committed
 page is stale and names this command.
 """
 
