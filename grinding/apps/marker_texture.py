@@ -28,11 +28,14 @@ def main(argv=None) -> int:
     marker = MarkerConfig()
     path = ResolveModelPath(marker.texture_file)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with AtomicPath(path) as tmp:  # the temporary keeps the .png that imwrite reads
-        if not cv2.imwrite(str(tmp), MakeMarkerImage(marker)):
-            print(f"python -m grinding.apps.marker_texture: error: cannot write {path}",
-                  file=sys.stderr)
-            return 1
+    try:
+        with AtomicPath(path) as tmp:  # the temporary keeps the .png that imwrite reads
+            if not cv2.imwrite(str(tmp), MakeMarkerImage(marker)):
+                raise OSError("OpenCV wrote nothing")  # AtomicPath leaves the old file
+    except OSError as e:
+        print(f"python -m grinding.apps.marker_texture: error: cannot write {path} ({e})",
+              file=sys.stderr)
+        return 1
     print(path)
     return 0
 
