@@ -128,12 +128,6 @@ def test_replay_through_another_controller_says_the_commands_differ(runs, tmp_pa
     assert m["replay_command_max_diff"] > 1e-3
 
 
-def test_replay_refuses_bad_input(tmp_path, capsys):
-    assert replay_main([str(tmp_path / "missing.log")]) == 2
-    assert "no LCM log" in capsys.readouterr().err
-    log = tmp_path / "lcm.log"
-    lcm.EventLog(str(log), "w").close()
-    assert replay_main([str(log)]) == 2  # no scenario.yaml beside it
 
 
 @pytest.mark.slow

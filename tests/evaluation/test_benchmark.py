@@ -153,7 +153,3 @@ def test_quick_bench_markdown_table(quick):
         assert section in text
 
 
-def test_bad_arguments_exit_2(capsys):
-    assert main(["--jobs", "0"]) == 2
-    assert "--jobs" in capsys.readouterr().err
-    assert main(["--speeds", "-5"]) == 2

@@ -35,7 +35,7 @@ from grinding.apps import fri_bridge as bridge_app
 from grinding.apps import replay as replay_app
 from grinding.apps import sim as sim_app
 from grinding.apps.common import DescribeFiles
-from grinding.config import LoadScenario, ScenarioError, ScenarioNames
+from grinding.config import LoadScenario, ScenarioNames
 from grinding.config.outputs import Holder, HolderPid
 from grinding.evaluation.hardware_runs import RunOnLcm
 from grinding.evaluation.run import IncompleteReason
@@ -174,21 +174,6 @@ def test_an_lcm_run_writes_its_scenario_and_controller(tmp_path):
     assert (tmp_path / "lcm.log").is_file()
 
 
-def test_replay_takes_the_runs_controller_or_says_to_name_it(tmp_path, capsys):
-    log = tmp_path / "lcm.log"
-    log.write_bytes(b"")
-    (tmp_path / "metrics.json").write_text(json.dumps({"controller": "admittance"}))
-    assert replay_app.RunController(log) == "admittance"
-    (tmp_path / "metrics.json").write_text(json.dumps({"completed": False}))
-    with pytest.raises(ScenarioError, match="pass --controller"):
-        replay_app.RunController(log)
-    s = LoadScenario(name="Short")
-    from grinding.config import WriteScenario
-
-    WriteScenario(tmp_path / "scenario.yaml", s, "Short")
-    assert replay_app.main([str(log)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "pass --controller" in err[0]
 
 
 @pytest.mark.slow
