@@ -1,12 +1,10 @@
-"""The controller's hooks: the runtime inputs (force target, path speed) and a user's force law.
+"""The controller's runtime inputs (force target, path speed).
 
-- ``TrajectoryGenerator``'s optional ``speed_scale`` and ``ForceLoop``'s
-  optional ``F_final``: unconnected, the old law bit for bit; connected, the
-  path's clock and the force target follow them (against independent
-  computations).
-- ``MakeSmoothController(force_law=...)``: the default is the paper's
-  ForceLoop, unchanged; a custom law sits in its place, wired to the same
-  signals, and a law without ForceLoop's ports is refused by name.
+``TrajectoryGenerator``'s optional ``speed_scale`` and ``ForceLoop``'s optional
+``F_final``: unconnected, the old law bit for bit; connected, the path's clock and the
+force target follow them (against independent computations). Their export by the closed
+loop: tests/diagrams/test_closed_loop.py; a user's force law:
+tests/diagrams/test_smooth_controller.py.
 """
 
 import math
@@ -14,20 +12,9 @@ import math
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
 
-from conftest import quiet_scenario
 from grinding.control.force_loop import ForceCommand, ForceLoop, ForceReference
 from grinding.control.trajectory import PathTrajectory, TrajectoryGenerator
-from grinding.diagrams.closed_loop import RUNTIME_INPUTS, BuildClosedLoop
-from grinding.diagrams.controller import MakeController
-from grinding.diagrams.smooth_controller import (
-    FORCE_LAW_INPUTS,
-    MakeForceLoop,
-    MakeSmoothController,
-)
-from grinding.model.kinematics import StartPose
 
 RATE_HZ = 500.0
 RAMP_S = 0.2
@@ -122,89 +109,18 @@ def test_force_target_connected_replaces_F_final():
     assert _Outputs(dut, context, 2.5)[0] == pytest.approx(F_FINAL_N)
 
 
-def test_the_closed_loop_exports_the_runtime_inputs_only_when_asked():
-    s = quiet_scenario(name="Short")
-    assert BuildClosedLoop(s).diagram.num_input_ports() == 0
-    loop = BuildClosedLoop(s, runtime_inputs=True)
-    assert [loop.diagram.get_input_port(i).get_name()
-            for i in range(loop.diagram.num_input_ports())] == list(RUNTIME_INPUTS)
-    with pytest.raises(ValueError, match="smooth controller"):
-        MakeController(s, controller="impedance", runtime_inputs=True)
 
 
 # --- The force law hook -------------------------------------------------------
 
 
-class ConstantLaw(LeafSystem):
-    """A force law with ForceLoop's ports: F_d = 11 N, F_cmd = 42 N, whatever comes in."""
-
-    def __init__(self):
-        super().__init__()
-        for name in FORCE_LAW_INPUTS:
-            self.DeclareVectorInputPort(name, 1)
-        self.DeclareVectorOutputPort("F_d", 1, lambda c, out: out.SetAtIndex(0, 11.0))
-        self.DeclareVectorOutputPort("F_cmd", 1, self._Cmd)
-
-    def _Cmd(self, context, out: BasicVector) -> None:
-        for name in FORCE_LAW_INPUTS:  # every input is wired (Eval raises otherwise)
-            self.GetInputPort(name).Eval(context)
-        out.SetAtIndex(0, 42.0)
 
 
-def _EvalController(controller, q):
-    context = controller.CreateDefaultContext()
-    controller.GetInputPort("joint_position_measured").FixValue(context, q)
-    controller.GetInputPort("joint_velocity_estimated").FixValue(context, np.zeros(7))
-    controller.GetInputPort("ft_wrench_S").FixValue(context, np.zeros(6))
-    return context
 
 
-def _Wiring(diagram):
-    """The diagram's connections by system and port names, and its exported port names."""
-    connections = sorted(
-        (dst.get_name(), dst.get_input_port(i).get_name(), src.get_name(),
-         src.get_output_port(j).get_name())
-        for (dst, i), (src, j) in diagram.connection_map().items())
-    ports = ([diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())],
-             [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())])
-    return connections, ports
 
 
-def test_the_default_force_law_is_the_papers_force_loop_unchanged():
-    s = quiet_scenario(name="Short")
-    default = MakeSmoothController(s)
-    explicit = MakeSmoothController(s, force_law=MakeForceLoop)
-    assert isinstance(default.GetSubsystemByName("force_loop"), ForceLoop)
-    # The same blocks, connected the same way, and the same exported ports.
-    assert _Wiring(default) == _Wiring(explicit)
-    assert len(_Wiring(default)[0]) > 40
-    # The same ports as before the hook (the baselines' test holds them equal).
-    assert not default.HasInputPort("F_final") and not default.HasInputPort("speed_scale")
 
 
-def test_a_custom_force_law_is_wired_in_the_force_loops_place():
-    s = quiet_scenario(name="Short")
-    controller = MakeSmoothController(s, force_law=lambda scenario: ConstantLaw())
-    law = controller.GetSubsystemByName("force_loop")
-    assert isinstance(law, ConstantLaw)
-    context = _EvalController(controller, StartPose(s))
-    assert controller.GetOutputPort("F_cmd").Eval(context)[0] == 42.0
-    assert controller.GetOutputPort("F_d").Eval(context)[0] == 11.0
-    law_context = law.GetMyContextFromRoot(context)
-    for name in FORCE_LAW_INPUTS:
-        assert law.GetInputPort(name).HasValue(law_context), name
 
 
-def test_a_force_law_without_the_force_loops_ports_is_refused_by_name():
-    s = quiet_scenario(name="Short")
-
-    def NoVelocity(scenario):
-        builder = DiagramBuilder()
-        source = builder.AddSystem(ConstantVectorSource([0.0]))
-        builder.ExportOutput(source.get_output_port(), "F_d")
-        return builder.Build()
-
-    with pytest.raises(ValueError, match="t_impact"):
-        MakeSmoothController(s, force_law=NoVelocity)
-    with pytest.raises(ValueError, match="F_final"):
-        MakeSmoothController(s, force_law=lambda scenario: ConstantLaw(), runtime_inputs=True)
