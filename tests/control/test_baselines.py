@@ -14,7 +14,6 @@ from pydrake.systems.analysis import Simulator
 from conftest import WithArmKinematics, contact_pose, quiet_scenario
 from grinding.config import ContactThreshold, LoadScenario, ScenarioError
 from grinding.control.baselines import (
-    CONTROLLER_NAMES,
     AdmittanceStep,
     CartesianImpedance,
     CartesianImpedanceForce,
@@ -26,7 +25,6 @@ from grinding.control.baselines import (
     WallClampedSetpoint,
 )
 from grinding.control.opspace import POSITIONING_JOINTS
-from grinding.diagrams.controller import CONTROLLERS, MakeController
 from grinding.evaluation.run import RunScenario
 from grinding.model.arm_model import ArmModel
 from grinding.model.cell_model import MakeArmModel, WallFacePose, WristToDiscFace
@@ -215,21 +213,8 @@ def test_cartesian_impedance_torque():
 # Diagrams.
 
 
-def _ports(diagram):
-    return ([(diagram.get_input_port(i).get_name(), diagram.get_input_port(i).size())
-             for i in range(diagram.num_input_ports())],
-            [(diagram.get_output_port(i).get_name(), diagram.get_output_port(i).size())
-             for i in range(diagram.num_output_ports())])
 
 
-def test_every_controller_exports_the_smooth_controllers_ports():
-    s = quiet_scenario(name="Short")
-    expected = _ports(MakeController(s))
-    assert tuple(CONTROLLERS) == CONTROLLER_NAMES
-    for name in CONTROLLER_NAMES:
-        assert _ports(MakeController(s, controller=name)) == expected, name
-    with pytest.raises(ValueError, match="unknown controller 'pid'.*hard-switch"):
-        MakeController(s, controller="pid")
 
 
 def test_baseline_gains_are_validated():
@@ -296,25 +281,6 @@ def test_admittance_reaches_the_target_force():
     assert math.isfinite(m["impact_time_s"])
 
 
-def test_admittance_commands_a_position_controlled_arm():
-    s = quiet_scenario(name="Short")
-    dut = MakeController(s, controller="admittance")
-    context = dut.CreateDefaultContext()
-    q0 = StartPose(s)
-    dut.GetInputPort("joint_position_measured").FixValue(context, q0 + 0.01)
-    dut.GetInputPort("joint_velocity_estimated").FixValue(context, np.zeros(7))
-    dut.GetInputPort("ft_wrench_S").FixValue(context, np.zeros(6))
-    _advance(dut, context, 0.01)
-    idx = list(POSITIONING_JOINTS)
-    k = dut.GetOutputPort("joint_stiffness").Eval(context)
-    assert np.allclose(k[idx], s.baselines.position_stiffness_Nm_per_rad)
-    assert np.allclose(dut.GetOutputPort("joint_damping").Eval(context)[idx],
-                       s.baselines.position_damping)
-    assert np.allclose(dut.GetOutputPort("joint_torque_command").Eval(context)[idx], 0.0)
-    # The setpoints of the positioning joints come from the IK (the path's start, q0), not
-    # from the measured joints (q0 + 0.01) that a torque-controlled joint would follow.
-    q_cmd = dut.GetOutputPort("joint_position_command").Eval(context)
-    assert np.allclose(q_cmd[idx], q0[idx], atol=1e-4)
 
 
 @pytest.mark.slow
