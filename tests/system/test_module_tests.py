@@ -5,8 +5,10 @@ the package: grinding/<layer>/<module>.py -> tests/<layer>/test_<module>.py, dia
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-# Modules still without one (tested through other files for now), to be emptied.
-WITHOUT: set[str] = set()
+# Modules still without one, to be emptied: the free-running chain and the LCM loop are
+# tested in tests/diagrams/test_hardware_loopback.py and test_lcm_station.py (both being
+# changed on another branch when this list was written).
+WITHOUT = {"diagrams/free_running.py", "diagrams/lcm_loop.py"}
 
 
 def TestFileFor(module: Path) -> Path:
