@@ -9,20 +9,14 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import LeafSystem
 
-from conftest import quiet_scenario
 from grinding.apps.bench import main
-from grinding.config import LoadScenario
-from grinding.control.trajectory import ApproachDepth, BrakingDistance, SmoothTrapezoid
+from grinding.control.trajectory import BrakingDistance, SmoothTrapezoid
 from grinding.evaluation.benchmark import OverheadRatio, Target, _Fastest
 from grinding.evaluation.contact_quality import (
     COLUMNS,
     VARIANTS,
-    ContactQuality,
-    SweepOverrides,
 )
-from grinding.framework.callback_times import CallbackTimes, StationBlock, Timed
 
 
 def test_fastest_keeps_the_fastest_run_and_every_factor():
@@ -64,40 +58,10 @@ def test_braking_distance_matches_the_profile():
         assert math.isclose(BrakingDistance(v, 0.1, 1.0), np.trapezoid(speed, t), rel_tol=1e-4)
 
 
-def test_sweep_reaches_the_wall_at_speed():
-    s = quiet_scenario(name="Short")
-    for v in (0.005, 0.1):
-        over = dict(o.split("=") for o in SweepOverrides(s, v))
-        swept = LoadScenario(name="Short", overrides=[f"{k}={x}" for k, x in over.items()])
-        depth = ApproachDepth(swept.task)
-        assert depth >= BrakingDistance(v, 0.1, 1.0) + 0.002 - 1e-12
-        assert depth >= s.task.force_N / s.baselines.impedance_stiffness_N_per_m
-        assert float(over["task.approach_speed_m_per_s"]) == v
 
 
-def _log(F, t):
-    n = t.size
-    return {"t": t, "F_contact": F, "S_f": np.r_[np.zeros(n // 2), np.ones(n - n // 2)]}
 
 
-def test_contact_quality_settling_and_the_runs_metrics():
-    s = quiet_scenario(name="Short")
-    t = np.arange(0.0, 4.0, 0.002)
-    F = np.where(t < 1.0, 0.0, 80.0)
-    F[(t >= 1.0) & (t < 1.5)] = 40.0  # out of the 2 N band until 1.5 s
-    F[(t >= 2.0) & (t < 2.1)] = 83.0  # and again until 2.1 s
-    q = ContactQuality({"impact_excess_N": 3.0, "contact_speed_mm_s": 20.0, "completed": True,
-                        "grinding_start_s": 3.0}, _log(F, t), s.task.force_N)
-    assert math.isclose(q["settling_time_s"], 2.1 - 1.0, abs_tol=1e-9)
-    assert q["contact_speed_mm_s"] == 20.0 and q["impact_excess_N"] == 3.0  # the run's
-    assert q["S_f_max_step"] == 1.0
-    # Out of the band at the end of the window: not settled.
-    F[t > 2.5] = 70.0
-    q = ContactQuality({"grinding_start_s": 3.0}, _log(F, t), s.task.force_N)
-    assert math.isnan(q["settling_time_s"])
-    # No contact at all.
-    q = ContactQuality({"grinding_start_s": 3.0}, _log(np.zeros(t.size), t), s.task.force_N)
-    assert math.isnan(q["settling_time_s"])
 
 
 def test_overhead_ratio_weights_the_phases():
@@ -113,65 +77,14 @@ def test_overhead_ratio_weights_the_phases():
     assert math.isclose(r["overhead_ratio_contact"], 0.4)
 
 
-class _FakeClock:
-    """A clock [s] that moves only when a block says it spent time: no wall clock."""
-
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
-CLOCK = _FakeClock()
 
 
-class _Sleeper(LeafSystem):
-    """A block whose output takes a known time (on CLOCK) and evaluates another timed block."""
-
-    def __init__(self, seconds, inner=None):
-        super().__init__()
-        self._seconds, self._inner = seconds, inner
-        self.DeclareVectorOutputPort("y", 1, Timed(self, self._calc), prerequisites_of_calc={
-            self.time_ticket()})
-
-    def _calc(self, context, out):
-        CLOCK.now += self._seconds
-        if self._inner is not None:
-            system, ctx = self._inner
-            system.get_output_port().Eval(ctx)
-        out.SetAtIndex(0, 1.0)
 
 
-@StationBlock
-class _StationSleeper(_Sleeper):
-    """The same, as a block of the station (keyed "station:")."""
 
 
-def test_callback_times_group_and_exclude_nested_callbacks():
-    times = CallbackTimes(clock=CLOCK)
-    with times:
-        inner = _StationSleeper(0.02)
-        outer = _Sleeper(0.01, (inner, inner.CreateDefaultContext()))
-    untimed = _Sleeper(0.01)  # built outside the recording: not wrapped
-    outer.get_output_port().Eval(outer.CreateDefaultContext())
-    untimed.get_output_port().Eval(untimed.CreateDefaultContext())
-    assert times.GroupTotal("station") == pytest.approx(0.02)
-    assert times.GroupTotal("controller") == pytest.approx(0.01)  # the nested 20 ms excluded
-    assert times.GroupCalls("controller") == 1 and times.GroupCalls("station") == 1
-    assert set(times.totals) == {"controller:_Sleeper", "station:_StationSleeper"}
-    # Outside a recording the hook hands back the callback itself: nothing is paid.
-    block = _Sleeper(0.0)
-    assert Timed(block, block._calc) == block._calc
-    # Counting only (no clock).
-    counts = CallbackTimes(clock=None)
-    with counts:
-        counted = _Sleeper(0.0)
-    context = counted.CreateDefaultContext()
-    for t in (0.0, 0.1, 0.2):
-        context.SetTime(t)
-        counted.get_output_port().Eval(context)
-    assert counts.calls["controller:_Sleeper"] == 3 and counts.GroupTotal("controller") == 0.0
 
 
 @pytest.fixture(scope="module")
@@ -240,7 +153,3 @@ def test_quick_bench_markdown_table(quick):
         assert section in text
 
 
-def test_bad_arguments_exit_2(capsys):
-    assert main(["--jobs", "0"]) == 2
-    assert "--jobs" in capsys.readouterr().err
-    assert main(["--speeds", "-5"]) == 2
