@@ -114,7 +114,7 @@ class Target:
     op: str  # "<=" or "=="
     goal: float
 
-    def Met(self, value) -> bool:
+    def IsMet(self, value) -> bool:
         """Whether ``value`` keeps the bound (NaN never does)."""
         x = Finite(value)
         if math.isnan(x):
@@ -283,7 +283,7 @@ def TargetResults(runs: list[dict], row: str = DEFAULT_ROW) -> list[dict]:
         finite = [v for v in values if not math.isnan(v)]
         out.append({"target": t.label, "key": t.key, "op": t.op, "goal": t.goal,
                     "worst": max(finite) if finite else math.nan, "runs": len(values),
-                    "met": bool(smooth) and all(t.Met(v) for v in values)})
+                    "met": bool(smooth) and all(t.IsMet(v) for v in values)})
     return out
 
 

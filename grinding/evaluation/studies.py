@@ -340,7 +340,7 @@ class _Report:
                 "point": self._point, "kind": kind, "worker": self._worker.address,
                 "run": self._token})
 
-    def Stopped(self) -> bool:
+    def HasStopped(self) -> bool:
         """Whether the study asked this submission to stop."""
         if self._worker is None:
             return False
@@ -397,7 +397,7 @@ def RunPoint(point: SweepPoint, out_dir: str, scenario_name: str, scenario: str 
     start = time.perf_counter()
     if not WaitForRelease(folder, RELEASE_TIMEOUT_S, on_wait=report.Beat):
         code, stderr = -1, f"not run: {folder} is still held by {Holder(folder)}"
-    elif report.Stopped():
+    elif report.HasStopped():
         code, stderr = -1, "not run: the study was stopped"
     else:
         code, stderr = _RunChild(argv, report)
@@ -456,7 +456,7 @@ def _RunChild(argv: list[str], report: _Report) -> tuple[int, str]:
                 return child.returncode, stderr
             except subprocess.TimeoutExpired:
                 report.Beat()
-                if stopping is None and report.Stopped():
+                if stopping is None and report.HasStopped():
                     child.terminate()
                     stopping = time.monotonic()
                 elif stopping is not None and time.monotonic() - stopping > STOP_GRACE_S:
@@ -972,7 +972,7 @@ def _Beyond(x: float, bound: float) -> str:
     return repr(x)
 
 
-def _Missed(row: dict, spec: SweepSpec) -> bool:
+def _WasMissed(row: dict, spec: SweepSpec) -> bool:
     """Whether a point that was not refused at load missed a bound or failed to run."""
     return row.get("exit_code") != 2 and (FailedToRun(row) or bool(Violations(row, spec.bounds)))
 
@@ -1012,8 +1012,8 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
     summary = (f"{len(rows)} points: {met} meet every bound, {', '.join(refusals)}, {missed} "
                "miss a bound or failed.")
     if spec.causes:
-        causes = [r for r in rows if _Missed(r, spec) and r.get("set") in spec.causes]
-        stale = [r for r in rows if r.get("exit_code") != 2 and not _Missed(r, spec)
+        causes = [r for r in rows if _WasMissed(r, spec) and r.get("set") in spec.causes]
+        stale = [r for r in rows if r.get("exit_code") != 2 and not _WasMissed(r, spec)
                  and r.get("set") in spec.causes]
         summary += (f" Of the {missed} that miss, {len(causes)} have their cause (and the "
                     f"fix, where one was found) in the verdict, {missed - len(causes)} not")
@@ -1040,7 +1040,7 @@ def ReportMarkdown(spec: SweepSpec, rows: list[dict], command: str,
             missed = Violations(r, spec.bounds)
             verdict = "meets the bounds" if not missed else "misses: " + "; ".join(missed)
         cause = spec.causes.get(r.get("set"))
-        if cause and _Missed(r, spec):
+        if cause and _WasMissed(r, spec):
             verdict += f". Cause: {cause}"
         elif cause and code != 2:
             verdict += " (its stated cause is stale)"

@@ -235,7 +235,7 @@ class BridgeConfig:
 # The checks, as plain functions of Python numbers.
 
 
-def _Finite(values: Sequence[float]) -> bool:
+def _IsFinite(values: Sequence[float]) -> bool:
     return all(map(math.isfinite, values))
 
 
@@ -245,14 +245,14 @@ def CommandProblem(msg: lcmt_iiwa_command, num_joints: int = 7) -> str | None:
         return f"command has {msg.num_joints} joint positions, expected {num_joints}"
     if msg.num_torques != num_joints or len(msg.joint_torque) != num_joints:
         return f"command has {msg.num_torques} torques, expected {num_joints}"
-    if not _Finite(msg.joint_position):
+    if not _IsFinite(msg.joint_position):
         return "non-finite joint position in the command"
-    if not _Finite(msg.joint_torque):
+    if not _IsFinite(msg.joint_torque):
         return "non-finite joint torque in the command"
     return None
 
 
-def PlausiblePosition(q: Sequence[float], config: BridgeConfig) -> bool:
+def IsPlausiblePosition(q: Sequence[float], config: BridgeConfig) -> bool:
     """Whether joint positions [rad] are finite and where the arm can be."""
     slack = PLAUSIBLE_BEYOND_LIMIT_RAD
     return all(math.isfinite(x) and lo - slack <= x <= hi + slack for x, lo, hi in zip(
@@ -280,11 +280,11 @@ def MeasurementProblems(m: fri.Measurement, config: BridgeConfig) -> list[Proble
     if m.error:
         problems.append(Problem(hold, f"drive error 0x{m.error:04x}"))
     for name in ("q_msr", "tau_msr", "tau_ext", "q_cmd", "q_cmd_fri_offset"):
-        if not _Finite(getattr(m, name)):
+        if not _IsFinite(getattr(m, name)):
             problems.append(Problem(unusable, f"non-finite {name} in the measurement"))
     q = m.q_msr
-    if _Finite(q):
-        if not PlausiblePosition(q, config):
+    if _IsFinite(q):
+        if not IsPlausiblePosition(q, config):
             q_min, q_max = config.List("q_min"), config.List("q_max")
             j = max(range(7), key=lambda i: max(q_min[i] - q[i], q[i] - q_max[i]))
             problems.append(Problem(unusable, f"joint {j + 1} at {q[j]:.3g} rad, beyond the "
@@ -317,7 +317,7 @@ def WrenchProblem(wrench_S: Sequence[float] | None, max_force_N: float) -> str |
     """Why an F/T sample [tx ty tz fx fy fz] forbids commanding, or None."""
     if wrench_S is None:
         return "no F/T wrench"
-    if not _Finite(wrench_S):
+    if not _IsFinite(wrench_S):
         return "non-finite F/T wrench"
     force = math.sqrt(sum(f * f for f in wrench_S[3:]))
     if force > max_force_N:
@@ -655,7 +655,7 @@ class FriBridgeCore:
         self.Publish(m, usable, steps, utime)
         if usable:
             self._Follow(m)
-        commanding = _Commanding(m)
+        commanding = _IsCommanding(m)
         wanted = (self.state != BridgeState.HOLD and commanding
                   and all(p.severity < Severity.HOLD for p in problems))
         self.AwaitCommand(now, wait=wanted)
@@ -786,7 +786,7 @@ class FriBridgeCore:
             else:
                 v = [0.0] * 7
             wrench = self._Wrench(m)
-            if cfg.ft_source == "krl" and _Finite(wrench):
+            if cfg.ft_source == "krl" and _IsFinite(wrench):
                 self._Publish(cfg.ft_channel, EncodeWrench(wrench, utime))
             q_sent = q_ipo if self._sent_q is None else self._sent_q
             self._Publish(cfg.status_channel, EncodeStatus(
@@ -800,11 +800,11 @@ class FriBridgeCore:
         while waiting or while the KRC does not execute the bridge's commands."""
         q = m.q_msr
         self._plausible = (q, self._cycles, self._last_rx)
-        if self.state == BridgeState.WAITING or not _Commanding(m) or self._q_hold is None:
+        if self.state == BridgeState.WAITING or not _IsCommanding(m) or self._q_hold is None:
             cfg = self.config
             self._q_hold = _Clip(q, cfg.List("q_lower"), cfg.List("q_upper"))
 
-    def _Fresh(self) -> bool:
+    def _IsFresh(self) -> bool:
         """Whether the freshest command answers this cycle's status or the one
         published before it (the controller had a cycle to answer that one)."""
         c = self._command
@@ -820,12 +820,12 @@ class FriBridgeCore:
         lcm = self._lcm
         while lcm.HandleSubscriptions(0):
             pass
-        if not wait or self.config.command_wait_s <= 0 or self._Fresh():
+        if not wait or self.config.command_wait_s <= 0 or self._IsFresh():
             return
         deadline = t_rx + self.config.command_wait_s
         self.stats.waited += 1
         wait = getattr(lcm, "WaitForMessage", None)  # a bus that can wait < 1 ms (UdpLcm)
-        while not self._Fresh():
+        while not self._IsFresh():
             remaining = deadline - self._clock()
             if remaining <= 0:
                 return
@@ -849,7 +849,7 @@ class FriBridgeCore:
         age = self._cycles - c.status_cycle
         if age >= self.config.max_missed_cycles:
             problems.append(Problem(Severity.HOLD, f"no fresh command for {age} cycles"))
-        elif not self._Fresh():
+        elif not self._IsFresh():
             problems.append(Problem(Severity.NO_ARM, f"the command answers a status {age} "
                                     "cycles old"))
         return problems
@@ -896,14 +896,14 @@ class FriBridgeCore:
             q_out, tau_out = ClampCommand(command.q, command.tau, cfg)
             if q_out != list(command.q) or tau_out != list(command.tau):
                 self.stats.clipped += 1
-            if not self._Fresh():
+            if not self._IsFresh():
                 self.stats.stale += 1
             k_out, d_out = cfg.List("stiffness"), cfg.List("damping")
         else:
             q_ipo = [a + b for a, b in zip(m.q_cmd, m.q_cmd_fri_offset, strict=True)]
             if commanding and self._q_hold is not None:
                 q_out = self._q_hold
-            elif PlausiblePosition(q_ipo, cfg):
+            elif IsPlausiblePosition(q_ipo, cfg):
                 q_out = q_ipo  # mirror the KRC's own setpoint
             elif self._q_hold is not None:
                 q_out = self._q_hold
@@ -932,7 +932,7 @@ class FriBridgeCore:
         s.last_rx_s = now
 
 
-def _Commanding(m: fri.Measurement) -> bool:
+def _IsCommanding(m: fri.Measurement) -> bool:
     """Whether the KRC executes the remote's commands (command mode, drives on)."""
     return m.state == fri.STATE_CMD and m.power & fri.ALL_DRIVES_ON == fri.ALL_DRIVES_ON
 

@@ -26,7 +26,7 @@ from grinding.hardware.fri_bridge import (
     BridgeConfig,
     BridgeState,
     FriBridgeCore,
-    PlausiblePosition,
+    IsPlausiblePosition,
 )
 from grinding.hardware.lcm_messages import MakeCommand
 
@@ -105,7 +105,7 @@ def CheckReply(reply: bytes | None, config, measurement: np.ndarray | None) -> N
     for name in ("q", "tau_add", "stiffness", "damping"):
         assert np.all(np.isfinite(cmd[name])), name
     q, tau = cmd["q"].astype(float), cmd["tau_add"].astype(float)
-    assert PlausiblePosition(q, config)
+    assert IsPlausiblePosition(q, config)
     assert np.all(np.abs(tau) <= config.tau_max + 1e-4)
     hold = np.allclose(cmd["stiffness"], config.hold_stiffness)
     assert hold or np.allclose(cmd["stiffness"], config.stiffness)
@@ -114,7 +114,7 @@ def CheckReply(reply: bytes | None, config, measurement: np.ndarray | None) -> N
     if measurement is not None:
         with np.errstate(all="ignore"):
             q_msr = measurement["data"]["q_msr"].astype(float)
-        if not PlausiblePosition(q_msr, config):
+        if not IsPlausiblePosition(q_msr, config):
             assert hold, "a command forwarded from a packet whose position is unusable"
 
 
@@ -278,12 +278,12 @@ def test_a_huge_integer_is_a_value_not_a_traceback():
 
 
 def test_plausible_position_bounds(config):
-    assert PlausiblePosition(Q0, config)
+    assert IsPlausiblePosition(Q0, config)
     q = Q0.copy()
     q[1] = config.q_max[1] + math.radians(10)
-    assert not PlausiblePosition(q, config)
+    assert not IsPlausiblePosition(q, config)
     q[1] = math.nan
-    assert not PlausiblePosition(q, config)
+    assert not IsPlausiblePosition(q, config)
 
 
 @settings(max_examples=120, deadline=None,
