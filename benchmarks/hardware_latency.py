@@ -336,8 +336,8 @@ def RenderTargets(rows: list[dict]) -> list[str]:
     """The targets' table, each figure against its target."""
     lines = ["## The targets: Paper back and forth, clean link", "",
              "| rate | simulated | KRC misses | stale answers | bridge reply p50 / p99 / max "
-             "[ms] | grinding (force error rms / max [N], path error rms [mm]) | KRC overruns "
-             "| load average | verdict |", "|---|---|---|---|---|---|---|---|---|"]
+             "[ms] | grinding (force error rms / max [N], path error rms [mm]) | path completed "
+             "| KRC overruns | load average | verdict |", "|---" * 10 + "|"]
     for r in rows:
         stale = f"{r['stale']} ({100 * r['stale_fraction']:.3f} %)"
         misses = f"{r['krc_misses']} ({100 * r['krc_miss_fraction']:.3f} %)"
@@ -356,7 +356,7 @@ def RenderTargets(rows: list[dict]) -> list[str]:
         lines.append(
             f"| {r['rate_hz']:.0f} Hz / {1e3 * r['fri_cycle_s']:g} ms | {r['sim_time_s'] / 60:.1f}"
             f" min | {misses} | {stale} | {_ms(r['bridge_reply_s'])} | {grinding} | "
-            f"{r['krc_overruns']} | {_Load(r)} | {verdict} |")
+            f"{_Completed(r)} | {r['krc_overruns']} | {_Load(r)} | {verdict} |")
     lines += ["", f"Targets (issue 26): at 500 Hz, {TARGET_MISSES_500} misses, at most "
               f"{100 * TARGET_STALE_FRACTION:g} % stale answers, reply p99 at most "
               f"{1e3 * TARGET_REPLY_P99_S:g} ms, the grinding within the loopback's bounds "
