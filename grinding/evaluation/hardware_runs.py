@@ -550,3 +550,40 @@ def FreeRunningChainMetrics(chain: FreeRunningLoopback) -> dict:
     out["bridge_statistics"] = stats
     out["bridge_events"] = [list(e) for e in bridge["events"]]
     return out
+
+
+def HardwareSummary(latency: dict, link: str = "benchmarks/hardware_latency.md") -> str:
+    """The README's paragraph on the hardware chain, from ``hardware_latency.json``'s
+    target rows (500 Hz and 1 kHz, the link clean); ``link`` is the report's."""
+    rows = {round(r["rate_hz"]): r for r in latency["targets"]}
+    r = rows[500]
+    tick = r["controller_tick_s"]
+    text = (
+        f"**The hardware chain against a free-running KRC** ([hardware_latency.md]({link})): "
+        "the controller, the FRI bridge and the simulated KRC in three processes on one "
+        f"2-core machine, `Paper` back and forth at 500 Hz, {_HowItEnded(r)}: "
+        f"{r['krc_misses']} KRC misses (target 0), {100 * r['stale_fraction']:.2f} % stale "
+        "answers (target at most 0.1 %), the bridge's reply p99 "
+        f"{1e3 * r['bridge_reply_s'][1]:.2f} ms (target at most 0.5 ms), {r['holds']} "
+        f"hold{'' if r['holds'] == 1 else 's'} (an operator re-arms the bridge after each), "
+        "the grinding "
+        f"{'within' if r.get('within_bounds') else 'outside'} the direct simulation's bounds; "
+        f"the controller's tick took {1e3 * tick[0]:.2f} ms of the 2 ms cycle at p50 and "
+        f"{1e3 * tick[1]:.2f} ms at p99, and the simulated KRC started "
+        f"{100 * r['krc_overruns'] / max(1, r['cycles']):.0f} % of its cycles late itself.")
+    k = rows.get(1000)
+    if k is not None:
+        text += (f" At 1 kHz, {_HowItEnded(k)}: {100 * k['krc_miss_fraction']:.2f} % KRC "
+                 f"misses (target at most 0.1 %), {100 * k['stale_fraction']:.1f} % stale "
+                 "answers.")
+    return text
+
+
+def _HowItEnded(row: dict) -> str:
+    """"over 10.0 simulated minutes", or "ended after 1.0 of them (why)"."""
+    minutes = row["sim_time_s"] / 60.0
+    if row["completed"]:
+        return f"over {minutes:.1f} simulated minutes"
+    why = (row["failure"].split(":")[0] if row["failure"]
+           else f"the supervisor's safety stop, {', '.join(dict.fromkeys(row['safety_trips']))}")
+    return f"ended after {minutes:.1f} simulated minutes ({why})"

@@ -182,3 +182,17 @@ def test_the_claim_is_the_impact_studys_numbers():
     impact = json.loads((ROOT / "benchmarks" / "impact.json").read_text())
     assert Claim(impact) in (ROOT / "README.md").read_text()
     assert Claim(impact, "../benchmarks/impact.md") in (ROOT / "docs" / "paper.md").read_text()
+
+
+def test_the_hardware_paragraph_is_the_latency_benchmarks_numbers():
+    """The README quotes the committed hardware_latency.json's target rows, and the
+    paragraph changes with them."""
+    from grinding.evaluation.hardware_runs import HardwareSummary
+
+    latency = json.loads((ROOT / "benchmarks" / "hardware_latency.json").read_text())
+    text = (ROOT / "README.md").read_text()
+    assert "<!-- hardware -->\n" + HardwareSummary(latency) + "\n" in text
+    changed = json.loads(json.dumps(latency))
+    changed["targets"][0]["stale_fraction"] += 0.01
+    assert HardwareSummary(changed) not in text
+
