@@ -16,8 +16,10 @@ Every LCM message the controller's bus carries is recorded to
 ``DIR/.signals`` as the run goes (``grinding.hardware.signal_spool``); the
 garbage collector is frozen around each process's loop (``FrozenGc``). An
 operator re-arms the bridge ``REARM_AFTER_S`` after each hold
-(``RearmingOperator``, as in ``hardware_latency.py``), so one hold does not
-end the soak's grinding; the holds and re-arms are counted.
+(``RearmingOperator``, as in ``hardware_latency.py``), and the controller's
+supervisor records its trips without acting on them (``safety.enabled:
+false``), so that neither a hold nor a trip ends the soak of the chain; the
+holds, re-arms and trips are counted.
 
 Measured, per window of ``--window-minutes`` simulated minutes: each
 process's resident memory, the controller's tracked Python objects and open
@@ -100,7 +102,8 @@ REARM_AFTER_S = 0.2  # the operator's re-arm after a hold, as in hardware_latenc
 
 def Run(minutes: float, window_minutes: float, out: Path) -> dict:
     """Runs the soak; returns every figure."""
-    base = LoadScenario(name="Paper", overrides=["camera.enabled=false"])
+    base = LoadScenario(name="Paper", overrides=["camera.enabled=false",
+                                                 "safety.enabled=false"])
     first = MakePath(base).duration
     one_pass = MakePath(RepeatPath(base, 2)).duration - first  # each way as long
     passes = max(1, 1 + math.ceil((60.0 * minutes - first) / one_pass))
@@ -247,6 +250,14 @@ def _Failure(r: dict) -> str:
     return "none"
 
 
+def _Trips(r: dict) -> str:
+    """The supervisor's trips (recorded, not acted on)."""
+    if not r.get("safety_trips"):
+        return "the supervisor recorded no trip"
+    return (f"the supervisor recorded {r['safety_trips']} trips (the first: {r['safety_stop']} "
+            f"at {r['safety_trip_time_s']:.3f} s)")
+
+
 def _Spread(values) -> float:
     """(max - min) / median of the finite values (NaN if none)."""
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
@@ -278,7 +289,10 @@ def Render(r: dict) -> str:
         "answer to the previous status had not come). `Paper` (camera off, sensor noise on), "
         f"its path repeated back and forth (`grinding-sim --repeat {r['passes']}`), "
         f"{r['control_rate_hz']:.0f} Hz control, {1e3 * r['fri_cycle_s']:g} ms FRI cycle. "
-        "Signal logs spooled to disk, GC frozen around each process's loop. Timing on a "
+        "The controller's supervisor records its trips but does not act on them "
+        "(`safety.enabled: false`): this soaks the chain, so that a trip does not end it; the "
+        "bridge's holds still latch, and an operator re-arms each. Signal logs spooled to "
+        "disk, GC frozen around each process's loop. Timing on a "
         f"machine of {r['machine']['cpus']} cores (load average per window below): on a "
         "shared one the figures are upper bounds.",
         "",
@@ -292,7 +306,7 @@ def Render(r: dict) -> str:
         f"({100 * r['bridge_statistics']['stale'] / max(1, r['bridge_statistics']['replies']):.3f}"
         " %)",
         f"- path completed: {'yes' if r['path_completed'] else 'no'}; failure: "
-        f"{_Failure(r)}; bridge final state {r['bridge_final_state']}, holds "
+        f"{_Failure(r)}; {_Trips(r)}; bridge final state {r['bridge_final_state']}, holds "
         f"{r['bridge_statistics']['holds']}, re-armed {r.get('rearms', 0)} times by the "
         f"operator ({r.get('rearm_after_s', REARM_AFTER_S):g} s after each hold)",
         f"- every LCM message accounted for (published = recorded = in lcm.log): "
