@@ -46,6 +46,7 @@ import signal
 import tempfile
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -296,8 +297,16 @@ def _KrcReport(krc, impairment) -> dict:
             "delay": None if impairment is None else impairment.delay.Copy()}
 
 
+KEPT_REPORTS = 60  # each child's latest statistics reports kept (a minute at one a second)
+
+
 class _Child:
-    """A child process and its pipe: its reports as they come."""
+    """A child process and its pipe: its reports as they come.
+
+    Of the statistics reports (``stats``), the latest ``KEPT_REPORTS`` are kept: each
+    holds a latency histogram (about 17 KB), and a half-hour soak kept every one (the
+    controller's process grew by 2-3 MB a minute). Every event is kept.
+    """
 
     def __init__(self, target, name: str, **kwargs):
         self.conn, child_conn = _SPAWN.Pipe(duplex=False)
@@ -307,7 +316,7 @@ class _Child:
         child_conn.close()
         self.name = name
         self.ready: dict | None = None
-        self.stats: list[dict] = []
+        self.stats: deque[dict] = deque(maxlen=KEPT_REPORTS)
         self.events: list[dict] = []
         self.final: dict | None = None
 

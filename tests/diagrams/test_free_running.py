@@ -5,11 +5,13 @@ import os
 import pytest
 
 from grinding.diagrams.free_running import (
+    KEPT_REPORTS,
     ControllerPlacement,
     CpuPlan,
     DescribePlacement,
     PinTo,
     RearmingOperator,
+    _Child,
 )
 
 
@@ -90,3 +92,31 @@ def test_the_operator_rearms_once_per_hold_after_its_delay():
     now[0] = 102.0
     operator(chain)
     assert chain.rearms == 1
+
+
+class _Pipe:
+    """A child's end of the pipe, as _Child reads it: these messages, then nothing."""
+
+    def __init__(self, messages):
+        self._messages = list(messages)
+
+    def poll(self, timeout=0.0):
+        return bool(self._messages)
+
+    def recv(self):
+        return self._messages.pop(0)
+
+    def close(self):
+        pass
+
+
+def test_a_child_keeps_its_latest_reports_and_every_event():
+    child = _Child(os.getpid, "a child that ends at once")  # (its process fails: no matter)
+    child.Stop(10.0)
+    n = KEPT_REPORTS + 25
+    child.conn = _Pipe([("stats", {"t": float(i)}) for i in range(n)]
+                       + [("event", {"t": 1.0, "state": "HOLD"})] * 3)
+    child.Drain()
+    assert len(child.stats) == KEPT_REPORTS
+    assert child.stats[-1]["t"] == n - 1 and child.stats[0]["t"] == n - KEPT_REPORTS
+    assert len(child.events) == 3
