@@ -57,6 +57,19 @@ def ElbowMarginBetweenEnds(path: list[str]) -> float:
     return upper - 0.5 * (q4_ends + q4_middle) - EXTRA_JOINT_MARGIN_DEG
 
 
+def SixJointStatus(utime: int) -> bytes:
+    """An encoded ``lcmt_iiwa_status`` of 6 joints (zeros): a malformed status for the arm."""
+    from drake import lcmt_iiwa_status
+
+    msg = lcmt_iiwa_status()
+    msg.utime, msg.num_joints = utime, 6
+    for name in ("joint_position_measured", "joint_velocity_estimated",
+                 "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
+                 "joint_torque_commanded", "joint_torque_external"):
+        setattr(msg, name, [0.0] * 6)
+    return msg.encode()
+
+
 def MeasurementPacket(seq, q, quality=fri.QUALITY_PERFECT, state=fri.STATE_CMD, ft=None):
     """A healthy FRI measurement packet (a record) from a KRC in joint impedance, drives on:
     measured and commanded position ``q``, F/T (fx fy fz tx ty tz) in the KRL reals."""

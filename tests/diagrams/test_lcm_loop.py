@@ -7,7 +7,7 @@ from drake import lcmt_iiwa_command
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 
-from conftest import quiet_scenario
+from conftest import SixJointStatus, quiet_scenario
 from grinding.diagrams.controller import MakeController
 from grinding.diagrams.lcm_loop import LcmControllerLoop
 from grinding.diagrams.station import InitializeContext
@@ -148,18 +148,6 @@ def test_grinding_sim_exits_2_when_another_controller_is_on_the_channel(monkeypa
 # A controller never dies from a message.
 
 
-def _six_joint_status(utime: int) -> bytes:
-    from drake import lcmt_iiwa_status
-
-    msg = lcmt_iiwa_status()
-    msg.utime, msg.num_joints = utime, 6
-    for name in ("joint_position_measured", "joint_velocity_estimated",
-                 "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
-                 "joint_torque_commanded", "joint_torque_external"):
-        setattr(msg, name, [0.0] * 6)
-    return msg.encode()
-
-
 def _commands_on(lcm, s):
     got = []
     lcm.Subscribe(s.hardware.command_channel, lambda d: got.append(lcmt_iiwa_command.decode(d)))
@@ -191,7 +179,7 @@ def test_a_six_joint_status_stops_the_controller_cleanly_and_asks_for_a_hold():
     for k in range(3):
         lcm.Publish(s.hardware.status_channel, _status(2000 * k))
         lcm.HandleSubscriptions(0)
-    lcm.Publish(s.hardware.status_channel, _six_joint_status(6000))
+    lcm.Publish(s.hardware.status_channel, SixJointStatus(6000))
     lcm.HandleSubscriptions(0)
     assert loop.done and loop.refused_statuses == 1
     assert loop.failure == "refused a status on LWR_STATUS: a status of 6 joints, expected 7"
@@ -288,7 +276,7 @@ def test_run_on_lcm_writes_its_outputs_after_a_malformed_status(tmp_path):
             self.k = 0
 
         def HandleSubscriptions(self, timeout_millis):
-            self.Publish("LWR_STATUS", _six_joint_status(2000 * self.k) if self.k == 40
+            self.Publish("LWR_STATUS", SixJointStatus(2000 * self.k) if self.k == 40
                          else _status(2000 * self.k))
             self.k += 1
             return super().HandleSubscriptions(0)

@@ -6,7 +6,7 @@ from drake import lcmt_iiwa_command
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 
-from conftest import quiet_scenario
+from conftest import SixJointStatus, quiet_scenario
 from grinding.config import LoadScenario, ScenarioError
 from grinding.control.wrist_impedance import JointImpedanceCommands
 from grinding.diagrams.lcm_station import ImpedanceMismatchError, MakeLcmStation
@@ -201,18 +201,6 @@ def test_lcm_timing_is_checked_only_for_the_lcm_interface():
 # A controller never dies from a message.
 
 
-def _six_joint_status(utime: int) -> bytes:
-    from drake import lcmt_iiwa_status
-
-    msg = lcmt_iiwa_status()
-    msg.utime, msg.num_joints = utime, 6
-    for name in ("joint_position_measured", "joint_velocity_estimated",
-                 "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
-                 "joint_torque_commanded", "joint_torque_external"):
-        setattr(msg, name, [0.0] * 6)
-    return msg.encode()
-
-
 
 def test_a_six_joint_status_reaching_the_station_unchecked_is_nan_not_an_exit():
     """(pydrake's IiwaStatusReceiver, which the station used before, exited the process:
@@ -220,7 +208,7 @@ def test_a_six_joint_status_reaching_the_station_unchecked_is_nan_not_an_exit():
     s = quiet_scenario(name="Short")
     lcm = DrakeLcm("memq://")
     station, simulator, context = _fixed_station(s, lcm)
-    lcm.Publish(s.hardware.status_channel, _six_joint_status(0))
+    lcm.Publish(s.hardware.status_channel, SixJointStatus(0))
     lcm.HandleSubscriptions(0)
     simulator.Initialize()
     for name in ("joint_position_measured", "joint_velocity_estimated",

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status, lcmt_image
 
+from conftest import SixJointStatus
 from grinding.hardware.lcm_messages import (
     COMPRESSION_PNG,
     PIXEL_FORMAT_GRAY,
@@ -65,13 +66,7 @@ def test_status_problem_names_what_is_wrong_with_the_bytes():
     assert "too short" in StatusProblem(good[:10])[1]
     assert StatusProblem(good[:10])[0] is None
     assert "fingerprint" in StatusProblem(MakeHoldRequest(3).encode())[1]
-    six = lcmt_iiwa_status()
-    six.utime, six.num_joints = 12, 6
-    for name in ("joint_position_measured", "joint_velocity_estimated",
-                 "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
-                 "joint_torque_commanded", "joint_torque_external"):
-        setattr(six, name, [0.0] * 6)
-    assert StatusProblem(six.encode()) == (12, "a status of 6 joints, expected 7")
+    assert StatusProblem(SixJointStatus(12)) == (12, "a status of 6 joints, expected 7")
     assert "bytes, expected" in StatusProblem(good + b"x")[1]
 
 
@@ -127,13 +122,7 @@ def test_the_measurements_are_the_named_fields_of_the_message():
 
 
 def test_a_status_not_of_seven_joints_reads_nan():
-    msg = lcmt_iiwa_status()
-    msg.utime, msg.num_joints = 5, 6
-    for name in ("joint_position_measured", "joint_velocity_estimated",
-                 "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
-                 "joint_torque_commanded", "joint_torque_external"):
-        setattr(msg, name, [0.0] * 6)
-    data = msg.encode()
+    data = SixJointStatus(5)
     assert StatusProblem(data)[1] == "a status of 6 joints, expected 7"
     assert np.all(np.isnan(StatusMeasurements(data)))
     assert np.all(np.isnan(StatusMeasurements(b"not a status")))
